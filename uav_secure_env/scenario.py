@@ -1,0 +1,389 @@
+"""The scenario: every parameter of the system, validated, immutable, in SI units.
+
+``Scenario.paper_default()`` is Table III of the paper. Where the paper leaves a value open, the
+default is named here with its reasoning (the ``source`` of each field's metadata, printed by
+``python -m uav_secure_env scenario --describe``):
+
+* rotor model of Zeng, Xu and Zhang (IEEE TWC 2019) for both UAVs: P0 = 79.86 W, P1 = 88.63 W,
+  U_tip = 120 m/s, v0 = 4.03 m/s, d0 = 0.6, rho = 1.225 kg/m^3, s = 0.05, A = 0.503 m^2 and a
+  weight of W = 20 N. Hover then costs P0 + P1 = 168.5 W and the cheapest flight about 126 W near
+  10.2 m/s, so Table III's budgets (U 175/65 W, J 130/30 W) are feasible and binding;
+* GD positions: the columns of Table III's matrix, x = [-150, -90, 60, 160], y = [50, -60, 60, -50];
+* the primary user P sits near D1, as the text says: w_P = (-150, 60) m, with a D_k -> P path-loss
+  exponent alpha_P = 3 (ground-to-ground links decay faster than the air links' 2.2) and
+  E[h_kP] = rho0 / d_kP^alpha_P; Gamma = -105 dBW = 3.16e-11 W;
+* E's estimated position flies a straight line at constant speed from q_E^I to q_E^F over the N
+  slots, at 85 m; its true horizontal position lies within r_E of that estimate;
+* slots n = 1..N with N = T / delta_t, q[1] = q^I and q[N] = q^F, so there are N - 1 flight
+  intervals and the propulsion budgets (p01d, p01e) average over those N - 1 intervals (averaging
+  the N - 1 powers over N would quietly give each UAV 1/N more energy; J's margin over the
+  cheapest feasible straight flight is only about 4 W);
+* the GD power budget (p01b) is one budget shared by all GDs (the equation sums over k);
+* descent costs no vertical propulsion power (speedz).
+
+Logarithmic units are converted in :mod:`uav_secure_env.units` only; ``replace`` accepts the
+aliases ``gamma_db``, ``noise_power_dbm``, ``rho0_db`` and ``mu_db`` for convenience.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import physics, units
+
+__all__ = ["Scenario", "ScenarioError", "paper_default", "atomic_write_text", "constant_speed_track"]
+
+
+class ScenarioError(ValueError):
+    """An impossible or malformed scenario; the message names the field and the allowed range."""
+
+
+def _f(default, unit: str, doc: str, source: str = "Table III"):
+    return field(default=default, metadata={"unit": unit, "doc": doc, "source": source})
+
+
+_ZENG = "Zeng, Xu, Zhang, IEEE TWC 2019 (rotary-wing example); the paper cites this model without values"
+_XY3 = "x, y, z in m"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Every parameter of the dual-UAV secure underlay system (Table III), in SI units.
+
+    Construct with :meth:`paper_default`, change with :meth:`replace`, store with :meth:`save` /
+    :meth:`load`. Instances are immutable and validated on construction: an impossible scenario
+    raises :class:`ScenarioError` naming the field and the allowed range.
+    """
+
+    # --- time ---
+    duration_s: float = _f(40.0, "s", "flight duration T")
+    slot_s: float = _f(1.0, "s", "slot length delta_t; N = T / delta_t slots")
+    # --- endpoints and eavesdropper track ---
+    u_start_m: tuple = _f((-200.0, 0.0, 30.0), _XY3, "U's initial position [q_U^I, z_U^I]")
+    u_end_m: tuple = _f((200.0, 0.0, 30.0), _XY3, "U's final position [q_U^F, z_U^F]")
+    j_start_m: tuple = _f((-200.0, 0.0, 50.0), _XY3, "J's initial position [q_J^I, z_J^I]")
+    j_end_m: tuple = _f((200.0, 0.0, 50.0), _XY3, "J's final position [q_J^F, z_J^F]")
+    e_start_m: tuple = _f((-250.0, 150.0, 85.0), _XY3, "start of E's estimated track [q_E^I, z_E]")
+    e_end_m: tuple = _f((250.0, -150.0, 85.0), _XY3, "end of E's estimated track [q_E^F, z_E]",
+                        "Table III; E is assumed to fly this line at constant speed over the N slots")
+    # --- ground nodes ---
+    gd_xy_m: tuple = _f(((-150.0, 50.0), (-90.0, -60.0), (60.0, 60.0), (160.0, -50.0)), "x, y in m per GD",
+                        "horizontal positions w_k of the K GDs", "Table III matrix: row 1 is x, row 2 is y")
+    pu_xy_m: tuple = _f((-150.0, 60.0), "x, y in m", "horizontal position w_P of the primary user P",
+                        "not given; the text places P close to D1, so 10 m from it")
+    # --- flight limits ---
+    h_min_m: float = _f(30.0, "m", "minimum altitude H_min of U and J (p01p)")
+    h_max_m: float = _f(150.0, "m", "maximum altitude H_max of U and J (p01p)")
+    v_xy_max_mps: float = _f(25.0, "m/s", "maximum horizontal speed V_xy (p01k)")
+    v_z_max_mps: float = _f(10.0, "m/s", "maximum vertical speed V_z (p01m)")
+    d_min_m: float = _f(15.0, "m", "minimum safe distance D_min between U, J and E (p01q)")
+    r_e_m: float = _f(10.0, "m", "radius r_E of E's horizontal location error")
+    # --- channel ---
+    noise_power_w: float = _f(1e-13, "W", "noise power sigma^2", "Table III: -100 dBm")
+    rho0: float = _f(1e-6, "linear", "channel gain rho_0 at 1 m", "Table III: -60 dB")
+    mu: float = _f(0.01, "linear", "extra NLoS attenuation mu", "Table III: -20 dB")
+    alpha_los: float = _f(2.2, "-", "LoS path-loss exponent alpha_L")
+    alpha_nlos: float = _f(3.4, "-", "NLoS path-loss exponent alpha_N")
+    alpha_pu: float = _f(3.0, "-", "D_k -> P path-loss exponent alpha_P (eq. IT)",
+                         "not given; 3 for a terrestrial link, steeper than the air links' 2.2")
+    plos_a: float = _f(11.95, "-", "LoS-probability constant a (degrees)")
+    plos_b: float = _f(0.14, "-", "LoS-probability constant b (1/degree)")
+    # --- transmit powers and thresholds ---
+    p_gd_avg_w: float = _f(0.05, "W", "average GD power P_K^ave, one budget shared by all GDs (p01b)")
+    p_gd_max_w: float = _f(0.2, "W", "peak GD power P_K^max (p01c)")
+    p_j_avg_w: float = _f(0.025, "W", "average jamming power P_J^ave (p01f)")
+    p_j_max_w: float = _f(0.1, "W", "peak jamming power P_J^max (p01g)")
+    gamma_w: float = _f(10.0**-10.5, "W", "interference threshold Gamma at P (IT)", "Table III: -105 dB (dBW)")
+    r_min_bps_hz: float = _f(0.3, "bps/Hz", "minimum average secrecy SE R_min of every GD (p01r)")
+    # --- propulsion budgets, averaged over the N - 1 flight intervals ---
+    u_hor_budget_w: float = _f(175.0, "W", "U's average horizontal propulsion power budget (p01d)")
+    u_ver_budget_w: float = _f(65.0, "W", "U's average vertical propulsion power budget (p01e)")
+    j_hor_budget_w: float = _f(130.0, "W", "J's average horizontal propulsion power budget (p01d)")
+    j_ver_budget_w: float = _f(30.0, "W", "J's average vertical propulsion power budget (p01e)")
+    # --- rotor model (speedxy, speedz), per UAV ---
+    u_blade_power_w: float = _f(79.86, "W", "U's blade profile power P0", _ZENG)
+    u_induced_power_w: float = _f(88.63, "W", "U's induced power in hover P1", _ZENG)
+    u_tip_speed_mps: float = _f(120.0, "m/s", "U's rotor blade tip speed U_tip", _ZENG)
+    u_induced_velocity_mps: float = _f(4.03, "m/s", "U's mean rotor induced velocity in hover v0", _ZENG)
+    u_fuselage_drag_ratio: float = _f(0.6, "-", "U's fuselage drag ratio d0", _ZENG)
+    u_rotor_solidity: float = _f(0.05, "-", "U's rotor solidity s", _ZENG)
+    u_disc_area_m2: float = _f(0.503, "m^2", "U's rotor disc area A", _ZENG)
+    u_weight_n: float = _f(20.0, "N", "U's weight W (vertical power W v_z)", _ZENG)
+    j_blade_power_w: float = _f(79.86, "W", "J's blade profile power P0", _ZENG)
+    j_induced_power_w: float = _f(88.63, "W", "J's induced power in hover P1", _ZENG)
+    j_tip_speed_mps: float = _f(120.0, "m/s", "J's rotor blade tip speed U_tip", _ZENG)
+    j_induced_velocity_mps: float = _f(4.03, "m/s", "J's mean rotor induced velocity in hover v0", _ZENG)
+    j_fuselage_drag_ratio: float = _f(0.6, "-", "J's fuselage drag ratio d0", _ZENG)
+    j_rotor_solidity: float = _f(0.05, "-", "J's rotor solidity s", _ZENG)
+    j_disc_area_m2: float = _f(0.503, "m^2", "J's rotor disc area A", _ZENG)
+    j_weight_n: float = _f(20.0, "N", "J's weight W (vertical power W v_z)", _ZENG)
+    air_density_kg_m3: float = _f(1.225, "kg/m^3", "air density rho", _ZENG)
+
+    # ------------------------------------------------------------------ construction
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(f.default, tuple):
+                object.__setattr__(self, f.name, _as_tuple(f.name, value, np.shape(f.default)[1:]
+                                                           if f.name == "gd_xy_m" else np.shape(f.default)))
+            else:
+                object.__setattr__(self, f.name, _as_float(f.name, value))
+        _validate(self)
+
+    @classmethod
+    def paper_default(cls) -> "Scenario":
+        """Table III of the paper plus the documented defaults for what it leaves open."""
+        return cls(noise_power_w=units.dbm_to_watt(-100.0), rho0=units.db_to_linear(-60.0),
+                   mu=units.db_to_linear(-20.0), gamma_w=units.dbw_to_watt(-105.0))
+
+    _DB_ALIASES = {"gamma_db": ("gamma_w", units.dbw_to_watt), "noise_power_dbm": ("noise_power_w", units.dbm_to_watt),
+                   "rho0_db": ("rho0", units.db_to_linear), "mu_db": ("mu", units.db_to_linear)}
+
+    def replace(self, **changes: Any) -> "Scenario":
+        """A validated copy with ``changes``; ``gamma_db``, ``noise_power_dbm``, ``rho0_db``, ``mu_db`` convert."""
+        for alias, (name, convert) in self._DB_ALIASES.items():
+            if alias in changes:
+                if name in changes:
+                    raise ScenarioError(f"scenario: give {alias} or {name}, not both")
+                changes[name] = convert(_as_float(alias, changes.pop(alias)))
+        _check_known(changes)
+        return dataclasses.replace(self, **changes)
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict[str, Any]:
+        """One key per parameter (SI units in the key names), JSON-ready lists for vectors."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = np.asarray(value).tolist() if isinstance(value, tuple) else value
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Scenario":
+        """Inverse of :meth:`to_dict`; every key is required and unknown keys are rejected."""
+        if not isinstance(data, dict):
+            raise ScenarioError(f"scenario: expected a JSON object of parameters, got {type(data).__name__}")
+        _check_known(data)
+        missing = [f.name for f in dataclasses.fields(cls) if f.name not in data]
+        if missing:
+            raise ScenarioError(f"scenario: missing keys {missing}; start from `python -m uav_secure_env scenario`")
+        return cls(**data)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the scenario JSON atomically (temporary file, then rename)."""
+        atomic_write_text(path, self.to_json() + "\n")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Scenario":
+        """Read a scenario JSON written by :meth:`save` (or by ``python -m uav_secure_env scenario``)."""
+        try:
+            data = json.loads(Path(path).read_text())
+        except OSError as exc:
+            raise ScenarioError(f"scenario file {path}: cannot read ({exc.strerror})") from None
+        except json.JSONDecodeError as exc:
+            raise ScenarioError(f"scenario file {path}: not valid JSON ({exc})") from None
+        return cls.from_dict(data)
+
+    @classmethod
+    def describe(cls) -> list[dict[str, str]]:
+        """One row per parameter: key, unit, meaning, source (the README's parameter table)."""
+        return [{"key": f.name, "unit": f.metadata["unit"], "doc": f.metadata["doc"], "source": f.metadata["source"]}
+                for f in dataclasses.fields(cls)]
+
+    # ------------------------------------------------------------------ derived quantities
+    @property
+    def n_slots(self) -> int:
+        """N = T / delta_t."""
+        return int(round(self.duration_s / self.slot_s))
+
+    @property
+    def n_gds(self) -> int:
+        """K, the number of GDs."""
+        return len(self.gd_xy_m)
+
+    @cached_property
+    def gd_xy(self) -> np.ndarray:
+        """``[K, 2]`` GD positions (read-only array)."""
+        return _frozen(self.gd_xy_m)
+
+    @cached_property
+    def pu_xy(self) -> np.ndarray:
+        return _frozen(self.pu_xy_m)
+
+    @cached_property
+    def gd_pu_mean_gain(self) -> np.ndarray:
+        """``[K]`` mean D_k -> P gains E[h_kP] (eq. IT)."""
+        d = np.hypot(*(self.gd_xy - self.pu_xy).T)
+        return _frozen(physics.mean_gain_gd_to_pu(d, rho0=self.rho0, alpha_pu=self.alpha_pu))
+
+    @cached_property
+    def e_track(self) -> np.ndarray:
+        """``[N, 3]`` E's estimated position per slot: constant speed from e_start_m to e_end_m."""
+        return _frozen(constant_speed_track(self.e_start_m, self.e_end_m, self.n_slots))
+
+    def endpoints(self, uav: str) -> tuple[np.ndarray, np.ndarray]:
+        """Start and end positions of ``uav`` ('u' or 'j') as arrays."""
+        return np.array(getattr(self, f"{uav}_start_m")), np.array(getattr(self, f"{uav}_end_m"))
+
+    def rotor(self, uav: str) -> dict[str, float]:
+        """Keyword arguments of :func:`physics.propulsion_power_horizontal` for ``uav`` ('u' or 'j')."""
+        g = lambda name: getattr(self, f"{uav}_{name}")  # noqa: E731
+        return dict(p0=g("blade_power_w"), p1=g("induced_power_w"), tip_speed=g("tip_speed_mps"),
+                    induced_velocity=g("induced_velocity_mps"), fuselage_drag_ratio=g("fuselage_drag_ratio"),
+                    air_density=self.air_density_kg_m3, rotor_solidity=g("rotor_solidity"),
+                    disc_area=g("disc_area_m2"))
+
+    def weight(self, uav: str) -> float:
+        return getattr(self, f"{uav}_weight_n")
+
+    def budgets(self, uav: str) -> tuple[float, float]:
+        """(horizontal, vertical) average propulsion budgets of ``uav`` in W."""
+        return getattr(self, f"{uav}_hor_budget_w"), getattr(self, f"{uav}_ver_budget_w")
+
+    def minimum_budgets(self, uav: str) -> tuple[float, float]:
+        """The smallest (horizontal, vertical) average budgets any trajectory of ``uav`` needs."""
+        start, end = self.endpoints(uav)
+        flight_time = (self.n_slots - 1) * self.slot_s
+        mean_speed = float(np.hypot(*(end[:2] - start[:2]))) / flight_time
+        hor = physics.minimum_mean_horizontal_power(mean_speed, max_speed=self.v_xy_max_mps, rotor=self.rotor(uav))
+        ver = self.weight(uav) * max(end[2] - start[2], 0.0) / flight_time
+        return hor, ver
+
+
+def paper_default() -> Scenario:
+    """Shorthand for :meth:`Scenario.paper_default`."""
+    return Scenario.paper_default()
+
+
+# ---------------------------------------------------------------------- helpers
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and an atomic rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def constant_speed_track(start, end, n: int) -> np.ndarray:
+    """``n`` points at constant spacing from ``start`` to ``end`` (inclusive)."""
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    return (1.0 - s) * np.asarray(start, float) + s * np.asarray(end, float)
+
+
+def _frozen(value) -> np.ndarray:
+    arr = np.array(value, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+def _check_known(keys) -> None:
+    known = {f.name for f in dataclasses.fields(Scenario)}
+    unknown = sorted(set(keys) - known)
+    if unknown:
+        raise ScenarioError(f"scenario: unknown keys {unknown}; valid keys are printed by "
+                            "`python -m uav_secure_env scenario --describe`")
+
+
+def _as_float(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ScenarioError(f"scenario.{name}: expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(f"scenario.{name}: must be finite, got {value}")
+    return value
+
+
+def _as_tuple(name: str, value, shape: tuple) -> tuple:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"scenario.{name}: expected numbers of shape {shape}, got {value!r}") from None
+    ok = arr.shape == shape if name != "gd_xy_m" else (arr.ndim == 2 and arr.shape[1:] == shape and len(arr) >= 1)
+    if not ok:
+        want = f"[K >= 1, {shape[0]}]" if name == "gd_xy_m" else str(list(shape))
+        raise ScenarioError(f"scenario.{name}: expected shape {want}, got {list(arr.shape)}")
+    if not np.all(np.isfinite(arr)):
+        raise ScenarioError(f"scenario.{name}: must be finite, got {arr.tolist()}")
+    return tuple(tuple(row) for row in arr.tolist()) if arr.ndim == 2 else tuple(arr.tolist())
+
+
+def _require(ok: bool, name: str, allowed: str, got) -> None:
+    if not ok:
+        raise ScenarioError(f"scenario.{name}: must be {allowed}; got {got}")
+
+
+def _validate(s: Scenario) -> None:
+    """Reject impossible scenarios, naming the field and the allowed range."""
+    positive = ["duration_s", "slot_s", "h_min_m", "v_xy_max_mps", "v_z_max_mps", "noise_power_w", "rho0", "mu",
+                "alpha_los", "alpha_pu", "plos_a", "plos_b", "p_gd_max_w", "p_j_max_w", "gamma_w",
+                "air_density_kg_m3"]
+    positive += [f"{uav}_{name}" for uav in "uj" for name in
+                 ("blade_power_w", "induced_power_w", "tip_speed_mps", "induced_velocity_mps", "fuselage_drag_ratio",
+                  "rotor_solidity", "disc_area_m2", "weight_n")]
+    for name in positive:
+        _require(getattr(s, name) > 0.0, name, "> 0", getattr(s, name))
+    for name in ("d_min_m", "r_e_m", "p_gd_avg_w", "p_j_avg_w", "r_min_bps_hz", "u_hor_budget_w", "u_ver_budget_w",
+                 "j_hor_budget_w", "j_ver_budget_w"):
+        _require(getattr(s, name) >= 0.0, name, ">= 0", getattr(s, name))
+    ratio = s.duration_s / s.slot_s
+    _require(abs(ratio - round(ratio)) < 1e-9 * max(ratio, 1.0) and round(ratio) >= 2, "duration_s",
+             f"an integer multiple >= 2 of slot_s ({s.slot_s} s)", s.duration_s)
+    _require(s.h_min_m < s.h_max_m, "h_min_m", f"< h_max_m ({s.h_max_m} m)", s.h_min_m)
+    _require(s.mu <= 1.0, "mu", "in (0, 1] (an attenuation)", s.mu)
+    _require(s.alpha_nlos >= s.alpha_los, "alpha_nlos", f">= alpha_los ({s.alpha_los})", s.alpha_nlos)
+    for uav in "uj":
+        for end in ("start", "end"):
+            name = f"{uav}_{end}_m"
+            z = getattr(s, name)[2]
+            _require(s.h_min_m <= z <= s.h_max_m, name, f"at an altitude in [h_min_m, h_max_m] = "
+                     f"[{s.h_min_m}, {s.h_max_m}] m", z)
+    for name in ("e_start_m", "e_end_m"):
+        _require(getattr(s, name)[2] > 0.0, name, "at an altitude > 0 m", getattr(s, name)[2])
+    flight_time = (s.n_slots - 1) * s.slot_s
+    for uav in "uj":
+        start, end = s.endpoints(uav)
+        dxy = float(np.hypot(*(end[:2] - start[:2])))
+        reach = flight_time * s.v_xy_max_mps
+        _require(dxy <= reach * (1 + 1e-12), f"{uav}_end_m", f"within {reach:.6g} m horizontally of {uav}_start_m "
+                 f"(N - 1 = {s.n_slots - 1} slots at v_xy_max_mps = {s.v_xy_max_mps})", f"{dxy:.6g} m")
+        dz = abs(end[2] - start[2])
+        reach_z = flight_time * s.v_z_max_mps
+        _require(dz <= reach_z * (1 + 1e-12), f"{uav}_end_m", f"within {reach_z:.6g} m vertically of {uav}_start_m "
+                 f"(N - 1 = {s.n_slots - 1} slots at v_z_max_mps = {s.v_z_max_mps})", f"{dz:.6g} m")
+        need_hor, need_ver = s.minimum_budgets(uav)
+        hor, ver = s.budgets(uav)
+        _require(hor >= need_hor - 1e-3, f"{uav}_hor_budget_w", f">= {need_hor:.4f} W, the least any trajectory "
+                 f"from {uav}_start_m to {uav}_end_m needs", hor)
+        _require(ver >= need_ver - 1e-9, f"{uav}_ver_budget_w", f">= {need_ver:.4f} W, the least the net climb "
+                 "needs", ver)
+    gd = np.asarray(s.gd_xy_m)
+    track = constant_speed_track(s.e_start_m, s.e_end_m, s.n_slots)[:, :2]
+    closest = np.min(np.hypot(*(track[:, None, :] - gd[None, :, :]).transpose(2, 0, 1)), axis=0)
+    worst = int(np.argmin(closest - s.r_e_m))
+    _require(closest[worst] >= s.r_e_m, "r_e_m", f"<= the closest approach of E's estimated track to every GD "
+             f"(D{worst + 1}: {closest[worst]:.6g} m)", s.r_e_m)
+    d_pu = np.hypot(*(gd - np.asarray(s.pu_xy_m)).T)
+    _require(bool(np.all(d_pu > 0.0)), "pu_xy_m", "apart from every GD (E[h_kP] = rho0 / d_kP^alpha_P)",
+             list(s.pu_xy_m))
