@@ -179,7 +179,8 @@ class DualUAVSecureEnv(gym.Env):
                                                   s.j_ver_budget_w])
         self._energy_norm = (n - 1) * np.maximum(self._energy_totals / (n - 1), 1.0)
         # allowances shared with score_plan, so that a penalty is paid exactly when a constraint fails
-        self._energy_allowed = (n - 1) * np.array([b + tolerance(b, "propulsion") for b in self._energy_totals / (n - 1)])
+        averages = self._energy_totals / (n - 1)
+        self._energy_allowed = (n - 1) * np.array([b + tolerance(b, "propulsion") for b in averages])
         self._tol_it = tolerance(s.gamma_w, "interference")
         self._tol_dist = tolerance(s.d_min_m, "length")
         self._tol_rmin = tolerance(s.r_min_bps_hz, "rate")

@@ -29,6 +29,7 @@ __all__ = [
     "rate_gd_to_u_lower_bound",
     "a2a_gain",
     "jammer_to_eavesdropper_gain_lb",
+    "eavesdropper_channel_ub",
     "eavesdropper_rate_ub",
     "secrecy_rate",
     "mean_gain_gd_to_pu",
@@ -121,21 +122,38 @@ def jammer_to_eavesdropper_gain_lb(horizontal_distance_to_estimate, height_diffe
     return a2a_gain(d**2 + np.asarray(height_difference, dtype=float) ** 2, rho0=rho0)
 
 
+def eavesdropper_channel_ub(gd_to_estimate_distance, height_e, *, r_e, rho0, mu, alpha_los, alpha_nlos, plos_a,
+                            plos_b):
+    """Worst-case D_k -> E channel under the location error: ``(P^{L,ub}, h^{L,ub}, h^{N,ub})``.
+
+    E may be up to ``r_E`` closer to D_k than its estimate, so the horizontal distance is at least
+    ``||q_E_hat - w_k|| - r_E`` (clamped at zero): this raises h_kE^{L,ub}, h_kE^{N,ub} and the
+    elevation theta_kE^ub, hence the LoS probability P_kE^{L,ub}.
+    """
+    d_xy = np.maximum(np.asarray(gd_to_estimate_distance, dtype=float) - r_e, 0.0)
+    z = np.asarray(height_e, dtype=float)
+    p_los = los_probability(elevation_deg(z, d_xy), a=plos_a, b=plos_b)
+    h_los, h_nlos = ground_to_air_gains(np.sqrt(d_xy**2 + z**2), rho0=rho0, mu=mu, alpha_los=alpha_los,
+                                        alpha_nlos=alpha_nlos)
+    return p_los, h_los, h_nlos
+
+
 def eavesdropper_rate_ub(power_gd, power_j, gd_to_estimate_distance, height_e, j_to_estimate_distance,
                          height_difference_je, *, r_e, rho0, mu, alpha_los, alpha_nlos, plos_a, plos_b, noise_power):
     """Upper bound of E's expected SE under the location error ``r_E`` (expectedRkE with h^ub, P^L,ub).
 
-    E may be up to ``r_E`` closer to D_k than its estimate, so the D_k -> E horizontal distance is
-    at least ``||q_E_hat - w_k|| - r_E`` (clamped at zero), which raises the gains h_kE^{L,ub},
-    h_kE^{N,ub} and the elevation theta_kE^ub; the jamming gain is at least h_JE^lb. Because
-    R^L >= R^N, the mixture grows with the LoS probability, so using P^{L,ub} gives an upper bound.
+    The D_k -> E channel is :func:`eavesdropper_channel_ub` and the jamming gain is at least
+    h_JE^lb (:func:`jammer_to_eavesdropper_gain_lb`). Because R^L >= R^N, the mixture grows with
+    the LoS probability, so using P^{L,ub} gives an upper bound.
     """
-    d_xy = np.maximum(np.asarray(gd_to_estimate_distance, dtype=float) - r_e, 0.0)
+    p_los, h_los, h_nlos = eavesdropper_channel_ub(gd_to_estimate_distance, height_e, r_e=r_e, rho0=rho0, mu=mu,
+                                                   alpha_los=alpha_los, alpha_nlos=alpha_nlos, plos_a=plos_a,
+                                                   plos_b=plos_b)
     jamming = np.asarray(power_j, dtype=float) * jammer_to_eavesdropper_gain_lb(
         j_to_estimate_distance, height_difference_je, r_e=r_e, rho0=rho0)
-    return expected_rate_gd_to_u(power_gd, d_xy, height_e, rho0=rho0, mu=mu, alpha_los=alpha_los,
-                                 alpha_nlos=alpha_nlos, plos_a=plos_a, plos_b=plos_b,
-                                 noise_power=noise_power + jamming)
+    p = np.asarray(power_gd, dtype=float)
+    denominator = noise_power + jamming
+    return p_los * _log2_1p(p * h_los / denominator) + (1.0 - p_los) * _log2_1p(p * h_nlos / denominator)
 
 
 def secrecy_rate(rate_legitimate, rate_eavesdropper):

@@ -8,7 +8,7 @@ from . import actions, physics
 from .plan import Plan
 from .scenario import Scenario, constant_speed_track
 
-__all__ = ["PlanPolicy", "straight_line_plan"]
+__all__ = ["PlanPolicy", "straight_line_plan", "it_safe_powers"]
 
 
 class PlanPolicy:
@@ -59,11 +59,31 @@ def straight_line_plan(scenario: Scenario) -> Plan:
     n = s.n_slots
     u = constant_speed_track(s.u_start_m, s.u_end_m, n)
     j = constant_speed_track(s.j_start_m, s.j_end_m, n)
-    schedule = np.argmin(np.hypot(u[:, None, 0] - s.gd_xy[None, :, 0], u[:, None, 1] - s.gd_xy[None, :, 1]), axis=1)
+    schedule = nearest_gd_schedule(s, u)
+    p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
+    return Plan(u=u, j=j, p_gd=p_gd, p_j=p_j, schedule=schedule)
+
+
+def nearest_gd_schedule(scenario: Scenario, u: np.ndarray) -> np.ndarray:
+    """``[N]`` index of the GD nearest to U horizontally in each slot."""
+    gd = scenario.gd_xy
+    return np.argmin(np.hypot(u[:, None, 0] - gd[None, :, 0], u[:, None, 1] - gd[None, :, 1]), axis=1)
+
+
+def it_safe_powers(scenario: Scenario, j: np.ndarray, schedule: np.ndarray, p_gd: float, p_j: float,
+                   jammer_share: float = 0.5, margin: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Powers ``p_gd``, ``p_j`` per slot, each reduced only where needed to keep the IT constraint.
+
+    J's own interference at P is kept within ``jammer_share * Gamma``; the scheduled GD then gets
+    at most what is left of ``(1 - margin) Gamma`` (IT), so the plan is strictly feasible, as the
+    solver's subproblems need at their expansion point. Idle slots carry no GD power.
+    """
+    s = scenario
     ch = dict(rho0=s.rho0, mu=s.mu, alpha_los=s.alpha_los, alpha_nlos=s.alpha_nlos, plos_a=s.plos_a, plos_b=s.plos_b)
     jam_gain = physics.jammer_interference_at_pu(1.0, np.hypot(j[:, 0] - s.pu_xy[0], j[:, 1] - s.pu_xy[1]), j[:, 2],
                                                  **ch)
-    p_j = np.minimum(min(s.p_j_avg_w, s.p_j_max_w), 0.5 * s.gamma_w / jam_gain)
-    headroom = s.gamma_w - p_j * jam_gain
-    p_gd = np.minimum(min(s.p_gd_avg_w, s.p_gd_max_w), headroom / s.gd_pu_mean_gain[schedule])
-    return Plan(u=u, j=j, p_gd=p_gd, p_j=p_j, schedule=schedule)
+    pj = np.minimum(p_j, jammer_share * s.gamma_w / jam_gain)
+    headroom = s.gamma_w * (1.0 - margin) - pj * jam_gain
+    active = np.asarray(schedule) >= 0
+    gd = np.minimum(p_gd, headroom / s.gd_pu_mean_gain[np.maximum(schedule, 0)])
+    return np.where(active, gd, 0.0), pj

@@ -1,0 +1,130 @@
+"""Feasible starting plans for Algorithm 1 and its benchmark schemes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uav_secure_env import Plan, physics
+from uav_secure_env.policies import it_safe_powers, nearest_gd_schedule
+from uav_secure_env.scenario import Scenario, constant_speed_track
+
+__all__ = ["initial_plan", "tour_track", "SCHEMES", "STARTS"]
+
+#: The paper's proposed scheme and its three benchmarks (Numerical Results).
+SCHEMES = ("proposed", "fuoj", "ujnp", "uj2d")
+#: Starting trajectories for U: straight from start to end, or the loitering GD tour.
+STARTS = ("straight", "tour")
+
+
+def tour_track(scenario: Scenario) -> np.ndarray | None:
+    """U's ``[N, 3]`` GD tour with loitering: start -> every GD -> end, at a budget-feasible speed.
+
+    GDs are visited in their order along the start-end direction. At each GD, U loiters by
+    shuttling across it at the minimum-power speed (about 10.2 m/s for the default rotor, 126 W,
+    against 168.5 W to hover), and flies the legs between GDs at constant speed. The number of
+    loitering intervals is the largest that keeps the tour within V_xy and U's horizontal budget
+    (p01d); the altitude goes linearly from start to end. Returns None if not even a plain tour fits.
+    """
+    s = scenario
+    start, end = s.endpoints("u")
+    n_int = s.n_slots - 1
+    axis = end[:2] - start[:2]
+    axis = axis / max(np.linalg.norm(axis), 1e-12)
+    order = np.argsort((s.gd_xy - start[:2]) @ axis)
+    gds = s.gd_xy[order]
+    rotor = s.rotor("u")
+    v = np.linspace(0.0, s.v_xy_max_mps, 2001)
+    v_loiter = float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor))])
+    half = 0.5 * v_loiter * s.slot_s
+    z = constant_speed_track(start, end, s.n_slots)[:, 2]
+    for loiter_total in range(n_int - len(gds) - 1, -1, -1):
+        per_gd = np.full(len(gds), loiter_total // len(gds))
+        per_gd[: loiter_total % len(gds)] += 1
+        points = [start[:2]]
+        legs = []  # (from, to) of the travel legs, in order, with the loiter points between them
+        loiter_paths = []
+        for k, w in enumerate(gds):
+            nxt = gds[k + 1] if k + 1 < len(gds) else end[:2]
+            prev = points[-1]
+            heading = (nxt - prev) / max(np.linalg.norm(nxt - prev), 1e-12)
+            a_pt, b_pt = w - half * heading, w + half * heading
+            shuttle = [a_pt if i % 2 == 0 else b_pt for i in range(per_gd[k] + 1)]
+            legs.append((prev, shuttle[0]))
+            loiter_paths.append(shuttle)
+            points.append(shuttle[-1])
+        legs.append((points[-1], end[:2]))
+        lengths = np.array([np.linalg.norm(b - a) for a, b in legs])
+        travel = n_int - loiter_total
+        if travel < len(legs):
+            continue
+        slots = np.maximum(1, np.floor(lengths / lengths.sum() * travel)).astype(int)
+        while slots.sum() < travel:  # give the spare intervals to the fastest legs
+            slots[np.argmax(lengths / slots)] += 1
+        while slots.sum() > travel:
+            slots[np.argmin(np.where(slots > 1, lengths / slots, np.inf))] -= 1
+        track = [start[:2]]
+        for leg, ((a, b), m) in enumerate(zip(legs, slots)):
+            for i in range(1, m + 1):
+                track.append(a + (b - a) * i / m)
+            if leg < len(loiter_paths):
+                track.extend(loiter_paths[leg][1:])
+        xy = np.array(track)
+        if len(xy) != s.n_slots:
+            continue
+        xy[-1] = end[:2]
+        speed = np.hypot(*np.diff(xy, axis=0).T) / s.slot_s
+        power = physics.propulsion_power_horizontal(speed, **rotor).mean()
+        if speed.max() <= s.v_xy_max_mps * (1 - 1e-9) and power <= s.u_hor_budget_w * (1 - 1e-6):
+            return np.column_stack([xy, z])
+    return None
+
+
+def _at_fixed_altitude(scenario: Scenario, track: np.ndarray, uav: str, floor: float) -> np.ndarray:
+    """``track`` flown at altitude ``floor``, leaving the start and reaching the end altitude at V_z."""
+    s = scenario
+    start, end = s.endpoints(uav)
+    n = s.n_slots
+    step = s.v_z_max_mps * s.slot_s
+    t = np.arange(n)
+    from_start = np.clip(floor, start[2] - step * t, start[2] + step * t)
+    to_end = np.clip(floor, end[2] - step * (n - 1 - t), end[2] + step * (n - 1 - t))
+    out = track.copy()
+    out[:, 2] = np.where(t <= n // 2, from_start, to_end)
+    return out
+
+
+def initial_plan(scenario: Scenario, scheme: str = "proposed", start: str = "straight") -> Plan:
+    """The documented feasible start of Algorithm 1 for ``scheme``.
+
+    * U flies straight from start to end at constant speed (``start="straight"``, the default:
+      from it Algorithm 1 reached 6.247 bps/Hz on the default scenario against 6.225 from the tour)
+      or :func:`tour_track` (``start="tour"``; straight if the tour does not fit U's budget). J flies
+      straight from start to end at constant speed. FUOJ always flies the tour: its U route is fixed
+      for good, and a straight line that passes 50-60 m from every GD would make it a straw man.
+    * Each slot schedules the GD nearest to U.
+    * GD and J powers are their averages P_K^ave and P_J^ave, each reduced only where the IT
+      constraint needs it (:func:`~uav_secure_env.policies.it_safe_powers`). UJNP keeps these fixed
+      powers throughout; this is its one departure from "the average values", which the default
+      scenario forces: D1 alone at P_K^ave interferes ``0.05 W * 1e-9 = 5e-11 W > Gamma``.
+    * UJ2D holds the altitudes fixed: U at H_min and J just over D_min above it (H_min + 1.01 D_min,
+      45 m by default); each leaves its start and reaches its end altitude at V_z. (The paper flies
+      "all UAVs at the minimum altitude"; both at H_min, U and J would violate D_min at their shared
+      start and end points.)
+
+    The caller checks the plan with ``score_plan`` before iterating.
+    """
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme: must be one of {list(SCHEMES)}, got {scheme!r}")
+    if start not in STARTS:
+        raise ValueError(f"start: must be one of {list(STARTS)}, got {start!r}")
+    s = scenario
+    u = tour_track(s) if start == "tour" or scheme == "fuoj" else None
+    if u is None:
+        u = constant_speed_track(s.u_start_m, s.u_end_m, s.n_slots)
+    j = constant_speed_track(s.j_start_m, s.j_end_m, s.n_slots)
+    if scheme == "uj2d":
+        u = _at_fixed_altitude(s, u, "u", s.h_min_m)
+        j = _at_fixed_altitude(s, j, "j", min(s.h_min_m + 1.01 * s.d_min_m, s.h_max_m))
+    schedule = nearest_gd_schedule(s, u)
+    p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
+    return Plan(u=u, j=j, p_gd=p_gd, p_j=p_j, schedule=schedule)
