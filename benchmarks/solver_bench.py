@@ -41,7 +41,7 @@ def main() -> None:
             block.problem.set_point(plan)
         else:
             block.problem.set_point(plan, block.trust_m)
-        solve_problem(block.name, block.problem)
+        solve_problem(block.name, block.problem.problem)
 
     for name in blocks_of(args.scheme):
         fresh, again = [], []
