@@ -125,3 +125,10 @@ def test_cli_bad_scenario_is_one_line_error(tmp_path):
                          capture_output=True, text=True)
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0 and "scenario.h_min_m" in res.stderr
+
+
+def test_slot_averaged_budgets(scenario):
+    lit = scenario.with_slot_averaged_budgets()
+    assert lit.u_hor_budget_w == pytest.approx(175.0 * 40 / 39)
+    assert lit.j_ver_budget_w == pytest.approx(30.0 * 40 / 39)
+    assert lit.gamma_w == scenario.gamma_w and lit.n_slots == scenario.n_slots

@@ -253,6 +253,18 @@ class Scenario:
         """(horizontal, vertical) average propulsion budgets of ``uav`` in W."""
         return getattr(self, f"{uav}_hor_budget_w"), getattr(self, f"{uav}_ver_budget_w")
 
+    def with_slot_averaged_budgets(self) -> "Scenario":
+        """The paper's literal reading of (p01d, p01e): budgets averaged over N slots, not N - 1 intervals.
+
+        (p01d) writes ``(1/N) sum_{n=1}^{N} P[n]`` although only N - 1 intervals are flown; with no
+        propulsion counted for slot N that allows ``N / (N - 1)`` times the energy of this toolkit's
+        default. The returned scenario scales all four propulsion budgets by that factor, so that
+        averaging over the N - 1 intervals reproduces the literal constraint.
+        """
+        f = self.n_slots / (self.n_slots - 1)
+        return self.replace(u_hor_budget_w=self.u_hor_budget_w * f, u_ver_budget_w=self.u_ver_budget_w * f,
+                            j_hor_budget_w=self.j_hor_budget_w * f, j_ver_budget_w=self.j_ver_budget_w * f)
+
     def minimum_budgets(self, uav: str) -> tuple[float, float]:
         """The smallest (horizontal, vertical) average budgets any trajectory of ``uav`` needs."""
         start, end = self.endpoints(uav)
