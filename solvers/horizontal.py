@@ -29,19 +29,16 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from uav_secure_env import Plan, physics
+from uav_secure_env import Plan
 from uav_secure_env.scenario import Scenario
 
 from . import bounds
-from .channels import scheduled_channels
+from .sca_point import DEG, LENGTH_SCALE_M, SHARED_KEYS, trajectory_point
 
-__all__ = ["HorizontalSubproblem", "LENGTH_SCALE_M", "POWER_SCALE_W"]
+__all__ = ["HorizontalSubproblem", "POWER_SCALE_W"]
 
 LN2 = float(np.log(2.0))
-DEG = 180.0 / np.pi
-LENGTH_SCALE_M = 100.0
 POWER_SCALE_W = 100.0
-_LOG_ZERO = -60.0  # ln b for a slot without eavesdropping (b = 0): logistic(-60) ~ 1e-26
 
 
 class HorizontalSubproblem:
@@ -172,57 +169,16 @@ class HorizontalSubproblem:
         """Expand every bound at ``plan``; moves are limited to ``trust_radius_m`` per coordinate."""
         s, p, L = self.scenario, self.p, LENGTH_SCALE_M
         self.radius.value = trust_radius_m / L
-        ch = scheduled_channels(s, plan.schedule)
-        act = ch.active.astype(float)
-        u, j = plan.u / L, plan.j / L
-        e = s.e_track / L
-        w = ch.w / L
-        # U's rate
-        r_u = np.hypot(u[:, 0] - w[:, 0], u[:, 1] - w[:, 1])
-        theta0 = physics.elevation_deg(u[:, 2], r_u)
-        x0 = 1.0 / physics.los_probability(theta0, a=s.plos_a, b=s.plos_b)
-        t0 = (r_u**2 + u[:, 2] ** 2) ** (s.alpha_los / 2)
-        gain = plan.p_gd * s.rho0 / s.noise_power_w * L ** (-s.alpha_los)
-        f0, fx, ft = bounds.rate_taylor(gain, x0, t0)
+        pt = trajectory_point(s, plan)
+        for key in SHARED_KEYS + ("dz_je2",):
+            p[key].value = pt[key]
+        u, j, e, w = pt["u"], pt["j"], pt["e"], pt["w"]
         p["w"].value, p["z_u"].value = w, u[:, 2]
-        p["f_c"].value = act * (f0 - fx * x0 - ft * t0)
-        p["f_x"].value, p["f_t"].value = act * fx, act * ft
-        c0, c1 = bounds.arctan_lower_in_distance(u[:, 2], r_u)
-        p["k5a"].value, p["k5b"].value = DEG * c0, DEG * c1
-        # E's rate
-        b_l = plan.p_gd * ch.e_h_los / s.noise_power_w
-        b_n = plan.p_gd * ch.e_h_nlos / s.noise_power_w
-        p["w_l"].value, p["w_n"].value = ch.e_plos, act * (1.0 - ch.e_plos)
-        with np.errstate(divide="ignore"):
-            p["ln_b_l"].value = np.where(b_l > 0, np.log(np.maximum(b_l, 1e-300)), _LOG_ZERO)
-            p["ln_b_n"].value = np.where(b_n > 0, np.log(np.maximum(b_n, 1e-300)), _LOG_ZERO)
-        dz_je2 = (j[:, 2] - e[:, 2]) ** 2
-        d0 = (np.hypot(j[:, 0] - e[:, 0], j[:, 1] - e[:, 1]) + s.r_e_m / L) ** 2 + dz_je2
-        g = plan.p_j * s.rho0 / s.noise_power_w / L**2
-        on = g > 0
-        y0 = np.where(on, g / d0, 1.0)
-        p["dz_je2"].value = dz_je2
-        # y is the jamming ratio divided by its value y0 at the SCA point, so that the tangent of 1/y
-        # reads D <= D0 (2 - y) whatever the jamming power; a silent J has y = 0 and no distance constraint
-        p["y0"].value = np.where(on, y0, 0.0)
-        p["yy_a"].value = np.where(on, 2 * d0, 1e4)
-        p["yy_b"].value = np.where(on, d0, 0.0)
-        p["y_cap"].value = np.where(on, 2.0, 0.0)
-        # IT
+        c0, c1 = bounds.arctan_lower_in_distance(u[:, 2], pt["r_u"])
+        p["k5a"].value, p["k5b"].value = DEG * c0, DEG * c1  # F1
+        # IT: the bounds in the horizontal position of J
         wp = s.pu_xy / L
-        off = j[:, :2] - wp
-        r_j = np.hypot(off[:, 0], off[:, 1])
-        z_j = j[:, 2]
-        th0 = np.arctan2(z_j, r_j)
-        cc = s.plos_a * np.exp(s.plos_a * s.plos_b)
-        e1 = bounds.exp_tangent(-s.plos_b, DEG * th0)
-        p["k1a"].value = 1 + cc * e1 * (1 + s.plos_b * DEG * th0)
-        p["k1b"].value = cc * e1 * s.plos_b
-        cn = np.exp(-s.plos_a * s.plos_b) / s.plos_a
-        e2 = bounds.exp_tangent(s.plos_b, DEG * th0)
-        p_n0 = 1 + cn * e2  # 1 / P_JP^N at the SCA point
-        p["k2a"].value = (1 + cn * e2 * (1 - s.plos_b * DEG * th0)) / p_n0
-        p["k2b"].value = cn * e2 * s.plos_b / p_n0
+        off, r_j, z_j = pt["off_jp"], pt["r_jp"], pt["z_j"]
         a3, b3 = bounds.arctan_lower_in_distance(z_j, r_j)
         p["k3a"].value, p["k3b"].value = a3, b3
         unit = np.where(r_j[:, None] > 1e-12, off / np.maximum(r_j, 1e-12)[:, None], np.array([1.0, 0.0]))
@@ -234,14 +190,6 @@ class HorizontalSubproblem:
             val, g_o, _ = bounds.distance_power_tangent(off, z_j, alpha)
             p[f"{key}_a"].value = val - np.sum(g_o * j[:, :2], axis=1)
             p[f"{key}_g"].value = g_o
-        # ln of J's interference coefficients over Gamma; a silent J gets a tiny floor (its term is then ~0)
-        pj = np.maximum(plan.p_j, 1e-30)
-        p["ln_it_l"].value = np.log(pj * s.rho0 * L ** (-s.alpha_los) / s.gamma_w)
-        p["ln_it_n"].value = np.log(pj * s.rho0 * s.mu * L ** (-s.alpha_nlos) / s.gamma_w) - np.log(p_n0)
-        p["e_cap_l"].value = np.log1p(b_l) + 1e-3
-        p["e_cap_n"].value = np.log1p(b_n) + 1e-3
-        p["it_gd"].value = np.where(ch.active, plan.p_gd, 0.0) * ch.gain_pu / s.gamma_w
-        p["assign"].value = (plan.schedule[None, :] == np.arange(s.n_gds)[:, None]).astype(float)
         # propulsion slacks
         for uav, pos in (("u", plan.u), ("j", plan.j)):
             v = np.diff(pos[:, :2], axis=0) / s.slot_s

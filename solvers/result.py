@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from uav_secure_env import Plan, Scenario, __version__, score_plan
-from uav_secure_env.scenario import atomic_write_text
+from uav_secure_env.scenario import atomic_write_text, read_json
 
 from .bcd import BCDSolver, SolverSettings
 
@@ -90,12 +90,7 @@ class SolveResult:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "SolveResult":
-        try:
-            data = json.loads(Path(path).read_text())
-        except OSError as exc:
-            raise ValueError(f"result file {path}: cannot read ({exc.strerror})") from None
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"result file {path}: not valid JSON ({exc})") from None
+        data = read_json(path, "result")
         try:
             return cls.from_dict(data)
         except KeyError as exc:

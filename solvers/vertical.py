@@ -21,12 +21,12 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from uav_secure_env import Plan, physics
+from uav_secure_env import Plan
 from uav_secure_env.scenario import Scenario
 
 from . import bounds
-from .channels import scheduled_channels
-from .horizontal import DEG, LENGTH_SCALE_M, LN2, POWER_SCALE_W, _LOG_ZERO
+from .horizontal import LN2, POWER_SCALE_W
+from .sca_point import DEG, LENGTH_SCALE_M, SHARED_KEYS, trajectory_point
 
 __all__ = ["VerticalSubproblem"]
 
@@ -118,54 +118,16 @@ class VerticalSubproblem:
     def set_point(self, plan: Plan, trust_radius_m: float = 40.0) -> None:
         """Expand every bound at ``plan``; altitudes move at most ``trust_radius_m`` per slot."""
         s, p, L = self.scenario, self.p, LENGTH_SCALE_M
-        ch = scheduled_channels(s, plan.schedule)
-        act = ch.active.astype(float)
-        u, j, e = plan.u / L, plan.j / L, s.e_track / L
-        w = ch.w / L
+        pt = trajectory_point(s, plan)
+        for key in SHARED_KEYS + ("h_je2", "r_u"):
+            p[key].value = pt[key]
+        u, j, e = pt["u"], pt["j"], pt["e"]
         p["radius"].value = trust_radius_m / L
         p["z_u0"].value, p["z_j0"].value = u[:, 2], j[:, 2]
-        # U's rate
-        r_u = np.hypot(u[:, 0] - w[:, 0], u[:, 1] - w[:, 1])
-        x0 = 1.0 / physics.los_probability(physics.elevation_deg(u[:, 2], r_u), a=s.plos_a, b=s.plos_b)
-        t0 = (r_u**2 + u[:, 2] ** 2) ** (s.alpha_los / 2)
-        f0, fx, ft = bounds.rate_taylor(plan.p_gd * s.rho0 / s.noise_power_w * L ** (-s.alpha_los), x0, t0)
-        p["r_u"].value = r_u
-        p["f_c"].value = act * (f0 - fx * x0 - ft * t0)
-        p["f_x"].value, p["f_t"].value = act * fx, act * ft
-        a8, b8, m8 = bounds.arctan_lower_in_height(r_u, u[:, 2], s.h_min_m / L, s.h_max_m / L)
-        p["k8a"].value, p["k8b"].value, p["k8m"].value = a8, b8, m8
-        # E's rate
-        b_l = plan.p_gd * ch.e_h_los / s.noise_power_w
-        b_n = plan.p_gd * ch.e_h_nlos / s.noise_power_w
-        p["w_l"].value, p["w_n"].value = ch.e_plos, act * (1.0 - ch.e_plos)
-        p["ln_b_l"].value = np.where(b_l > 0, np.log(np.maximum(b_l, 1e-300)), _LOG_ZERO)
-        p["ln_b_n"].value = np.where(b_n > 0, np.log(np.maximum(b_n, 1e-300)), _LOG_ZERO)
-        p["e_cap_l"].value, p["e_cap_n"].value = np.log1p(b_l) + 1e-3, np.log1p(b_n) + 1e-3
-        h2 = (np.hypot(j[:, 0] - e[:, 0], j[:, 1] - e[:, 1]) + s.r_e_m / L) ** 2
-        d0 = h2 + (j[:, 2] - e[:, 2]) ** 2
-        g = plan.p_j * s.rho0 / s.noise_power_w / L**2
-        on = g > 0
-        y0 = np.where(on, g / d0, 1.0)
-        p["h_je2"].value = h2
-        # y is the jamming ratio divided by its value y0 at the SCA point, so that the tangent of 1/y
-        # reads D <= D0 (2 - y) whatever the jamming power; a silent J has y = 0 and no distance constraint
-        p["y0"].value = np.where(on, y0, 0.0)
-        p["yy_a"].value = np.where(on, 2 * d0, 1e4)
-        p["yy_b"].value = np.where(on, d0, 0.0)
-        p["y_cap"].value = np.where(on, 2.0, 0.0)
-        # IT
-        off = j[:, :2] - s.pu_xy / L
-        r_j = np.hypot(off[:, 0], off[:, 1])
-        z_j = j[:, 2]
-        th0 = DEG * np.arctan2(z_j, r_j)
-        cc = s.plos_a * np.exp(s.plos_a * s.plos_b)
-        e1 = bounds.exp_tangent(-s.plos_b, th0)
-        p["k1a"].value, p["k1b"].value = 1 + cc * e1 * (1 + s.plos_b * th0), cc * e1 * s.plos_b
-        cn = np.exp(-s.plos_a * s.plos_b) / s.plos_a
-        e2 = bounds.exp_tangent(s.plos_b, th0)
-        p_n0 = 1 + cn * e2
-        p["k2a"].value = (1 + cn * e2 * (1 - s.plos_b * th0)) / p_n0
-        p["k2b"].value = cn * e2 * s.plos_b / p_n0
+        a8, b8, m8 = bounds.arctan_lower_in_height(pt["r_u"], u[:, 2], s.h_min_m / L, s.h_max_m / L)
+        p["k8a"].value, p["k8b"].value, p["k8m"].value = a8, b8, m8  # F6
+        # IT: the bounds in the altitude of J
+        off, r_j, z_j = pt["off_jp"], pt["r_jp"], pt["z_j"]
         a7, b7 = bounds.arctan_upper_in_height(r_j, z_j)
         p["k7a"].value, p["k7b"].value = a7, b7
         ad, bd, md = bounds.arctan_lower_in_height(r_j, z_j, s.h_min_m / L, s.h_max_m / L)
@@ -173,11 +135,6 @@ class VerticalSubproblem:
         for key, alpha in (("k6l", s.alpha_los), ("k6n", s.alpha_nlos)):
             val, _, g_h = bounds.distance_power_tangent(off, z_j, alpha)
             p[f"{key}_a"].value, p[f"{key}_b"].value = val, g_h
-        pj = np.maximum(plan.p_j, 1e-30)
-        p["ln_it_l"].value = np.log(pj * s.rho0 * L ** (-s.alpha_los) / s.gamma_w)
-        p["ln_it_n"].value = np.log(pj * s.rho0 * s.mu * L ** (-s.alpha_nlos) / s.gamma_w) - np.log(p_n0)
-        p["it_gd"].value = np.where(ch.active, plan.p_gd, 0.0) * ch.gain_pu / s.gamma_w
-        p["assign"].value = (plan.schedule[None, :] == np.arange(s.n_gds)[:, None]).astype(float)
         # minimum distances (tangent of the squared altitude gap), vacuous where the horizontal gap suffices
         d2min = (s.d_min_m / L) ** 2
         pos = {"u": u, "j": j, "e": e}

@@ -13,13 +13,12 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import physics
-from .scenario import Scenario, atomic_write_text
+from .scenario import Scenario, atomic_write_text, read_json
 
 __all__ = ["Plan", "PlanError", "Constraint", "PlanScore", "score_plan", "propulsion_profile", "tolerance",
            "TOLERANCES"]
@@ -117,13 +116,7 @@ class Plan:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Plan":
-        try:
-            data = json.loads(Path(path).read_text())
-        except OSError as exc:
-            raise PlanError(f"plan file {path}: cannot read ({exc.strerror})") from None
-        except json.JSONDecodeError as exc:
-            raise PlanError(f"plan file {path}: not valid JSON ({exc})") from None
-        return cls.from_dict(data)
+        return cls.from_dict(read_json(path, "plan", PlanError))
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Plan) and all(np.array_equal(getattr(self, k), getattr(other, k)) for k in PLAN_KEYS)

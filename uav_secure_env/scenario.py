@@ -41,7 +41,7 @@ import numpy as np
 
 from . import physics, units
 
-__all__ = ["Scenario", "ScenarioError", "paper_default", "atomic_write_text", "constant_speed_track"]
+__all__ = ["Scenario", "ScenarioError", "paper_default", "atomic_write_text", "read_json", "constant_speed_track"]
 
 
 class ScenarioError(ValueError):
@@ -189,13 +189,7 @@ class Scenario:
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Scenario":
         """Read a scenario JSON written by :meth:`save` (or by ``python -m uav_secure_env scenario``)."""
-        try:
-            data = json.loads(Path(path).read_text())
-        except OSError as exc:
-            raise ScenarioError(f"scenario file {path}: cannot read ({exc.strerror})") from None
-        except json.JSONDecodeError as exc:
-            raise ScenarioError(f"scenario file {path}: not valid JSON ({exc})") from None
-        return cls.from_dict(data)
+        return cls.from_dict(read_json(path, "scenario", ScenarioError))
 
     @classmethod
     def describe(cls) -> list[dict[str, str]]:
@@ -296,6 +290,16 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def read_json(path: str | os.PathLike, what: str, error: type[ValueError] = ValueError):
+    """Parse the JSON file ``path``; an unreadable or malformed file raises ``error`` naming ``what``."""
+    try:
+        return json.loads(Path(path).read_text())
+    except OSError as exc:
+        raise error(f"{what} file {path}: cannot read ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{what} file {path}: not valid JSON ({exc})") from None
 
 
 def constant_speed_track(start, end, n: int) -> np.ndarray:
