@@ -1,5 +1,13 @@
 """Reinforcement-learning agents (PPO, SAC via Stable-Baselines3) for ``DualUAVSecure-v0``.
 
-The agents, ``train.py`` and the BCD-graded reports arrive with issue #4; this package is
-reserved for them and holds no code yet.
+``train.py`` trains them; a saved agent is a folder (model, normalisation, scenario, settings)
+that :class:`TrainedAgent` loads and plays with SB3's ``predict`` interface.
 """
+
+from .agent import AgentError, TrainedAgent, save_agent
+from .config import ALGORITHMS, PPOConfig, SACConfig, config_for
+from .evaluation import Episode, play
+from .factory import make_env, make_vec_env
+
+__all__ = ["ALGORITHMS", "AgentError", "Episode", "PPOConfig", "SACConfig", "TrainedAgent", "config_for", "make_env",
+           "make_vec_env", "play", "save_agent"]

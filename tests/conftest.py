@@ -1,8 +1,11 @@
 import os
+import tempfile
 
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# solver results cached by the tests go to a fresh folder, not the user's cache
+os.environ["UAV_SECURE_ENV_CACHE"] = tempfile.mkdtemp(prefix="uav-secure-env-test-cache-")
 
 try:
     import torch

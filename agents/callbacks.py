@@ -1,0 +1,72 @@
+"""Training callbacks: grade the deterministic policy against BCD, keep the best model, log the curve."""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecNormalize
+
+from uav_secure_env import Scenario
+
+from .agent import TrainedAgent, save_agent
+from .evaluation import play
+
+__all__ = ["BCDEvalCallback", "LEARNING_CURVE_FILE"]
+
+LEARNING_CURVE_FILE = "learning_curve.csv"
+_FIELDS = ("timesteps", "wall_s", "return", "asse", "asse_exact", "ratio_to_bcd", "feasible")
+
+
+class BCDEvalCallback(BaseCallback):
+    """Every ``eval_freq`` environment steps, play the deterministic policy and compare it with BCD.
+
+    Logs ``eval/asse``, ``eval/ratio_to_bcd`` and ``eval/return`` to TensorBoard, appends a row
+    to ``learning_curve.csv`` in ``run_dir`` and saves the agent to ``run_dir/best`` whenever the
+    episode return (ASSE minus penalties, so infeasible plans rank low) improves.
+    """
+
+    def __init__(self, scenario: Scenario, bcd_asse: float, eval_freq: int, run_dir: Path, settings: dict,
+                 verbose: int = 0):
+        super().__init__(verbose)
+        self.scenario, self.bcd_asse, self.eval_freq = scenario, bcd_asse, max(int(eval_freq), 1)
+        self.run_dir, self.settings = Path(run_dir), settings
+        self.best_return = float("-inf")
+        self._last = None
+        self._start = time.perf_counter()
+        self.curve = self.run_dir / LEARNING_CURVE_FILE
+
+    def _init_callback(self) -> None:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if not self.curve.exists():
+            with open(self.curve, "w", newline="") as fh:
+                csv.writer(fh).writerow(_FIELDS)
+        self._last = self.num_timesteps
+
+    def _vec_normalize(self) -> VecNormalize | None:
+        env = self.model.get_env()
+        return env if isinstance(env, VecNormalize) else None
+
+    def evaluate(self) -> dict:
+        agent = TrainedAgent.from_training(self.model, self._vec_normalize(), self.scenario, self.settings)
+        episode = play(agent, self.scenario)
+        row = {"timesteps": self.num_timesteps, "wall_s": round(time.perf_counter() - self._start, 2),
+               "return": episode.episode_return, "asse": episode.score.asse, "asse_exact": episode.score.asse_exact,
+               "ratio_to_bcd": episode.score.asse / self.bcd_asse if self.bcd_asse > 0 else float("nan"),
+               "feasible": episode.score.feasible}
+        with open(self.curve, "a", newline="") as fh:
+            csv.writer(fh).writerow([row[f] for f in _FIELDS])
+        for key in ("asse", "ratio_to_bcd", "return"):
+            self.logger.record(f"eval/{key}", row[key])
+        if episode.episode_return > self.best_return:
+            self.best_return = episode.episode_return
+            save_agent(self.run_dir / "best", self.model, self._vec_normalize(), self.scenario, self.settings)
+        return row
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last >= self.eval_freq:
+            self._last = self.num_timesteps
+            self.evaluate()
+        return True

@@ -1,0 +1,68 @@
+"""Hyperparameters of the PPO and SAC agents (Stable-Baselines3), one documented dataclass each.
+
+Starting points: SB3's defaults and the RL Zoo's settings for short-horizon continuous control,
+adapted to this task's 40-step episodes (gamma close to 1, because the objective is the
+undiscounted sum of per-slot secrecy SE; rollouts that hold whole episodes). They have not been
+tuned by a search yet; ``train.py --quick`` and the learning curves in a run folder are the way to
+compare changes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["PPOConfig", "SACConfig", "ALGORITHMS", "config_for"]
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO settings (``stable_baselines3.PPO`` keyword arguments plus the network shape)."""
+
+    learning_rate: float = 3e-4
+    n_steps: int = 320  # per environment: 8 whole episodes of 40 slots, 2,560 steps per update with 8 envs
+    batch_size: int = 320
+    n_epochs: int = 10
+    gamma: float = 0.995  # ~undiscounted over 40 slots: the objective is the plain sum
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    net_arch: tuple[int, ...] = (256, 256)
+    log_std_init: float = -0.5
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        net, log_std = d.pop("net_arch"), d.pop("log_std_init")
+        return {**d, "policy_kwargs": {"net_arch": list(net), "log_std_init": log_std}}
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """SAC settings (``stable_baselines3.SAC`` keyword arguments plus the network shape)."""
+
+    learning_rate: float = 3e-4
+    buffer_size: int = 300_000
+    learning_starts: int = 2_000
+    batch_size: int = 256
+    tau: float = 0.005
+    gamma: float = 0.995
+    train_freq: int = 1
+    gradient_steps: int = 1
+    net_arch: tuple[int, ...] = (256, 256)
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        return {**d, "policy_kwargs": {"net_arch": list(d.pop("net_arch"))}}
+
+
+ALGORITHMS = {"ppo": PPOConfig, "sac": SACConfig}
+
+
+def config_for(algo: str) -> PPOConfig | SACConfig:
+    """The default configuration of ``algo`` ('ppo' or 'sac')."""
+    if algo not in ALGORITHMS:
+        raise ValueError(f"algo: must be one of {sorted(ALGORITHMS)}, got {algo!r}")
+    return ALGORITHMS[algo]()

@@ -1,0 +1,101 @@
+"""Agents: save/load round trip, resume, learning on a small scenario, and train.py's run folder."""
+
+import json
+
+import numpy as np
+import pytest
+
+from agents import TrainedAgent, make_vec_env, play, save_agent
+from uav_secure_env import Scenario
+
+
+@pytest.fixture(scope="module")
+def small() -> Scenario:
+    return Scenario.paper_default().replace(
+        duration_s=16.0, u_start_m=(-80.0, 0.0, 30.0), u_end_m=(80.0, 0.0, 30.0), j_start_m=(-80.0, 0.0, 50.0),
+        j_end_m=(80.0, 0.0, 50.0), e_start_m=(-100.0, 80.0, 85.0), e_end_m=(100.0, -20.0, 85.0),
+        gd_xy_m=((-40.0, 30.0), (40.0, -30.0)), pu_xy_m=(-40.0, 40.0))
+
+
+@pytest.fixture(scope="module")
+def run(small, tmp_path_factory):
+    """One short PPO run through train.py on the small scenario (BCD solved with few iterations)."""
+    import train
+
+    folder = tmp_path_factory.mktemp("run")
+    scen = folder / "scenario.json"
+    small.save(scen)
+    code = train.main(["--scenario", str(scen), "--out", str(folder), "--total-timesteps", "24000", "--n-envs", "4",
+                       "--eval-freq", "6000", "--checkpoint-freq", "6000", "--seed", "3"])
+    assert code == 0
+    return folder, scen
+
+
+class RandomPolicy:
+    def __init__(self, space, seed):
+        self.space = space
+        self.space.seed(seed)
+
+    def predict(self, obs, deterministic=True):
+        return self.space.sample(), None
+
+
+def test_run_folder_and_report(run):
+    folder, _ = run
+    for sub in ("best", "final", "checkpoints/latest"):
+        for name in ("model.zip", "normalization.json", "vecnormalize.pkl", "scenario.json", "settings.json"):
+            assert (folder / sub / name).is_file(), (sub, name)
+    text = (folder / "report.md").read_text()
+    assert "| bcd |" in text and "| best |" in text and "% of BCD" in text
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["policies"]["bcd"]["ratio_to_bcd"] == pytest.approx(1.0)
+    curve = (folder / "learning_curve.csv").read_text().splitlines()
+    assert curve[0].startswith("timesteps,") and len(curve) >= 4
+
+
+def test_trained_policy_beats_random(run, small):
+    folder, _ = run
+    agent = TrainedAgent.load(folder / "best")
+    trained = play(agent, small).episode_return
+    env_space = make_vec_env(small, 1, 0, normalize=False).action_space
+    random_returns = [play(RandomPolicy(env_space, seed), small).episode_return for seed in range(5)]
+    assert trained > np.mean(random_returns) + 1.0, (trained, random_returns)
+
+
+def test_save_load_round_trip_gives_identical_actions(run, small, tmp_path):
+    folder, _ = run
+    agent = TrainedAgent.load(folder / "final")
+    venv = make_vec_env(small, 1, 0)
+    copy = save_agent(tmp_path / "copy", agent.model, None, small, agent.settings)
+    again = TrainedAgent.load(copy)
+    again._norm = agent._norm  # the copy was saved without statistics: compare the networks alone
+    obs = np.random.default_rng(0).normal(size=(20, venv.observation_space.shape[0])).astype(np.float32)
+    for o in obs:
+        a1, _ = agent.predict(o)
+        a2, _ = again.predict(o)
+        assert np.array_equal(a1, a2)
+
+
+def test_resume_continues_the_step_count(run):
+    import train
+
+    folder, scen = run
+    latest = folder / "checkpoints" / "latest"
+    before = json.loads((latest / "settings.json").read_text())["num_timesteps"]
+    out = folder / "resumed"
+    code = train.main(["--scenario", str(scen), "--out", str(out), "--resume", str(latest), "--n-envs", "4",
+                       "--total-timesteps", str(before + 4000), "--eval-freq", "100000", "--seed", "3"])
+    assert code == 0
+    after = json.loads((out / "final" / "settings.json").read_text())["num_timesteps"]
+    assert before < after <= before + 4000 + 4 * 320
+
+
+def test_bad_flags_are_one_line_errors(tmp_path):
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "train.py", "--algo", "dqn"], capture_output=True, text=True)
+    assert res.returncode == 2 and res.stderr.strip().startswith("error: --algo")
+    res = subprocess.run([sys.executable, "train.py", "--resume", str(tmp_path / "none"), "--quick"],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and "no model.zip" in res.stderr and "Traceback" not in res.stderr
