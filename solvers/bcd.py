@@ -191,8 +191,9 @@ class BCDSolver:
                 entries.append(entry)
             history.append({"iteration": m, "asse": best, "asse_exact": score.asse_exact, "blocks": entries})
             gain = (best - before) / max(abs(before), 1e-12)
-            active = [b for b in self.blocks if b.trust_m is None or b.trust_m >= st.min_trust_m]
-            if (all_accepted and gain < st.epsilon) or all(b.trust_m is None for b in active) and gain < st.epsilon:
+            # a small gain ends the run unless a rejected trust-region block may still progress with a smaller radius
+            can_shrink = any(b.trust_m is not None and b.trust_m >= st.min_trust_m for b in self.blocks)
+            if gain < st.epsilon and (all_accepted or not can_shrink):
                 break
         return plan, history
 

@@ -9,12 +9,7 @@ import numpy as np
 from uav_secure_env import physics
 from uav_secure_env.scenario import Scenario
 
-__all__ = ["ScheduledChannels", "scheduled_channels", "channel_constants", "jammer_pu_gain"]
-
-
-def channel_constants(s: Scenario) -> dict:
-    """The keyword arguments shared by the physics functions."""
-    return dict(rho0=s.rho0, mu=s.mu, alpha_los=s.alpha_los, alpha_nlos=s.alpha_nlos, plos_a=s.plos_a, plos_b=s.plos_b)
+__all__ = ["ScheduledChannels", "scheduled_channels", "jammer_pu_gain"]
 
 
 @dataclass(frozen=True)
@@ -42,7 +37,7 @@ def scheduled_channels(s: Scenario, schedule: np.ndarray) -> ScheduledChannels:
     w = np.where(active[:, None], s.gd_xy[k], 0.0)
     e = s.e_track
     d_ke = np.hypot(e[:, 0] - s.gd_xy[k, 0], e[:, 1] - s.gd_xy[k, 1])
-    plos, h_l, h_n = physics.eavesdropper_channel_ub(d_ke, e[:, 2], r_e=s.r_e_m, **channel_constants(s))
+    plos, h_l, h_n = physics.eavesdropper_channel_ub(d_ke, e[:, 2], r_e=s.r_e_m, **physics.channel_constants(s))
     zero = np.zeros(len(k))
     return ScheduledChannels(active=active, w=w, gain_pu=np.where(active, s.gd_pu_mean_gain[k], 0.0),
                              e_plos=np.where(active, plos, zero), e_h_los=np.where(active, h_l, zero),
@@ -52,4 +47,4 @@ def scheduled_channels(s: Scenario, schedule: np.ndarray) -> ScheduledChannels:
 def jammer_pu_gain(s: Scenario, j: np.ndarray) -> np.ndarray:
     """``[N]`` J's expected interference at P per watt of jamming power (eq. IT)."""
     d = np.hypot(j[:, 0] - s.pu_xy[0], j[:, 1] - s.pu_xy[1])
-    return physics.jammer_interference_at_pu(1.0, d, j[:, 2], **channel_constants(s))
+    return physics.jammer_interference_at_pu(1.0, d, j[:, 2], **physics.channel_constants(s))

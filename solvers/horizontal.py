@@ -65,7 +65,6 @@ class HorizontalSubproblem:
         x, t, theta, y, e_l, e_n, sse = (V(nm) for nm in ("x_k", "t_kU", "theta_kU", "y_JE", "e_L", "e_N", "R_sec_lb"))
         theta_jp, phi_jp, p_l, p_n = V("theta_JP"), V("phi_JP"), V("p_L"), V("p_N")
         t_l, t_n, u_l, u_n, delta = V("t_PL"), V("t_PN"), V("u_L"), V("u_N"), V("delta_JP")
-        self._v = dict(x=x, t=t, theta=theta, y=y, e_l=e_l, e_n=e_n, sse=sse)
         # --- parameters: the SCA point and what the other blocks fix
         self.p = dict(
             w=P("w_k", (n, 2)), z_u=P("z_U", nonneg=True), f_c=P("f_const"), f_x=P("f_x", nonpos=True),

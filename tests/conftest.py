@@ -20,3 +20,12 @@ from uav_secure_env import Scenario
 @pytest.fixture(scope="session")
 def scenario() -> Scenario:
     return Scenario.paper_default()
+
+
+@pytest.fixture(scope="session")
+def small() -> Scenario:
+    """16 slots, 2 GDs, P near D1, E crossing the area: every mechanism of the default, smaller."""
+    return Scenario.paper_default().replace(
+        duration_s=16.0, u_start_m=(-80.0, 0.0, 30.0), u_end_m=(80.0, 0.0, 30.0), j_start_m=(-80.0, 0.0, 50.0),
+        j_end_m=(80.0, 0.0, 50.0), e_start_m=(-100.0, 80.0, 85.0), e_end_m=(100.0, -20.0, 85.0),
+        gd_xy_m=((-40.0, 30.0), (40.0, -30.0)), pu_xy_m=(-40.0, 40.0))

@@ -6,15 +6,6 @@ import numpy as np
 import pytest
 
 from agents import TrainedAgent, make_vec_env, play, save_agent
-from uav_secure_env import Scenario
-
-
-@pytest.fixture(scope="module")
-def small() -> Scenario:
-    return Scenario.paper_default().replace(
-        duration_s=16.0, u_start_m=(-80.0, 0.0, 30.0), u_end_m=(80.0, 0.0, 30.0), j_start_m=(-80.0, 0.0, 50.0),
-        j_end_m=(80.0, 0.0, 50.0), e_start_m=(-100.0, 80.0, 85.0), e_end_m=(100.0, -20.0, 85.0),
-        gd_xy_m=((-40.0, 30.0), (40.0, -30.0)), pu_xy_m=(-40.0, 40.0))
 
 
 @pytest.fixture(scope="module")

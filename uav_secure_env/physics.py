@@ -38,6 +38,7 @@ __all__ = [
     "propulsion_power_horizontal",
     "propulsion_power_vertical",
     "minimum_mean_horizontal_power",
+    "channel_constants",
     "SlotOutcome",
     "slot_outcome",
 ]
@@ -208,6 +209,12 @@ def propulsion_power_horizontal(speed, *, p0, p1, tip_speed, induced_velocity, f
 def propulsion_power_vertical(vertical_speed, *, weight):
     """Vertical propulsion power ``W v_z`` when climbing and zero when descending (speedz)."""
     return weight * np.maximum(np.asarray(vertical_speed, dtype=float), 0.0)
+
+
+def channel_constants(scenario) -> dict:
+    """The channel constants of a scenario as the keyword arguments of the functions above."""
+    s = scenario
+    return dict(rho0=s.rho0, mu=s.mu, alpha_los=s.alpha_los, alpha_nlos=s.alpha_nlos, plos_a=s.plos_a, plos_b=s.plos_b)
 
 
 @dataclass(frozen=True)

@@ -79,9 +79,8 @@ def it_safe_powers(scenario: Scenario, j: np.ndarray, schedule: np.ndarray, p_gd
     solver's subproblems need at their expansion point. Idle slots carry no GD power.
     """
     s = scenario
-    ch = dict(rho0=s.rho0, mu=s.mu, alpha_los=s.alpha_los, alpha_nlos=s.alpha_nlos, plos_a=s.plos_a, plos_b=s.plos_b)
     jam_gain = physics.jammer_interference_at_pu(1.0, np.hypot(j[:, 0] - s.pu_xy[0], j[:, 1] - s.pu_xy[1]), j[:, 2],
-                                                 **ch)
+                                                 **physics.channel_constants(s))
     pj = np.minimum(p_j, jammer_share * s.gamma_w / jam_gain)
     headroom = s.gamma_w * (1.0 - margin) - pj * jam_gain
     active = np.asarray(schedule) >= 0
