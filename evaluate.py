@@ -1,31 +1,76 @@
-"""Evaluate plans and policies on a scenario.
+"""Evaluate policies on scenarios, or score one plan.
 
-Subcommands:
-    score --plan P.json [--scenario S.json]
-        print score_plan's JSON for a plan: the ASSE under "asse" (the paper's objective, p01a),
-        "asse_exact" (full PLoS expected SE), each GD's average SSE, every constraint of P1 with its
-        value, limit and slack, and the per-slot values.
+    python evaluate.py [POLICY ...] [--scenario S.json ...] [--out DIR] [--seed N]
+    python evaluate.py score --plan P.json [--scenario S.json]
+
+A POLICY is a saved agent folder (from ``train.py``) or one of ``bcd``, ``fuoj``, ``ujnp``,
+``uj2d`` (the solver's schemes), ``heuristic`` (the straight-line baseline) and ``random``. With no
+POLICY it evaluates the shipped agents under ``models/`` (if any) and ``bcd``. The report folder
+(default ``runs/eval``) gets ``metrics.json`` (per scenario and policy: ``asse``, ``asse_exact``,
+``ratio_to_bcd``, violations, energy, decision time), ``report.md``, PNG figures and every played
+episode as a plan JSON.
+
+``score`` prints score_plan's JSON for a plan: the ASSE under "asse" (the paper's objective,
+p01a), "asse_exact" (full PLoS expected SE), each GD's average SSE, every constraint of P1 with
+its value, limit and slack, and the per-slot values.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 from uav_secure_env import Plan, score_plan
 from uav_secure_env.cli import load_scenario, print_json, run_cli
 
+SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
 
-def main() -> int:
+
+def score_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="python evaluate.py score", description="score a plan JSON with score_plan")
+    parser.add_argument("--plan", required=True, help="plan JSON with keys u, j, p_gd, p_j, schedule")
+    parser.add_argument("--scenario", help="scenario JSON (default: the paper's Table III)")
+    args = parser.parse_args(argv)
+    print_json(score_plan(load_scenario(args.scenario), Plan.load(args.plan)).to_dict())
+    return 0
+
+
+def report_main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="python evaluate.py", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("score", help="score a plan JSON with score_plan")
-    p.add_argument("--plan", required=True, help="plan JSON with keys u, j, p_gd, p_j, schedule")
-    p.add_argument("--scenario", help="scenario JSON (default: the paper's Table III)")
-    args = parser.parse_args()
-    scenario = load_scenario(args.scenario)
-    print_json(score_plan(scenario, Plan.load(args.plan)).to_dict())
+    parser.add_argument("policies", nargs="*", metavar="POLICY", help="agent folder or a named policy")
+    parser.add_argument("--scenario", action="append", default=None,
+                        help="scenario JSON; repeat for several (default: the paper's Table III)")
+    parser.add_argument("--out", default="runs/eval", help="report folder (default: runs/eval)")
+    parser.add_argument("--seed", type=int, default=0, help="reset seed of every episode (default: 0)")
+    args = parser.parse_args(argv)
+    from agents.report import resolve_policy, write_report
+
+    names = args.policies
+    if not names:
+        shipped = sorted(str(p) for p in SHIPPED_MODELS.glob("*") if (p / "model.zip").is_file())
+        names = shipped + ["bcd"]
+    specs = [resolve_policy(name) for name in names]
+    if len({s.name for s in specs}) != len(specs):
+        raise ValueError(f"POLICY: each policy may be given once, got {names}")
+    scenarios = {"default": load_scenario(None)} if not args.scenario else {
+        Path(p).stem: load_scenario(p) for p in args.scenario}
+    metrics = write_report(args.out, scenarios, specs, seed=args.seed)
+    for tag, data in metrics.items():
+        print(f"scenario {tag} (BCD ASSE {data['bcd_asse']:.4f} bps/Hz)")
+        for name, m in data["policies"].items():
+            print(f"  {name:<16} ASSE {m['asse']:.4f}  {100 * m['ratio_to_bcd']:5.1f} % of BCD  "
+                  f"feasible {m['feasible']}")
+    print(f"wrote {Path(args.out) / 'report.md'} and {Path(args.out) / 'metrics.json'}")
     return 0
+
+
+def main() -> int:
+    argv = sys.argv[1:]
+    if argv[:1] == ["score"]:
+        return score_main(argv[1:])
+    return report_main(argv)
 
 
 if __name__ == "__main__":

@@ -90,3 +90,37 @@ def test_bad_flags_are_one_line_errors(tmp_path):
     res = subprocess.run([sys.executable, "train.py", "--resume", str(tmp_path / "none"), "--quick"],
                          capture_output=True, text=True)
     assert res.returncode == 2 and "no model.zip" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_evaluate_report_has_every_section(run, tmp_path):
+    import subprocess
+    import sys
+
+    folder, scen = run
+    out = tmp_path / "report"
+    res = subprocess.run([sys.executable, "evaluate.py", str(folder / "best"), "bcd", "heuristic", "random",
+                          "--scenario", str(scen), "--out", str(out)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    metrics = json.loads((out / "metrics.json").read_text())[scen.stem]
+    names = set(metrics["policies"])
+    assert len(names) == 4 and {"bcd", "heuristic", "random"} <= names
+    for m in metrics["policies"].values():
+        for key in ("asse", "asse_exact", "ratio_to_bcd", "ratio_to_bcd_exact", "violations", "worst_violation",
+                    "energy", "gd_sse", "decision_s"):
+            assert key in m
+    assert metrics["policies"]["bcd"]["ratio_to_bcd"] == pytest.approx(1.0)
+    text = (out / "report.md").read_text()
+    for heading in ("% of BCD", "exact-SE ASSE", "per-GD SSE", "worst violations", "energy used / budget",
+                    "decision time"):
+        assert heading in text
+    for png in (f"{scen.stem}_trajectories.png", f"{scen.stem}_time_series.png"):
+        assert (out / png).stat().st_size > 10_000
+    assert list(out.glob("learning_curve_*.png"))
+    # every episode is a plan that evaluate.py score re-scores to the same ASSE
+    for plan in (out / "plans" / scen.stem).glob("*.json"):
+        scored = subprocess.run([sys.executable, "evaluate.py", "score", "--plan", str(plan), "--scenario", str(scen)],
+                                capture_output=True, text=True, check=True)
+        name = next(n for n in names if n.replace(":", "_") == plan.stem)
+        assert json.loads(scored.stdout)["asse"] == pytest.approx(metrics["policies"][name]["asse"], rel=1e-12)
+    res = subprocess.run([sys.executable, "evaluate.py", "nonsense"], capture_output=True, text=True)
+    assert res.returncode == 2 and "not a folder" in res.stderr

@@ -1,0 +1,241 @@
+"""Evaluation reports: every policy on every scenario, graded by score_plan, as JSON, Markdown and PNG.
+
+``write_report(out, scenarios, policies)`` plays each policy for one deterministic episode per
+scenario and writes, under ``out``: ``metrics.json``; ``report.md`` (one table per scenario:
+ASSE by the paper's metric and by the exact expected SE, percent of BCD, each GD's average SSE
+against R_min, the worst violation of every constraint, energy used against each budget, decision
+time); ``plans/<scenario>/<policy>.json`` (the Plan schema, re-scorable with ``evaluate.py score``);
+and figures per scenario (top and 3D views, altitude, per-slot powers, per-slot SSE) plus learning
+curves of agent folders that have one.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from uav_secure_env import PlanPolicy, Scenario, straight_line_plan
+from uav_secure_env.scenario import atomic_write_text
+
+from .agent import TrainedAgent
+from .callbacks import LEARNING_CURVE_FILE
+from .evaluation import Episode, play
+
+__all__ = ["PolicySpec", "resolve_policy", "write_report", "SOLVER_POLICIES", "NAMED_POLICIES"]
+
+SOLVER_POLICIES = ("bcd", "fuoj", "ujnp", "uj2d")
+NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "random")
+_SCHEME = {"bcd": "proposed", "fuoj": "fuoj", "ujnp": "ujnp", "uj2d": "uj2d"}
+
+
+class RandomPolicy:
+    """Uniform random actions from a seeded generator (a floor for every other policy)."""
+
+    def __init__(self, scenario: Scenario, seed: int = 0):
+        from uav_secure_env.actions import action_size
+
+        self._rng = np.random.default_rng(seed)
+        self._size = action_size(scenario.n_gds)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        return self._rng.uniform(-1.0, 1.0, self._size).astype(np.float32), state
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A policy to evaluate: its report name, how to build it for a scenario, and its agent folder."""
+
+    name: str
+    build: Callable[[Scenario], tuple[Any, float]]  # -> (policy, seconds spent planning before the episode)
+    folder: Path | None = None
+
+
+def resolve_policy(text: str) -> PolicySpec:
+    """``bcd``, ``fuoj``, ``ujnp``, ``uj2d``, ``heuristic``, ``random``, or a saved agent folder."""
+    if text in SOLVER_POLICIES:
+        def build(scenario: Scenario, scheme=_SCHEME[text]):
+            from solvers import BCDPolicy, SolverSettings, solve
+
+            result = solve(scenario, SolverSettings(scheme=scheme))
+            return BCDPolicy(result), float(result.timings["total_s"])
+
+        return PolicySpec(text, build)
+    if text == "heuristic":
+        return PolicySpec(text, lambda s: (PlanPolicy(s, straight_line_plan(s)), 0.0))
+    if text == "random":
+        return PolicySpec(text, lambda s: (RandomPolicy(s), 0.0))
+    folder = Path(text)
+    if not folder.is_dir():
+        raise ValueError(f"policy {text!r}: not a folder and not one of {list(NAMED_POLICIES)}")
+    agent = TrainedAgent.load(folder)
+    name = f"{agent.settings.get('algo', 'agent')}:{folder.name}" if folder.name in ("best", "final", "latest") \
+        else folder.name
+    return PolicySpec(name, lambda s, a=agent: (a, 0.0), folder)
+
+
+def _energy(scenario: Scenario, score) -> dict[str, dict[str, float]]:
+    c = score.constraints
+    return {f"{d}_{u}": {"used_w": c[f"propulsion_{d}_{u}"].value, "budget_w": c[f"propulsion_{d}_{u}"].limit}
+            for u in "uj" for d in ("hor", "ver")}
+
+
+def _metrics(scenario: Scenario, ep: Episode, planning_s: float, bcd: Episode) -> dict[str, Any]:
+    s = ep.score
+    worst = {name: max(0.0, -c.slack) for name, c in s.constraints.items()}
+    return {"asse": s.asse, "asse_exact": s.asse_exact, "return": ep.episode_return, "feasible": s.feasible,
+            "ratio_to_bcd": s.asse / bcd.score.asse, "ratio_to_bcd_exact": s.asse_exact / bcd.score.asse_exact,
+            "gd_sse": s.gd_sse.tolist(), "r_min": scenario.r_min_bps_hz, "violations": s.violations,
+            "worst_violation": worst, "energy": _energy(scenario, s),
+            "decision_s": planning_s + ep.decision_s, "planning_s": planning_s, "predict_s": ep.decision_s}
+
+
+def _table(scenario_name: str, rows: dict[str, dict[str, Any]]) -> str:
+    lines = [f"## Scenario `{scenario_name}`", "",
+             "| policy | ASSE (bps/Hz) | % of BCD | exact-SE ASSE | % of BCD (exact) | per-GD SSE (R_min) | feasible | "
+             "worst violations | energy used / budget (W): U hor, U ver, J hor, J ver | decision time (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, m in rows.items():
+        pct, pct_x = f"{100 * m['ratio_to_bcd']:.1f}", f"{100 * m['ratio_to_bcd_exact']:.1f}"
+        gds = ", ".join(f"{v:.2f}" for v in m["gd_sse"]) + f" ({m['r_min']})"
+        viol = ", ".join(f"{k} {v:.3g}" for k, v in m["violations"].items()) or "none"
+        energy = ", ".join(f"{e['used_w']:.1f}/{e['budget_w']:.0f}" for e in m["energy"].values())
+        lines.append(f"| {name} | {m['asse']:.4f} | {pct} | {m['asse_exact']:.4f} | {pct_x} | {gds} | {m['feasible']} "
+                     f"| {viol} | {energy} | {m['decision_s']:.3f} |")
+    return "\n".join(lines)
+
+
+def _figures(out: Path, tag: str, scenario: Scenario, episodes: dict[str, Episode]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    t = np.arange(1, scenario.n_slots + 1) * scenario.slot_s
+    gd, e = scenario.gd_xy, scenario.e_track
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    # top view and 3D view
+    fig = plt.figure(figsize=(13, 5.5))
+    top = fig.add_subplot(1, 2, 1)
+    view = fig.add_subplot(1, 2, 2, projection="3d")
+    top.scatter(gd[:, 0], gd[:, 1], marker="^", s=60, c="tab:green", label="GDs", zorder=3)
+    top.scatter(*scenario.pu_xy, marker="*", s=140, c="tab:purple", label="PU P", zorder=3)
+    top.plot(e[:, 0], e[:, 1], "--", c="tab:red", lw=1, label="E (estimated track)")
+    view.scatter(gd[:, 0], gd[:, 1], 0, marker="^", c="tab:green")
+    view.scatter(*scenario.pu_xy, 0, marker="*", c="tab:purple", s=80)
+    view.plot(e[:, 0], e[:, 1], e[:, 2], "--", c="tab:red", lw=1)
+    for i, (name, ep) in enumerate(episodes.items()):
+        col = colors[i % len(colors)]
+        for pos, style, who in ((ep.plan.u, "-", "U"), (ep.plan.j, ":", "J")):
+            top.plot(pos[:, 0], pos[:, 1], style, c=col, lw=1.3, label=f"{name} {who}")
+            view.plot(pos[:, 0], pos[:, 1], pos[:, 2], style, c=col, lw=1.1)
+    top.set(xlabel="x (m)", ylabel="y (m)", title="Top view (U solid, J dotted)")
+    top.set_aspect("equal", adjustable="datalim")
+    top.grid(alpha=0.3)
+    top.legend(fontsize=7, loc="best")
+    view.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title="3D view")
+    files.append(_save(fig, out / f"{tag}_trajectories.png"))
+    # altitude, powers, SSE over time
+    fig, axes = plt.subplots(2, 2, figsize=(13, 8), sharex=True)
+    for i, (name, ep) in enumerate(episodes.items()):
+        col = colors[i % len(colors)]
+        axes[0, 0].plot(t, ep.plan.u[:, 2], "-", c=col, label=f"{name} U")
+        axes[0, 0].plot(t, ep.plan.j[:, 2], ":", c=col, label=f"{name} J")
+        axes[0, 1].step(t, np.where(ep.plan.schedule >= 0, ep.plan.p_gd, 0.0), where="mid", c=col, label=name)
+        axes[1, 0].step(t, ep.plan.p_j, where="mid", c=col, label=name)
+        axes[1, 1].plot(t, ep.score.slots["sse"], "-o", ms=2.5, c=col, label=name)
+    axes[0, 0].set(ylabel="altitude (m)", title="Altitude (U solid, J dotted)")
+    axes[0, 1].set(ylabel="power (W)", title="Scheduled GD's transmit power")
+    axes[1, 0].set(xlabel="time (s)", ylabel="power (W)", title="J's jamming power")
+    axes[1, 1].set(xlabel="time (s)", ylabel="SSE (bps/Hz)", title="Per-slot secrecy SE (paper's bound)")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    files.append(_save(fig, out / f"{tag}_time_series.png"))
+    return files
+
+
+def _learning_curve(out: Path, spec: PolicySpec) -> str | None:
+    curve = (spec.folder.parent / LEARNING_CURVE_FILE) if spec.folder is not None else None
+    if curve is None or not curve.is_file():
+        return None
+    with open(curve) as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [int(r["timesteps"]) for r in rows]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(steps, [float(r["ratio_to_bcd"]) * 100 for r in rows], "-o", ms=3, label="ASSE, % of BCD")
+    feasible = [r["feasible"] == "True" for r in rows]
+    ax.scatter([s for s, f in zip(steps, feasible) if not f],
+               [float(r["ratio_to_bcd"]) * 100 for r, f in zip(rows, feasible) if not f], c="tab:red", zorder=3,
+               label="infeasible plan")
+    ax.axhline(100, c="k", lw=0.8, ls="--", label="BCD")
+    ax.set(xlabel="environment steps", ylabel="ASSE (% of BCD)", title=f"Learning curve: {spec.name}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, out / f"learning_curve_{_slug(spec.name)}.png")
+
+
+def _save(fig, path: Path) -> str:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path.name
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in text)
+
+
+def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: list[PolicySpec],
+                 seed: int = 0) -> dict[str, Any]:
+    """Evaluate every policy on every scenario and write the report folder; returns the metrics."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics: dict[str, Any] = {}
+    sections, figures = [], []
+    for tag, scenario in scenarios.items():
+        episodes: dict[str, Episode] = {}
+        planning: dict[str, float] = {}
+        for spec in specs:
+            start = time.perf_counter()
+            policy, planning_s = spec.build(scenario)
+            planning[spec.name] = planning_s if planning_s else time.perf_counter() - start
+            episodes[spec.name] = play(policy, scenario, seed=seed)
+        bcd_ep = episodes["bcd"] if "bcd" in episodes else play(resolve_policy("bcd").build(scenario)[0], scenario,
+                                                                  seed=seed)
+        rows = {name: _metrics(scenario, ep, planning[name], bcd_ep) for name, ep in episodes.items()}
+        metrics[tag] = {"bcd_asse": bcd_ep.score.asse, "policies": rows}
+        for name, ep in episodes.items():
+            ep.plan.save(out / "plans" / _slug(tag) / f"{_slug(name)}.json")
+        figures += _figures(out, _slug(tag), scenario, episodes)
+        sections.append(_table(tag, rows))
+    for spec in specs:
+        name = _learning_curve(out, spec)
+        if name:
+            figures.append(name)
+    text = "\n".join(["# Evaluation report", "",
+                      "One deterministic episode per policy and scenario, graded by `score_plan`; plans are in "
+                      "`plans/` (re-score with `python evaluate.py score --plan ...`).", ""]
+                     + [s + "\n" for s in sections] + ["## Figures", ""] + [f"![{f}]({f})" for f in figures])
+    atomic_write_text(out / "report.md", text + "\n")
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    return metrics
+
