@@ -8,7 +8,7 @@ from uav_secure_env import Plan, physics
 from uav_secure_env.policies import it_safe_powers, nearest_gd_schedule
 from uav_secure_env.scenario import Scenario, constant_speed_track
 
-__all__ = ["initial_plan", "tour_track", "SCHEMES", "STARTS"]
+__all__ = ["initial_plan", "tour_track", "cruise_track", "SCHEMES", "STARTS"]
 
 #: The paper's proposed scheme and its three benchmarks (Numerical Results).
 SCHEMES = ("proposed", "fuoj", "ujnp", "uj2d")
@@ -79,6 +79,37 @@ def tour_track(scenario: Scenario) -> np.ndarray | None:
     return None
 
 
+def cruise_track(scenario: Scenario, uav: str) -> np.ndarray:
+    """``uav``'s ``[N, 3]`` straight flight from start to end that its horizontal budget allows.
+
+    At constant speed when that costs no more than the budget. When the mission is so long that
+    the constant speed falls below the minimum-power speed v* (about 10.2 m/s by default) and its
+    cost exceeds the budget, the UAV first shuttles back and forth along its course at v* and then
+    flies the rest at just over v*, the cheapest way to spend the spare time.
+    """
+    s = scenario
+    start, end = s.endpoints(uav)
+    n_int = s.n_slots - 1
+    straight = constant_speed_track(start, end, s.n_slots)
+    rotor = s.rotor(uav)
+    dist = float(np.linalg.norm(end[:2] - start[:2]))
+    budget = s.budgets(uav)[0]
+    if physics.propulsion_power_horizontal(dist / (n_int * s.slot_s), **rotor) <= budget * (1 - 1e-6):
+        return straight
+    v = np.linspace(0.0, s.v_xy_max_mps, 2001)
+    v_star = float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor))])
+    step = v_star * s.slot_s
+    heading = (end[:2] - start[:2]) / max(dist, 1e-12)
+    travel = int(np.clip(np.floor(dist / step), 1, n_int))
+    shuttle = n_int - travel
+    xy = [start[:2] + heading * step * (i % 2) for i in range(shuttle + 1)]
+    a = xy[-1]
+    xy += [a + (end[:2] - a) * i / travel for i in range(1, travel + 1)]
+    out = np.column_stack([np.array(xy), straight[:, 2]])
+    out[-1] = end
+    return out
+
+
 def _at_fixed_altitude(scenario: Scenario, track: np.ndarray, uav: str, floor: float) -> np.ndarray:
     """``track`` flown at altitude ``floor``, leaving the start and reaching the end altitude at V_z."""
     s = scenario
@@ -96,10 +127,11 @@ def _at_fixed_altitude(scenario: Scenario, track: np.ndarray, uav: str, floor: f
 def initial_plan(scenario: Scenario, scheme: str = "proposed", start: str = "straight") -> Plan:
     """The documented feasible start of Algorithm 1 for ``scheme``.
 
-    * U flies straight from start to end at constant speed (``start="straight"``, the default:
+    * U flies straight from start to end (:func:`cruise_track`: at constant speed unless the
+      mission is so long that shuttling at the minimum-power speed is needed; ``start="straight"``, the default:
       from it Algorithm 1 reached 6.247 bps/Hz on the default scenario against 6.225 from the tour)
       or :func:`tour_track` (``start="tour"``; straight if the tour does not fit U's budget). J flies
-      straight from start to end at constant speed. FUOJ always flies the tour: its U route is fixed
+      :func:`cruise_track` too. FUOJ always flies the tour: its U route is fixed
       for good, and a straight line that passes 50-60 m from every GD would make it a straw man.
     * Each slot schedules the GD nearest to U.
     * GD and J powers are their averages P_K^ave and P_J^ave, each reduced only where the IT
@@ -120,8 +152,8 @@ def initial_plan(scenario: Scenario, scheme: str = "proposed", start: str = "str
     s = scenario
     u = tour_track(s) if start == "tour" or scheme == "fuoj" else None
     if u is None:
-        u = constant_speed_track(s.u_start_m, s.u_end_m, s.n_slots)
-    j = constant_speed_track(s.j_start_m, s.j_end_m, s.n_slots)
+        u = cruise_track(s, "u")
+    j = cruise_track(s, "j")
     if scheme == "uj2d":
         u = _at_fixed_altitude(s, u, "u", s.h_min_m)
         j = _at_fixed_altitude(s, j, "j", min(s.h_min_m + 1.01 * s.d_min_m, s.h_max_m))

@@ -19,7 +19,7 @@ from .bcd import BCDSolver, SolverSettings
 __all__ = ["SolveResult", "solve", "cache_key", "default_cache_dir", "SOLVER_REVISION"]
 
 #: Bumped whenever a change to the algorithm can change its answer, so that old cache entries are not reused.
-SOLVER_REVISION = 2
+SOLVER_REVISION = 3
 
 
 def default_cache_dir() -> Path:

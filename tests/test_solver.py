@@ -172,3 +172,16 @@ def test_bad_settings_name_the_field():
         SolverSettings(start="spiral")
     with pytest.raises(ValueError, match="settings.max_iterations"):
         SolverSettings(max_iterations=0)
+
+
+def test_long_missions_have_a_feasible_start(scenario):
+    """At T = 60 s J's constant speed (6.8 m/s) would cost more than its 130 W: it shuttles at v* instead."""
+    from solvers.initial import cruise_track
+    from uav_secure_env.plan import propulsion_profile
+
+    s = scenario.replace(duration_s=60.0)
+    j = cruise_track(s, "j")
+    hor, _ = propulsion_profile(s, j, "j")
+    assert hor.mean() <= s.j_hor_budget_w
+    assert np.array_equal(j[0], s.endpoints("j")[0]) and np.array_equal(j[-1], s.endpoints("j")[1])
+    assert score_plan(s, initial_plan(s, "proposed", "tour")).feasible
