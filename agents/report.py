@@ -22,6 +22,7 @@ from typing import Any, Callable
 import numpy as np
 
 from uav_secure_env import PlanPolicy, Scenario, straight_line_plan
+from uav_secure_env.rendering import draw_scene
 from uav_secure_env.scenario import atomic_write_text
 
 from .agent import TrainedAgent
@@ -125,9 +126,7 @@ def _figures(out: Path, tag: str, scenario: Scenario, episodes: dict[str, Episod
     fig = plt.figure(figsize=(13, 5.5))
     top = fig.add_subplot(1, 2, 1)
     view = fig.add_subplot(1, 2, 2, projection="3d")
-    top.scatter(gd[:, 0], gd[:, 1], marker="^", s=60, c="tab:green", label="GDs", zorder=3)
-    top.scatter(*scenario.pu_xy, marker="*", s=140, c="tab:purple", label="PU P", zorder=3)
-    top.plot(e[:, 0], e[:, 1], "--", c="tab:red", lw=1, label="E (estimated track)")
+    draw_scene(top, scenario, "Top view (U solid, J dotted)")
     view.scatter(gd[:, 0], gd[:, 1], 0, marker="^", c="tab:green")
     view.scatter(*scenario.pu_xy, 0, marker="*", c="tab:purple", s=80)
     view.plot(e[:, 0], e[:, 1], e[:, 2], "--", c="tab:red", lw=1)
@@ -136,9 +135,6 @@ def _figures(out: Path, tag: str, scenario: Scenario, episodes: dict[str, Episod
         for pos, style, who in ((ep.plan.u, "-", "U"), (ep.plan.j, ":", "J")):
             top.plot(pos[:, 0], pos[:, 1], style, c=col, lw=1.3, label=f"{name} {who}")
             view.plot(pos[:, 0], pos[:, 1], pos[:, 2], style, c=col, lw=1.1)
-    top.set(xlabel="x (m)", ylabel="y (m)", title="Top view (U solid, J dotted)")
-    top.set_aspect("equal", adjustable="datalim")
-    top.grid(alpha=0.3)
     top.legend(fontsize=7, loc="best")
     view.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title="3D view")
     files.append(_save(fig, out / f"{tag}_trajectories.png"))

@@ -71,6 +71,7 @@ from solvers import (
     solve,
 )
 from uav_secure_env import Scenario, ScenarioError, score_plan
+from uav_secure_env.rendering import draw_scene
 from uav_secure_env.scenario import atomic_write_text
 
 # ---------------------------------------------------------------------------------------------- what to run
@@ -379,18 +380,7 @@ def _interval_times(scenario: Scenario) -> np.ndarray:
 
 
 def _scene(ax, scenario: Scenario, title: str) -> None:
-    gd = scenario.gd_xy
-    e = scenario.e_track
-    ax.scatter(gd[:, 0], gd[:, 1], marker="^", s=60, c="tab:green", label="GDs $D_k$", zorder=4)
-    for k, (x, y) in enumerate(gd):
-        ax.annotate(f"D{k + 1}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8)
-    ax.scatter(*scenario.pu_xy, marker="*", s=140, c="tab:purple", label="PU $P$", zorder=4)
-    ax.plot(e[:, 0], e[:, 1], "--", c="tab:red", lw=1, label="E (estimated track)")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(title, fontsize=10)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
+    draw_scene(ax, scenario, title)
 
 
 def _series(x, y, label: str, **extra) -> dict[str, Any]:

@@ -6,31 +6,37 @@ import os
 
 import numpy as np
 
-__all__ = ["draw_episode", "save_plan_figure", "close_figure"]
+__all__ = ["draw_scene", "draw_episode", "save_plan_figure", "close_figure"]
 
 _SIZE_IN = (10.0, 4.5)
 _DPI = 80
 
 
+def draw_scene(ax, scenario, title: str = "Top view") -> None:
+    """The fixed scene on a top-view axis: GDs (labelled), P, E's estimated track, axes in metres."""
+    gd = scenario.gd_xy
+    e = scenario.e_track
+    ax.scatter(gd[:, 0], gd[:, 1], marker="^", s=60, c="tab:green", label="GDs $D_k$", zorder=4)
+    for k, (x, y) in enumerate(gd):
+        ax.annotate(f"D{k + 1}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8)
+    ax.scatter(*scenario.pu_xy, marker="*", s=140, c="tab:purple", label="PU $P$", zorder=4)
+    ax.plot(e[:, 0], e[:, 1], "--", c="tab:red", lw=1, label="E (estimated track)")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title, fontsize=10)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+
+
 def _draw(fig, scenario, u, j, schedule) -> None:
     fig.clear()
     top, alt = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.15, 1.0]})
-    gd = scenario.gd_xy
     e = scenario.e_track
-    top.scatter(gd[:, 0], gd[:, 1], marker="^", s=60, c="tab:green", label="GDs $D_k$", zorder=3)
-    for k, (x, y) in enumerate(gd):
-        top.annotate(f"D{k + 1}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8)
-    top.scatter(*scenario.pu_xy, marker="*", s=120, c="tab:purple", label="PU $P$", zorder=3)
-    top.plot(e[:, 0], e[:, 1], "--", c="tab:red", lw=1, label="E estimate")
+    draw_scene(top, scenario)
     top.plot(u[:, 0], u[:, 1], "-o", c="tab:blue", ms=2.5, lw=1.2, label="U")
     top.plot(j[:, 0], j[:, 1], "-s", c="tab:orange", ms=2.5, lw=1.2, label="J")
     top.scatter(*u[-1, :2], c="tab:blue", s=40, edgecolors="k", zorder=4)
     top.scatter(*j[-1, :2], c="tab:orange", s=40, edgecolors="k", zorder=4)
-    top.set_xlabel("x (m)")
-    top.set_ylabel("y (m)")
-    top.set_title("Top view")
-    top.set_aspect("equal", adjustable="datalim")
-    top.grid(alpha=0.3)
     top.legend(fontsize=7, loc="best")
     t = np.arange(1, scenario.n_slots + 1) * scenario.slot_s
     alt.plot(t[: len(u)], u[:, 2], "-o", c="tab:blue", ms=2.5, label="U")
@@ -44,7 +50,7 @@ def _draw(fig, scenario, u, j, schedule) -> None:
     alt.set_ylim(scenario.h_min_m - 15.0, max(scenario.h_max_m, float(e[:, 2].max())) + 10.0)
     alt.set_xlabel("time (s)")
     alt.set_ylabel("altitude (m)")
-    alt.set_title("Altitude (ticks: scheduled GD)")
+    alt.set_title("Altitude (ticks: scheduled GD)", fontsize=10)
     alt.grid(alpha=0.3)
     alt.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
