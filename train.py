@@ -76,7 +76,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
             parser.add_argument(flag, action="store_true", help=docs[f.name])
         else:
             kind = int if f.type in ("int", int) else str
-            parser.add_argument(flag, type=kind, default=f.default, help=f"{docs[f.name]} (default: {f.default})")
+            suffix = "" if f.default is None else f" (default: {f.default})"
+            parser.add_argument(flag, type=kind, default=f.default, help=docs[f.name] + suffix)
     args = Args(**vars(parser.parse_args(argv)))
     if args.algo not in ("ppo", "sac"):
         raise ValueError(f"--algo: must be ppo or sac, got {args.algo!r}")
