@@ -159,8 +159,12 @@ def _figures(out: Path, tag: str, scenario: Scenario, episodes: dict[str, Episod
 
 
 def _learning_curve(out: Path, spec: PolicySpec) -> str | None:
-    curve = (spec.folder.parent / LEARNING_CURVE_FILE) if spec.folder is not None else None
-    if curve is None or not curve.is_file():
+    if spec.folder is None:
+        return None
+    # a shipped agent keeps its curve inside its folder; a run's best/ or final/ next to it
+    curve = next((c for c in (spec.folder / LEARNING_CURVE_FILE, spec.folder.parent / LEARNING_CURVE_FILE)
+                  if c.is_file()), None)
+    if curve is None:
         return None
     with open(curve) as fh:
         rows = list(csv.DictReader(fh))

@@ -124,3 +124,18 @@ def test_evaluate_report_has_every_section(run, tmp_path):
         assert json.loads(scored.stdout)["asse"] == pytest.approx(metrics["policies"][name]["asse"], rel=1e-12)
     res = subprocess.run([sys.executable, "evaluate.py", "nonsense"], capture_output=True, text=True)
     assert res.returncode == 2 and "not a folder" in res.stderr
+
+
+def test_shipped_ppo_agent_reaches_90_percent_of_bcd(scenario):
+    """models/ppo, trained by `python train.py` (defaults, seed 0), graded deterministically."""
+    from pathlib import Path
+
+    from solvers import solve
+
+    agent = TrainedAgent.load(Path(__file__).parents[1] / "models" / "ppo")
+    assert agent.scenario == scenario
+    episode = play(agent, scenario)
+    bcd = solve(scenario)
+    assert episode.score.feasible, episode.score.violations
+    assert episode.score.asse >= 0.9 * bcd.asse
+    assert episode.episode_return == pytest.approx(episode.score.asse, rel=1e-9)  # no penalty paid
