@@ -24,8 +24,9 @@ class BCDEvalCallback(BaseCallback):
     """Every ``eval_freq`` environment steps, play the deterministic policy and compare it with BCD.
 
     Logs ``eval/asse``, ``eval/ratio_to_bcd`` and ``eval/return`` to TensorBoard, appends a row
-    to ``learning_curve.csv`` in ``run_dir`` and saves the agent to ``run_dir/best`` whenever the
-    episode return (ASSE minus penalties, so infeasible plans rank low) improves.
+    to ``learning_curve.csv`` in ``run_dir`` and saves the agent to ``run_dir/best`` whenever it
+    improves: a plan that meets every constraint beats any that does not, then the episode return
+    (ASSE minus penalties) decides.
     """
 
     def __init__(self, scenario: Scenario, bcd_asse: float, eval_freq: int, run_dir: Path, settings: dict,
@@ -33,7 +34,7 @@ class BCDEvalCallback(BaseCallback):
         super().__init__(verbose)
         self.scenario, self.bcd_asse, self.eval_freq = scenario, bcd_asse, max(int(eval_freq), 1)
         self.run_dir, self.settings = Path(run_dir), settings
-        self.best_return = float("-inf")
+        self.best_rank: tuple[bool, float] = (False, float("-inf"))
         self._last = None
         self._start = time.perf_counter()
         self.curve = self.run_dir / LEARNING_CURVE_FILE
@@ -60,8 +61,9 @@ class BCDEvalCallback(BaseCallback):
             csv.writer(fh).writerow([row[f] for f in _FIELDS])
         for key in ("asse", "ratio_to_bcd", "return"):
             self.logger.record(f"eval/{key}", row[key])
-        if episode.episode_return > self.best_return:
-            self.best_return = episode.episode_return
+        rank = (episode.score.feasible, episode.episode_return)  # any feasible plan beats every infeasible one
+        if rank > self.best_rank:
+            self.best_rank = rank
             save_agent(self.run_dir / "best", self.model, self._vec_normalize(), self.scenario, self.settings)
         return row
 
