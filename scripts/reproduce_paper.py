@@ -568,22 +568,23 @@ def figure_u_budget(path: Path, pairs: list[tuple[Variant, Run]]) -> dict[str, A
     if not scene_done:
         top.set_title("Fig. 5a: no result", fontsize=10)
     top.legend(fontsize=6.5, loc="best")
-    alt.set_xlabel("time (s)")
-    alt.set_ylabel("altitude (m)")
-    alt.set_title("Fig. 5b: altitude of U (solid) and J (dashed)", fontsize=10)
-    vxy.set_xlabel("time (s)")
-    vxy.set_ylabel("horizontal speed of U (m/s)")
-    vxy.set_title("Fig. 5c: horizontal speed of U", fontsize=10)
-    vz.set_xlabel("time (s)")
-    vz.set_ylabel("vertical velocity of U (m/s, up > 0)")
-    vz.set_title("Fig. 5d: vertical velocity of U", fontsize=10)
-    for ax in (alt, vxy, vz):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=6.5, loc="best")
+    _time_axes(((alt, "altitude (m)", "Fig. 5b: altitude of U (solid) and J (dashed)"),
+                (vxy, "horizontal speed of U (m/s)", "Fig. 5c: horizontal speed of U"),
+                (vz, "vertical velocity of U (m/s, up > 0)", "Fig. 5d: vertical velocity of U")), legend_size=6.5)
     notes = _skipped_notes(pairs)
     data["notes"] = notes
     _save(fig, path, notes)
     return data
+
+
+def _time_axes(specs, legend_size: float) -> None:
+    """Label each ``(axis, ylabel, title)`` as a time series: x in seconds, grid and legend."""
+    for ax, ylabel, title in specs:
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=legend_size, loc="best")
 
 
 def figure_gamma(path: Path, pairs: list[tuple[Variant, Run]]) -> dict[str, Any]:
@@ -614,18 +615,9 @@ def figure_gamma(path: Path, pairs: list[tuple[Variant, Run]]) -> dict[str, Any]
     if not scene_done:
         top.set_title("Fig. 6a: no result", fontsize=10)
     top.legend(fontsize=7, loc="best")
-    alt.set_xlabel("time (s)")
-    alt.set_ylabel("altitude (m)")
-    alt.set_title("Fig. 6b: altitude of J", fontsize=10)
-    pj.set_xlabel("time (s)")
-    pj.set_ylabel("jamming power of J (W)")
-    pj.set_title("Fig. 6c: transmit power of J", fontsize=10)
-    sse.set_xlabel("time (s)")
-    sse.set_ylabel("SSE of the scheduled GD (bps/Hz)")
-    sse.set_title("Fig. 6d: per-slot SSE", fontsize=10)
-    for ax in (alt, pj, sse):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+    _time_axes(((alt, "altitude (m)", "Fig. 6b: altitude of J"),
+                (pj, "jamming power of J (W)", "Fig. 6c: transmit power of J"),
+                (sse, "SSE of the scheduled GD (bps/Hz)", "Fig. 6d: per-slot SSE")), legend_size=7)
     notes = _skipped_notes(pairs)
     data["notes"] = notes
     _save(fig, path, notes)
