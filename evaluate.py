@@ -22,13 +22,13 @@ import sys
 from pathlib import Path
 
 from uav_secure_env import Plan, score_plan
-from uav_secure_env.cli import load_scenario, print_json, run_cli
+from uav_secure_env.cli import ArgumentParser, load_scenario, print_json, run_cli
 
 SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
 
 
 def score_main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="python evaluate.py score", description="score a plan JSON with score_plan")
+    parser = ArgumentParser(prog="python evaluate.py score", description="score a plan JSON with score_plan")
     parser.add_argument("--plan", required=True, help="plan JSON with keys u, j, p_gd, p_j, schedule")
     parser.add_argument("--scenario", help="scenario JSON (default: the paper's Table III)")
     args = parser.parse_args(argv)
@@ -37,31 +37,37 @@ def score_main(argv: list[str]) -> int:
 
 
 def report_main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="python evaluate.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(prog="python evaluate.py", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("policies", nargs="*", metavar="POLICY", help="agent folder or a named policy")
     parser.add_argument("--scenario", action="append", default=None,
                         help="scenario JSON; repeat for several (default: the paper's Table III)")
     parser.add_argument("--out", default="runs/eval", help="report folder (default: runs/eval)")
     parser.add_argument("--seed", type=int, default=0, help="reset seed of every episode (default: 0)")
     args = parser.parse_args(argv)
+    from agents.agent import is_partial_folder
     from agents.report import resolve_policy, write_report
 
     names = args.policies
-    if not names:
-        shipped = sorted(str(p) for p in SHIPPED_MODELS.glob("*") if (p / "model.zip").is_file())
+    if not names:  # the shipped agents, skipping the temporary folders of an unfinished save
+        shipped = sorted(str(p) for p in SHIPPED_MODELS.glob("*")
+                         if (p / "model.zip").is_file() and not is_partial_folder(p))
         names = shipped + ["bcd"]
     specs = [resolve_policy(name) for name in names]
     if len({s.name for s in specs}) != len(specs):
         raise ValueError(f"POLICY: each policy may be given once, got {names}")
+    tags = [Path(p).stem for p in args.scenario or []]
+    if len(set(tags)) != len(tags):
+        raise ValueError(f"--scenario: the report names each scenario by its file name, so they must differ; got "
+                         f"{args.scenario}")
     scenarios = {"default": load_scenario(None)} if not args.scenario else {
         Path(p).stem: load_scenario(p) for p in args.scenario}
     metrics = write_report(args.out, scenarios, specs, seed=args.seed)
     for tag, data in metrics.items():
         print(f"scenario {tag} (BCD ASSE {data['bcd_asse']:.4f} bps/Hz)")
         for name, m in data["policies"].items():
-            print(f"  {name:<16} ASSE {m['asse']:.4f}  {100 * m['ratio_to_bcd']:5.1f} % of BCD  "
-                  f"feasible {m['feasible']}")
+            pct = "  n/a" if m["ratio_to_bcd"] is None else f"{100 * m['ratio_to_bcd']:5.1f}"
+            print(f"  {name:<16} ASSE {m['asse']:.4f}  {pct} % of BCD  feasible {m['feasible']}")
     print(f"wrote {Path(args.out) / 'report.md'} and {Path(args.out) / 'metrics.json'}")
     return 0
 

@@ -29,13 +29,14 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.agent import VECNORMALIZE_FILE, TrainedAgent, save_agent
+from agents.agent import (SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, TrainedAgent, load_model,
+                          load_vec_normalize, read_agent_folder, save_agent)
 from agents.callbacks import BCDEvalCallback
 from agents.config import config_for
 from agents.evaluation import play
-from agents.factory import make_vec_env
+from agents.factory import VECTORIZATIONS, make_vec_env
 from solvers import BCDPolicy, solve
-from uav_secure_env.cli import load_scenario, run_cli
+from uav_secure_env.cli import ArgumentParser, load_scenario, run_cli
 from uav_secure_env.scenario import atomic_write_text
 
 
@@ -45,12 +46,14 @@ class Args:
 
     algo: str = "ppo"
     """algorithm: ppo or sac"""
-    total_timesteps: int = 1_000_000
-    """environment steps to train for (all environments together)"""
+    total_timesteps: int | None = None
+    """environment steps to train for, all environments together (default: 1,000,000 for PPO, 300,000 for SAC)"""
     seed: int = 0
     """seed of the environments (seed + rank), the networks and the evaluation"""
-    n_envs: int = 8
-    """parallel environments (PPO; SAC uses 1)"""
+    n_envs: int | None = None
+    """parallel environments (default: 8 for PPO, 4 for SAC)"""
+    vec_env: str = "native"
+    """native (one batched DualUAVSecureVectorEnv) or dummy (SB3's DummyVecEnv); the same episodes, bit for bit"""
     scenario: str | None = None
     """scenario JSON (default: the paper's Table III)"""
     out: str | None = None
@@ -58,7 +61,7 @@ class Args:
     resume: str | None = None
     """agent or checkpoint folder to continue from (its step count carries on)"""
     quick: bool = False
-    """a run of about a minute: 20,000 steps, frequent evaluation"""
+    """a run of about a minute: 20,000 steps, frequent evaluation (explicit step flags still win)"""
     eval_freq: int = 20_000
     """environment steps between deterministic evaluations against BCD"""
     checkpoint_freq: int = 50_000
@@ -67,30 +70,61 @@ class Args:
     """torch CPU threads (1 is fastest on a small shared machine)"""
 
 
+#: settings a resumed run takes from its checkpoint unless the flag is given (``scenario`` comes from its
+#: scenario.json), so that ``--resume`` alone continues the same run to the same final step count
+_INHERITED = ("algo", "total_timesteps", "seed", "n_envs", "vec_env", "out", "eval_freq", "checkpoint_freq", "torch_threads")
+
+
 def parse_args(argv: list[str] | None = None) -> Args:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(prog="python train.py", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
     docs = _field_docs()
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
         if f.type in ("bool", bool):
             parser.add_argument(flag, action="store_true", help=docs[f.name])
         else:
-            kind = int if f.type in ("int", int) else str
+            kind = int if f.type in ("int", int, "int | None") else str
             suffix = "" if f.default is None else f" (default: {f.default})"
-            parser.add_argument(flag, type=kind, default=f.default, help=docs[f.name] + suffix)
-    args = Args(**vars(parser.parse_args(argv)))
+            # None marks "not given": the default (or, with --resume, the checkpoint's value) is filled in below
+            parser.add_argument(flag, type=kind, default=None, help=docs[f.name] + suffix)
+    given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
+    values = {f.name: f.default for f in dataclasses.fields(Args)}
+    if given.get("resume"):
+        src, previous = _resume_source(given["resume"])
+        values.update({k: previous[k] for k in _INHERITED if previous.get(k) is not None})
+        values["scenario"] = str(src / SCENARIO_FILE)
+    values.update(given)
+    args = Args(**values)
     if args.algo not in ("ppo", "sac"):
         raise ValueError(f"--algo: must be ppo or sac, got {args.algo!r}")
-    for name in ("total_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads"):
-        if getattr(args, name) < 1:
-            raise ValueError(f"--{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
-    if args.resume and not (Path(args.resume) / "model.zip").is_file():
-        raise ValueError(f"--resume {args.resume}: no model.zip there (point it at a checkpoint or agent folder)")
-    if args.quick:
-        args.total_timesteps, args.eval_freq, args.checkpoint_freq = 20_000, 5_000, 10_000
-    if args.algo == "sac":
-        args.n_envs = 1
+    if args.vec_env not in VECTORIZATIONS:
+        raise ValueError(f"--vec-env: must be one of {', '.join(VECTORIZATIONS)}, got {args.vec_env!r}")
+    cfg = config_for(args.algo)
+    args.total_timesteps = cfg.default_timesteps if args.total_timesteps is None else args.total_timesteps
+    args.n_envs = cfg.default_n_envs if args.n_envs is None else args.n_envs
+    for name in ("total_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads", "seed"):
+        value, low = getattr(args, name), 0 if name == "seed" else 1
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ValueError(f"--{name.replace('_', '-')}: must be an integer >= {low}, got {value!r}")
+    for name in ("scenario", "out"):
+        if getattr(args, name) is not None and not isinstance(getattr(args, name), str):
+            raise ValueError(f"--{name}: must be a path, got {getattr(args, name)!r}")
+    if args.quick:  # flags given explicitly win over the quick mode's values
+        for name, value in (("total_timesteps", 20_000), ("eval_freq", 5_000), ("checkpoint_freq", 10_000)):
+            if name not in given:
+                setattr(args, name, value)
     return args
+
+
+def _resume_source(path: str) -> tuple[Path, dict]:
+    """The folder to resume from and its settings; a missing or damaged checkpoint is a one-line error."""
+    try:
+        src, settings, _, _ = read_agent_folder(path)
+    except AgentError as exc:
+        raise ValueError(f"--resume {path}: no model.zip there, or a damaged checkpoint (point it at a "
+                         f"checkpoint or agent folder): {exc}") from None
+    return src, settings
 
 
 def _field_docs() -> dict[str, str]:
@@ -110,20 +144,30 @@ def _field_docs() -> dict[str, str]:
 
 
 class CheckpointEvery(BaseCallback):
-    """Save the agent to ``folder`` every ``freq`` steps (overwriting: the latest is what resume needs)."""
+    """Save the agent to ``folder`` every ``freq`` steps (overwriting: the latest is what resume needs).
+
+    Checkpoints are taken at the start of a rollout, after the update that used the previous one, so
+    the saved step count is one the algorithm itself stops at (a multiple of the rollout size for
+    PPO) and a resumed run ends at the same step count as an uninterrupted one. ``aligned`` is the
+    step count of the last such point: the number of steps the saved weights have learnt from.
+    """
 
     def __init__(self, folder: Path, freq: int, scenario, settings: dict):
         super().__init__()
         self.folder, self.freq, self.scenario, self.settings = folder, freq, scenario, settings
         self._last = 0
+        self.aligned: int | None = None  # None until training starts
 
     def _on_training_start(self) -> None:
-        self._last = self.num_timesteps
+        self._last = self.aligned = int(self.model.num_timesteps)
+
+    def _on_rollout_start(self) -> None:
+        self.aligned = int(self.model.num_timesteps)
+        if self.aligned - self._last >= self.freq:
+            self._last = self.aligned
+            save_checkpoint(self.model, self.folder, self.scenario, self.settings)
 
     def _on_step(self) -> bool:
-        if self.num_timesteps - self._last >= self.freq:
-            self._last = self.num_timesteps
-            save_checkpoint(self.model, self.folder, self.scenario, self.settings)
         return True
 
 
@@ -135,14 +179,22 @@ def save_checkpoint(model, folder: Path, scenario, settings: dict) -> None:
 
 def build_model(args: Args, scenario, run_dir: Path):
     cfg = config_for(args.algo)
-    venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma)
-    algo_cls = PPO if args.algo == "ppo" else SAC
     if args.resume:
-        folder = Path(args.resume)
-        if (folder / VECNORMALIZE_FILE).is_file():
-            venv = VecNormalize.load(str(folder / VECNORMALIZE_FILE), venv.venv)
-        model = algo_cls.load(folder / "model.zip", env=venv, device="cpu", tensorboard_log=str(run_dir / "tb"))
+        src, settings, saved_scenario, _ = read_agent_folder(args.resume)
+        if settings["algo"] != args.algo:
+            raise ValueError(f"--resume {args.resume}: a {settings['algo'].upper()} checkpoint; resume it with "
+                             f"--algo {settings['algo']} (or leave --algo out)")
+        if saved_scenario.n_gds != scenario.n_gds:
+            raise ValueError(f"--resume {args.resume}: trained for K = {saved_scenario.n_gds} GDs, but the scenario "
+                             f"has K = {scenario.n_gds}; its networks only fit scenarios with K = "
+                             f"{saved_scenario.n_gds}")
+        venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma, vectorization=args.vec_env)
+        if (src / VECNORMALIZE_FILE).is_file():
+            venv = load_vec_normalize(src, venv.venv)
+        model = load_model(src, args.algo, scenario, env=venv, tensorboard_log=str(run_dir / "tb"))
         return model, cfg
+    venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma, vectorization=args.vec_env)
+    algo_cls = PPO if args.algo == "ppo" else SAC
     model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=str(run_dir / "tb"),
                      verbose=0, **cfg.sb3_kwargs())
     return model, cfg
@@ -158,11 +210,12 @@ def report(run_dir: Path, scenario, bcd, agents: dict[str, TrainedAgent], args: 
              "|---|---|---|---|---|---|---|"]
     summary = {}
     for name, ep in rows.items():
-        ratio = ep.score.asse / bcd.asse
-        ratio_exact = ep.score.asse_exact / bcd.asse_exact
+        ratio = ep.score.asse / bcd.asse if bcd.asse > 0 else None  # None (JSON null): BCD's ASSE is zero
+        ratio_exact = ep.score.asse_exact / bcd.asse_exact if bcd.asse_exact > 0 else None
         viol = ", ".join(f"{k} {v:.3g}" for k, v in ep.score.violations.items()) or "none"
-        lines.append(f"| {name} | {ep.score.asse:.4f} | {100 * ratio:.1f} | {ep.score.asse_exact:.4f} | "
-                     f"{100 * ratio_exact:.1f} | {ep.score.feasible} | {viol} |")
+        pct = lambda r: "n/a" if r is None else f"{100 * r:.1f}"  # noqa: E731
+        lines.append(f"| {name} | {ep.score.asse:.4f} | {pct(ratio)} | {ep.score.asse_exact:.4f} | "
+                     f"{pct(ratio_exact)} | {ep.score.feasible} | {viol} |")
         summary[name] = {"asse": ep.score.asse, "asse_exact": ep.score.asse_exact, "ratio_to_bcd": ratio,
                          "ratio_to_bcd_exact": ratio_exact, "feasible": ep.score.feasible,
                          "violations": ep.score.violations, "return": ep.episode_return}
@@ -173,9 +226,25 @@ def report(run_dir: Path, scenario, bcd, agents: dict[str, TrainedAgent], args: 
     return text
 
 
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_received: list[int] = []
+
+
 def _interrupt(signum, frame) -> None:
-    """SIGTERM ends training like Ctrl-C does: the model is saved before exiting."""
+    """SIGINT (Ctrl-C) and SIGTERM end training the same way: the model is saved before exiting."""
+    _received.append(signum)
     raise KeyboardInterrupt
+
+
+class _SignalsDeferred:
+    """Ignore SIGINT and SIGTERM while the final folders are written, so a second Ctrl-C cannot cut a save."""
+
+    def __enter__(self):
+        self._old = {s: signal.signal(s, signal.SIG_IGN) for s in _SIGNALS}
+
+    def __exit__(self, *exc):
+        for s, handler in self._old.items():
+            signal.signal(s, handler)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -191,27 +260,35 @@ def main(argv: list[str] | None = None) -> int:
     print(f"BCD ASSE {bcd.asse:.4f} bps/Hz; training {args.algo.upper()} for {args.total_timesteps:,} steps "
           f"-> {run_dir}", flush=True)
     model, _ = build_model(args, scenario, run_dir)
-    evaluator = BCDEvalCallback(scenario, bcd.asse, args.eval_freq, run_dir, settings)
+    evaluator = BCDEvalCallback(scenario, bcd.asse, args.eval_freq, run_dir, settings,
+                                restore_best=bool(args.resume))
     checkpoints = CheckpointEvery(run_dir / "checkpoints" / "latest", args.checkpoint_freq, scenario, settings)
-    signal.signal(signal.SIGTERM, _interrupt)
     remaining = max(args.total_timesteps - int(model.num_timesteps), 0)
     start = time.perf_counter()
     interrupted = False
+    previous = {s: signal.signal(s, _interrupt) for s in _SIGNALS}
     try:
         model.learn(total_timesteps=remaining, callback=CallbackList([evaluator, checkpoints]), progress_bar=True,
                     reset_num_timesteps=not args.resume, tb_log_name=args.algo)
     except KeyboardInterrupt:
         interrupted = True
+        # the steps of an unfinished rollout were never learnt from: count up to the last update only
+        if checkpoints.aligned is not None:
+            model.num_timesteps = checkpoints.aligned
         print("\ninterrupted: saving the model before exiting", file=sys.stderr)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     train_s = time.perf_counter() - start
-    save_checkpoint(model, run_dir / "checkpoints" / "latest", scenario, settings)
-    env = model.get_env()
-    save_agent(run_dir / "final", model, env if isinstance(env, VecNormalize) else None, scenario,
-               {**settings, "num_timesteps": int(model.num_timesteps)})
+    with _SignalsDeferred():
+        save_checkpoint(model, run_dir / "checkpoints" / "latest", scenario, settings)
+        env = model.get_env()
+        save_agent(run_dir / "final", model, env if isinstance(env, VecNormalize) else None, scenario,
+                   {**settings, "num_timesteps": int(model.num_timesteps)})
     if interrupted:
         print(f"saved {run_dir / 'checkpoints' / 'latest'} at {model.num_timesteps:,} steps; continue with "
-              f"`python train.py --resume {run_dir / 'checkpoints' / 'latest'} --out {run_dir}`")
-        return 130
+              f"`python train.py --resume {run_dir / 'checkpoints' / 'latest'}`", flush=True)
+        return 128 + (_received[-1] if _received else signal.SIGINT)
     evaluator.evaluate()  # a last point on the learning curve (and best/ if it is the best)
     agents = {"final": TrainedAgent.load(run_dir / "final"), "best": TrainedAgent.load(run_dir / "best")}
     print(report(run_dir, scenario, bcd, agents, args, train_s))

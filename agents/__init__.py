@@ -7,7 +7,8 @@ that :class:`TrainedAgent` loads and plays with SB3's ``predict`` interface.
 from .agent import AgentError, TrainedAgent, save_agent
 from .config import ALGORITHMS, PPOConfig, SACConfig, config_for
 from .evaluation import Episode, play
-from .factory import make_env, make_vec_env
+from .factory import VECTORIZATIONS, make_env, make_vec_env
+from .sb3_vector import SB3VectorEnv
 
-__all__ = ["ALGORITHMS", "AgentError", "Episode", "PPOConfig", "SACConfig", "TrainedAgent", "config_for", "make_env",
-           "make_vec_env", "play", "save_agent"]
+__all__ = ["ALGORITHMS", "AgentError", "Episode", "PPOConfig", "SACConfig", "SB3VectorEnv", "TrainedAgent",
+           "VECTORIZATIONS", "config_for", "make_env", "make_vec_env", "play", "save_agent"]

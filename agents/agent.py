@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import pickle
+import shutil
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -11,42 +15,210 @@ import numpy as np
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.vec_env import VecNormalize
 
-from uav_secure_env import Scenario
-from uav_secure_env.scenario import atomic_write_text, read_json
+from uav_secure_env import Scenario, ScenarioError, observation_layout
+from uav_secure_env.actions import action_size
+from uav_secure_env.scenario import fsync_dir, read_json
 
-__all__ = ["TrainedAgent", "save_agent", "AgentError", "MODEL_FILE", "NORMALIZATION_FILE"]
+__all__ = ["TrainedAgent", "save_agent", "AgentError", "MODEL_FILE", "NORMALIZATION_FILE", "VECNORMALIZE_FILE",
+           "SCENARIO_FILE", "SETTINGS_FILE", "is_partial_folder", "agent_source", "read_agent_folder", "load_model",
+           "load_vec_normalize"]
 
 MODEL_FILE = "model.zip"
 NORMALIZATION_FILE = "normalization.json"  # observation statistics used by predict()
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # SB3's full VecNormalize state, for --resume
 SCENARIO_FILE = "scenario.json"
 SETTINGS_FILE = "settings.json"
+AGENT_FILES = (MODEL_FILE, NORMALIZATION_FILE, VECNORMALIZE_FILE, SCENARIO_FILE, SETTINGS_FILE)
+#: A save goes to ``<folder>.tmp`` and is swapped in through ``<folder>.old``; neither is ever loaded as is.
+TMP_SUFFIX, OLD_SUFFIX = ".tmp", ".old"
 _MODELS = {"ppo": PPO, "sac": SAC}
+# what a damaged or foreign model.zip / vecnormalize.pkl raises inside SB3, torch, zipfile or pickle
+_LOAD_ERRORS = (ValueError, KeyError, IndexError, AssertionError, AttributeError, TypeError, EOFError, RuntimeError,
+                ImportError, zipfile.BadZipFile, pickle.UnpicklingError, OSError)
 
 
 class AgentError(ValueError):
     """A missing or malformed agent folder."""
 
 
+def is_partial_folder(folder: str | os.PathLike) -> bool:
+    """True for the temporary folders of an agent save (``*.tmp``, ``*.old``), which are never loaded."""
+    return Path(folder).name.endswith((TMP_SUFFIX, OLD_SUFFIX))
+
+
+def _siblings(folder: Path) -> tuple[Path, Path]:
+    return folder.with_name(folder.name + TMP_SUFFIX), folder.with_name(folder.name + OLD_SUFFIX)
+
+
 def save_agent(folder: str | os.PathLike, model, vec_normalize: VecNormalize | None, scenario: Scenario,
                settings: dict[str, Any]) -> Path:
-    """Write ``folder`` with everything :meth:`TrainedAgent.load` needs; every file is written atomically."""
+    """Write ``folder`` with everything :meth:`TrainedAgent.load` needs, all or nothing.
+
+    The files are written into ``<folder>.tmp`` and flushed to disk; then the old folder is moved
+    to ``<folder>.old``, the new one renamed into place and the old one deleted. A crash or a
+    Ctrl-C at any point leaves either the previous complete folder or the new complete one (a load
+    reads the complete copy, the next save finishes an interrupted swap); files in an existing folder that are not
+    part of an agent (a learning curve, a report) are carried over.
+    """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / ".model.tmp.zip"
-    model.save(tmp)
-    os.replace(tmp, folder / MODEL_FILE)
+    if is_partial_folder(folder):
+        raise AgentError(f"agent folder {folder}: names ending in {TMP_SUFFIX} or {OLD_SUFFIX} are reserved for "
+                         "unfinished saves")
+    if folder.exists() and not folder.is_dir():
+        raise AgentError(f"agent folder {folder}: exists and is not a folder")
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    _finish_interrupted_swap(folder)
+    tmp, old = _siblings(folder)
+    if tmp.exists():
+        shutil.rmtree(tmp)  # the remains of a save that was interrupted while writing
+    tmp.mkdir()
+    model.save(tmp / MODEL_FILE)
     if vec_normalize is not None:
         rms = vec_normalize.obs_rms
         norm = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "count": float(rms.count),
                 "clip_obs": float(vec_normalize.clip_obs), "epsilon": float(vec_normalize.epsilon)}
-        atomic_write_text(folder / NORMALIZATION_FILE, json.dumps(norm) + "\n")
-        tmp_pkl = folder / f".{VECNORMALIZE_FILE}.tmp"
-        vec_normalize.save(tmp_pkl)
-        os.replace(tmp_pkl, folder / VECNORMALIZE_FILE)
-    scenario.save(folder / SCENARIO_FILE)
-    atomic_write_text(folder / SETTINGS_FILE, json.dumps(settings, indent=2, default=str) + "\n")
+        (tmp / NORMALIZATION_FILE).write_text(json.dumps(norm) + "\n")
+        vec_normalize.save(tmp / VECNORMALIZE_FILE)
+    (tmp / SCENARIO_FILE).write_text(scenario.to_json() + "\n")
+    (tmp / SETTINGS_FILE).write_text(json.dumps(settings, indent=2, default=str) + "\n")
+    if folder.is_dir():
+        for item in folder.iterdir():
+            if item.name not in AGENT_FILES and not (tmp / item.name).exists():
+                if item.is_dir():
+                    shutil.copytree(item, tmp / item.name)
+                elif item.is_file():
+                    shutil.copy2(item, tmp / item.name)
+    for item in tmp.iterdir():
+        if item.is_file():
+            _fsync_file(item)
+    fsync_dir(tmp)
+    if folder.exists():
+        if old.exists():
+            shutil.rmtree(old)
+        os.replace(folder, old)
+    os.replace(tmp, folder)
+    fsync_dir(folder.parent)
+    shutil.rmtree(old, ignore_errors=True)
     return folder
+
+
+def _fsync_file(path: Path) -> None:
+    with open(path, "rb") as fh:
+        os.fsync(fh.fileno())
+
+
+def _finish_interrupted_swap(folder: Path) -> None:
+    """Complete a save that stopped between its two renames (only the saving side changes folders)."""
+    tmp, old = _siblings(folder)
+    if not folder.exists() and old.is_dir():
+        os.replace(tmp if tmp.is_dir() else old, folder)  # tmp is complete once old exists
+    if folder.is_dir() and old.exists():
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def agent_source(folder: str | os.PathLike) -> Path:
+    """The folder to read for agent ``folder``; raises :class:`AgentError` if there is no agent there.
+
+    Read-only: if a save was interrupted between its renames (``folder`` missing, ``folder.old``
+    present) the completed new copy ``folder.tmp`` is read, or else the old one.
+    """
+    folder = Path(folder)
+    if is_partial_folder(folder):
+        raise AgentError(f"agent folder {folder}: a temporary folder of an unfinished save; load "
+                         f"{folder.with_name(folder.name.rsplit('.', 1)[0])} instead")
+    tmp, old = _siblings(folder)
+    if not folder.exists() and old.is_dir():
+        folder = tmp if (tmp / MODEL_FILE).is_file() else old
+    if not folder.exists():
+        raise AgentError(f"agent folder {folder}: does not exist (train one with `python train.py`)")
+    if not folder.is_dir():
+        raise AgentError(f"agent folder {folder}: not a folder (an agent is a folder with {MODEL_FILE}, "
+                         f"{SCENARIO_FILE} and {SETTINGS_FILE})")
+    if not (folder / MODEL_FILE).is_file():
+        raise AgentError(f"agent folder {folder}: no {MODEL_FILE} (train one with `python train.py`)")
+    return folder
+
+
+def read_agent_folder(folder: str | os.PathLike) -> tuple[Path, dict[str, Any], Scenario, dict | None]:
+    """Check an agent folder and read its small files: ``(source folder, settings, scenario, normalization)``."""
+    src = agent_source(folder)
+    settings = read_json(src / SETTINGS_FILE, "agent settings", AgentError)
+    if not isinstance(settings, dict):
+        raise AgentError(f"agent settings file {src / SETTINGS_FILE}: expected a JSON object, got "
+                         f"{type(settings).__name__}")
+    algo = settings.get("algo")
+    if algo not in _MODELS:
+        raise AgentError(f"agent folder {folder}: settings.algo must be one of {sorted(_MODELS)}, got {algo!r}")
+    try:
+        scenario = Scenario.load(src / SCENARIO_FILE)
+    except ScenarioError as exc:
+        raise AgentError(str(exc)) from None  # names the file, the field and its range
+    norm = None
+    if (src / NORMALIZATION_FILE).exists():
+        norm = _check_normalization(read_json(src / NORMALIZATION_FILE, "agent normalization", AgentError),
+                                    src / NORMALIZATION_FILE, scenario.n_gds)
+    return src, settings, scenario, norm
+
+
+def observation_size(n_gds: int) -> int:
+    return observation_layout(n_gds)["rmin_progress"].stop
+
+
+def _check_normalization(norm, path: Path, n_gds: int) -> dict:
+    size = observation_size(n_gds)
+    if not isinstance(norm, dict):
+        raise AgentError(f"agent normalization file {path}: expected a JSON object, got {type(norm).__name__}")
+    missing = [k for k in ("mean", "var", "epsilon", "clip_obs") if k not in norm]
+    if missing:
+        raise AgentError(f"agent normalization file {path}: missing keys {missing}")
+    for key in ("mean", "var"):
+        try:
+            arr = np.asarray(norm[key], dtype=float)
+        except (TypeError, ValueError):
+            raise AgentError(f"agent normalization file {path}: {key} must be a list of numbers") from None
+        if arr.shape != (size,):
+            raise AgentError(f"agent normalization file {path}: {key} must have {size} entries, the observation "
+                             f"size for K = {n_gds} GDs in scenario.json; got shape {list(arr.shape)} (a folder "
+                             "trained for another K, or a damaged file)")
+        if not np.all(np.isfinite(arr)) or (key == "var" and np.any(arr < 0)):
+            raise AgentError(f"agent normalization file {path}: {key} must be finite" +
+                             (" and >= 0" if key == "var" else ""))
+    for key in ("epsilon", "clip_obs"):
+        value = norm[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+            raise AgentError(f"agent normalization file {path}: {key} must be a finite number > 0, got {value!r}")
+    return norm
+
+
+def load_model(src: Path, algo: str, scenario: Scenario, **kwargs):
+    """SB3's ``load`` of ``src/model.zip`` as ``algo``, with a damaged or mismatched file as :class:`AgentError`."""
+    path = src / MODEL_FILE
+    try:
+        model = _MODELS[algo].load(path, device="cpu", **kwargs)
+    except _LOAD_ERRORS as exc:
+        raise AgentError(f"agent model {path}: cannot load it as a {algo.upper()} model "
+                         f"({type(exc).__name__}: {_first_line(exc)})") from None
+    obs, act = observation_size(scenario.n_gds), action_size(scenario.n_gds)
+    if model.observation_space.shape != (obs,) or model.action_space.shape != (act,):
+        raise AgentError(f"agent model {path}: built for observations {model.observation_space.shape} and actions "
+                         f"{model.action_space.shape}, but the scenario has K = {scenario.n_gds} GDs "
+                         f"(observations ({obs},), actions ({act},)): a folder trained for another K")
+    return model
+
+
+def load_vec_normalize(src: Path, venv) -> VecNormalize:
+    """SB3's ``VecNormalize.load`` of ``src/vecnormalize.pkl`` around ``venv``, errors as :class:`AgentError`."""
+    path = src / VECNORMALIZE_FILE
+    try:
+        return VecNormalize.load(str(path), venv)
+    except _LOAD_ERRORS as exc:
+        raise AgentError(f"agent normalization {path}: cannot load it ({type(exc).__name__}: "
+                         f"{_first_line(exc)})") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else "damaged file"
 
 
 class TrainedAgent:
@@ -74,18 +246,10 @@ class TrainedAgent:
 
     @classmethod
     def load(cls, folder: str | os.PathLike) -> "TrainedAgent":
-        folder = Path(folder)
-        if not (folder / MODEL_FILE).is_file():
-            raise AgentError(f"agent folder {folder}: no {MODEL_FILE} (train one with `python train.py`)")
-        settings = read_json(folder / SETTINGS_FILE, "agent settings", AgentError)
-        algo = settings.get("algo")
-        if algo not in _MODELS:
-            raise AgentError(f"agent folder {folder}: settings.algo must be one of {sorted(_MODELS)}, got {algo!r}")
-        scenario = Scenario.load(folder / SCENARIO_FILE)
-        norm = read_json(folder / NORMALIZATION_FILE, "agent normalization", AgentError) if (
-            folder / NORMALIZATION_FILE).exists() else None
-        model = _MODELS[algo].load(folder / MODEL_FILE, device="cpu")
-        return cls(model, scenario, settings, norm, folder)
+        """Load a saved agent; a missing, damaged or mismatched file raises :class:`AgentError` naming it."""
+        src, settings, scenario, norm = read_agent_folder(folder)
+        model = load_model(src, settings["algo"], scenario)
+        return cls(model, scenario, settings, norm, Path(folder))
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         if self._norm is None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 __all__ = ["PPOConfig", "SACConfig", "ALGORITHMS", "config_for"]
 
@@ -19,6 +19,9 @@ __all__ = ["PPOConfig", "SACConfig", "ALGORITHMS", "config_for"]
 @dataclass(frozen=True)
 class PPOConfig:
     """PPO settings (``stable_baselines3.PPO`` keyword arguments plus the network shape)."""
+
+    default_timesteps: ClassVar[int] = 1_000_000  # train.py's budget: ~20 min on 2 CPU cores
+    default_n_envs: ClassVar[int] = 8
 
     learning_rate: float = 3e-4
     n_steps: int = 320  # per environment: 8 whole episodes of 40 slots, 2,560 steps per update with 8 envs
@@ -41,7 +44,14 @@ class PPOConfig:
 
 @dataclass(frozen=True)
 class SACConfig:
-    """SAC settings (``stable_baselines3.SAC`` keyword arguments plus the network shape)."""
+    """SAC settings (``stable_baselines3.SAC`` keyword arguments plus the network shape).
+
+    One gradient step per vector step of ``default_n_envs`` environments (4 transitions per update):
+    with one environment SAC runs ~40 steps/s on one CPU thread, with four ~140.
+    """
+
+    default_timesteps: ClassVar[int] = 300_000  # train.py's budget: ~35 min on 2 CPU cores
+    default_n_envs: ClassVar[int] = 4
 
     learning_rate: float = 3e-4
     buffer_size: int = 300_000
@@ -55,7 +65,8 @@ class SACConfig:
 
     def sb3_kwargs(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        return {**d, "policy_kwargs": {"net_arch": list(d.pop("net_arch"))}}
+        net = d.pop("net_arch")
+        return {**d, "policy_kwargs": {"net_arch": list(net)}}
 
 
 ALGORITHMS = {"ppo": PPOConfig, "sac": SACConfig}

@@ -9,7 +9,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 import uav_secure_env  # noqa: F401  (registers the environment)
 from uav_secure_env import Scenario
 
-__all__ = ["make_env", "make_vec_env"]
+from .sb3_vector import SB3VectorEnv
+
+__all__ = ["make_env", "make_vec_env", "VECTORIZATIONS"]
+
+#: "native": one batched DualUAVSecureVectorEnv (uav_secure_env.vector_env) behind SB3VectorEnv;
+#: "dummy": SB3's DummyVecEnv of single Monitor-wrapped environments. Same episodes, same seeds.
+VECTORIZATIONS = ("native", "dummy")
 
 
 def make_env(scenario: Scenario, seed: int, rank: int):
@@ -24,9 +30,12 @@ def make_env(scenario: Scenario, seed: int, rank: int):
     return thunk
 
 
-def make_vec_env(scenario: Scenario, n_envs: int, seed: int, normalize: bool = True,
-                 gamma: float = 0.995) -> VecNormalize | DummyVecEnv:
-    """``n_envs`` environments in a DummyVecEnv, with running observation and reward normalisation.
+def make_vec_env(scenario: Scenario, n_envs: int, seed: int, normalize: bool = True, gamma: float = 0.995,
+                 vectorization: str = "native") -> VecNormalize | DummyVecEnv | SB3VectorEnv:
+    """``n_envs`` environments seeded ``seed + rank``, with running observation and reward normalisation.
+
+    ``vectorization`` is one of :data:`VECTORIZATIONS`; both give the same observations, rewards
+    and episode statistics for the same seed (tests/test_vector_env.py), the native one faster.
 
     Observations are normalised (their entries span very different ranges) and rewards scaled by
     a running estimate of the return's spread; both statistics are saved with the agent, and
@@ -34,7 +43,12 @@ def make_vec_env(scenario: Scenario, n_envs: int, seed: int, normalize: bool = T
     """
     if n_envs < 1:
         raise ValueError(f"n_envs: must be >= 1, got {n_envs}")
-    venv = DummyVecEnv([make_env(scenario, seed, rank) for rank in range(n_envs)])
+    if vectorization not in VECTORIZATIONS:
+        raise ValueError(f"vectorization: must be one of {VECTORIZATIONS}, got {vectorization!r}")
+    if vectorization == "native":
+        venv = SB3VectorEnv(scenario, n_envs)
+    else:
+        venv = DummyVecEnv([make_env(scenario, seed, rank) for rank in range(n_envs)])
     venv.seed(seed)
     if not normalize:
         return venv

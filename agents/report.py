@@ -25,7 +25,7 @@ from uav_secure_env import PlanPolicy, Scenario, straight_line_plan
 from uav_secure_env.rendering import draw_scene
 from uav_secure_env.scenario import atomic_write_text
 
-from .agent import TrainedAgent
+from .agent import TrainedAgent, is_partial_folder
 from .callbacks import LEARNING_CURVE_FILE
 from .evaluation import Episode, play
 
@@ -56,6 +56,7 @@ class PolicySpec:
     name: str
     build: Callable[[Scenario], tuple[Any, float]]  # -> (policy, seconds spent planning before the episode)
     folder: Path | None = None
+    n_gds: int | None = None  # the K an agent was trained for (None: any scenario)
 
 
 def resolve_policy(text: str) -> PolicySpec:
@@ -73,12 +74,19 @@ def resolve_policy(text: str) -> PolicySpec:
     if text == "random":
         return PolicySpec(text, lambda s: (RandomPolicy(s), 0.0))
     folder = Path(text)
-    if not folder.is_dir():
+    if not folder.is_dir() and not is_partial_folder(folder):
         raise ValueError(f"policy {text!r}: not a folder and not one of {list(NAMED_POLICIES)}")
     agent = TrainedAgent.load(folder)
     name = f"{agent.settings.get('algo', 'agent')}:{folder.name}" if folder.name in ("best", "final", "latest") \
         else folder.name
-    return PolicySpec(name, lambda s, a=agent: (a, 0.0), folder)
+
+    def build(scenario: Scenario, a=agent):
+        if scenario.n_gds != a.scenario.n_gds:
+            raise ValueError(f"policy {text}: trained for K = {a.scenario.n_gds} GDs, the scenario has K = "
+                             f"{scenario.n_gds}; an agent plays only scenarios with its K")
+        return a, 0.0
+
+    return PolicySpec(name, build, folder, agent.scenario.n_gds)
 
 
 def _energy(scenario: Scenario, score) -> dict[str, dict[str, float]]:
@@ -87,11 +95,17 @@ def _energy(scenario: Scenario, score) -> dict[str, dict[str, float]]:
             for u in "uj" for d in ("hor", "ver")}
 
 
+def _ratio(value: float, reference: float) -> float | None:
+    """``value / reference``, or None (JSON null, "n/a" in the table) when BCD's ASSE is zero."""
+    return value / reference if reference > 0 else None
+
+
 def _metrics(scenario: Scenario, ep: Episode, planning_s: float, bcd: Episode) -> dict[str, Any]:
     s = ep.score
     worst = {name: max(0.0, -c.slack) for name, c in s.constraints.items()}
     return {"asse": s.asse, "asse_exact": s.asse_exact, "return": ep.episode_return, "feasible": s.feasible,
-            "ratio_to_bcd": s.asse / bcd.score.asse, "ratio_to_bcd_exact": s.asse_exact / bcd.score.asse_exact,
+            "ratio_to_bcd": _ratio(s.asse, bcd.score.asse),
+            "ratio_to_bcd_exact": _ratio(s.asse_exact, bcd.score.asse_exact),
             "gd_sse": s.gd_sse.tolist(), "r_min": scenario.r_min_bps_hz, "violations": s.violations,
             "worst_violation": worst, "energy": _energy(scenario, s),
             "decision_s": planning_s + ep.decision_s, "planning_s": planning_s, "predict_s": ep.decision_s}
@@ -103,7 +117,7 @@ def _table(scenario_name: str, rows: dict[str, dict[str, Any]]) -> str:
              "worst violations | energy used / budget (W): U hor, U ver, J hor, J ver | decision time (s) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in rows.items():
-        pct, pct_x = f"{100 * m['ratio_to_bcd']:.1f}", f"{100 * m['ratio_to_bcd_exact']:.1f}"
+        pct, pct_x = (("n/a" if r is None else f"{100 * r:.1f}") for r in (m["ratio_to_bcd"], m["ratio_to_bcd_exact"]))
         gds = ", ".join(f"{v:.2f}" for v in m["gd_sse"]) + f" ({m['r_min']})"
         viol = ", ".join(f"{k} {v:.3g}" for k, v in m["violations"].items()) or "none"
         energy = ", ".join(f"{e['used_w']:.1f}/{e['budget_w']:.0f}" for e in m["energy"].values())
@@ -166,8 +180,7 @@ def _learning_curve(out: Path, spec: PolicySpec) -> str | None:
                   if c.is_file()), None)
     if curve is None:
         return None
-    with open(curve) as fh:
-        rows = list(csv.DictReader(fh))
+    rows = _read_curve(curve)
     if not rows:
         return None
     import matplotlib
@@ -175,12 +188,12 @@ def _learning_curve(out: Path, spec: PolicySpec) -> str | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    steps = [int(r["timesteps"]) for r in rows]
+    steps = [r["timesteps"] for r in rows]
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(steps, [float(r["ratio_to_bcd"]) * 100 for r in rows], "-o", ms=3, label="ASSE, % of BCD")
-    feasible = [r["feasible"] == "True" for r in rows]
+    ax.plot(steps, [r["ratio_to_bcd"] * 100 for r in rows], "-o", ms=3, label="ASSE, % of BCD")
+    feasible = [r["feasible"] for r in rows]
     ax.scatter([s for s, f in zip(steps, feasible) if not f],
-               [float(r["ratio_to_bcd"]) * 100 for r, f in zip(rows, feasible) if not f], c="tab:red", zorder=3,
+               [r["ratio_to_bcd"] * 100 for r, f in zip(rows, feasible) if not f], c="tab:red", zorder=3,
                label="infeasible plan")
     ax.axhline(100, c="k", lw=0.8, ls="--", label="BCD")
     ax.set(xlabel="environment steps", ylabel="ASSE (% of BCD)", title=f"Learning curve: {spec.name}")
@@ -189,14 +202,33 @@ def _learning_curve(out: Path, spec: PolicySpec) -> str | None:
     return _save(fig, out / f"learning_curve_{_slug(spec.name)}.png")
 
 
+def _read_curve(curve: Path) -> list[dict[str, Any]]:
+    """The learning curve's rows; rows a crash or a hand edit left malformed are skipped, not fatal."""
+    rows = []
+    try:
+        with open(curve, newline="", encoding="utf-8") as fh:
+            for r in csv.DictReader(fh):
+                try:
+                    rows.append({"timesteps": int(r["timesteps"]), "ratio_to_bcd": float(r["ratio_to_bcd"]),
+                                 "feasible": r["feasible"] == "True"})
+                except (KeyError, TypeError, ValueError):
+                    continue
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return []
+    return rows
+
+
 def _save(fig, path: Path) -> str:
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
     return path.name
 
 
@@ -207,6 +239,11 @@ def _slug(text: str) -> str:
 def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: list[PolicySpec],
                  seed: int = 0) -> dict[str, Any]:
     """Evaluate every policy on every scenario and write the report folder; returns the metrics."""
+    for spec in specs:  # before any work: an agent plays only scenarios with the K it was trained for
+        for tag, scenario in scenarios.items():
+            if spec.n_gds is not None and spec.n_gds != scenario.n_gds:
+                raise ValueError(f"policy {spec.folder or spec.name}: trained for K = {spec.n_gds} GDs, scenario "
+                                 f"{tag} has K = {scenario.n_gds}; an agent plays only scenarios with its K")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     metrics: dict[str, Any] = {}

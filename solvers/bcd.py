@@ -11,19 +11,48 @@ from typing import Any
 import numpy as np
 
 from uav_secure_env import Plan, Scenario, score_plan
+from uav_secure_env.plan import PlanError
+from uav_secure_env.units import watt_to_dbw
 
 from .convex import solve_problem
 from .horizontal import HorizontalSubproblem
 from .initial import SCHEMES, STARTS, initial_plan
+from .params import NonFiniteParameterError
 from .power import PowerSubproblem
 from .schedule import ScheduleSubproblem
 from .vertical import VerticalSubproblem
 
-__all__ = ["SolverSettings", "SolverError", "BCDSolver", "blocks_of"]
+__all__ = ["SolverSettings", "SolverError", "BCDSolver", "blocks_of", "build_subproblem"]
 
 
-class SolverError(RuntimeError):
-    """The solver cannot start (an infeasible initial plan) or was misconfigured."""
+class SolverError(RuntimeError, ValueError):
+    """The solver cannot start (no feasible starting plan: the scenario is likely infeasible) or its
+    result would hold non-finite values.
+
+    A ValueError too, so that command-line tools report it as one line (``uav_secure_env.cli.run_cli``).
+    ``violations`` maps each rejected start to ``{constraint: amount of violation}``.
+    """
+
+    def __init__(self, message: str, violations: dict | None = None):
+        super().__init__(message)
+        self.violations = violations or {}
+
+
+def _infeasible_start_message(scenario: Scenario, scores: dict) -> str:
+    """One line naming, per rejected start, each violated constraint of P1 with its value and limit."""
+    parts = []
+    for start, score in scores.items():
+        items = []
+        for name, amount in score.violations.items():
+            c = score.constraints[name]
+            items.append(f"{name} ({c.equation}: {c.value:.6g} {c.sense} {c.limit:.6g} fails by {amount:.3g})")
+        parts.append(f"the {start} start violates {', '.join(items)}")
+    hint = ""
+    names = {n for score in scores.values() for n in score.violations}
+    if "r_min" in names:
+        hint = (f"; R_min = {scenario.r_min_bps_hz:g} bps/Hz may be out of reach at Gamma = "
+                f"{watt_to_dbw(scenario.gamma_w):g} dBW (the GD powers that P tolerates) or with these budgets")
+    return "no feasible starting plan: " + "; ".join(parts) + hint
 
 
 @dataclass(frozen=True)
@@ -76,12 +105,25 @@ def blocks_of(scheme: str) -> tuple[str, ...]:
             "ujnp": ("P2.1", "P2.3b", "P2.4b"), "uj2d": ("P2.1", "P2.2b", "P2.3b")}[scheme]
 
 
+def build_subproblem(name: str, scenario: Scenario, scheme: str = "proposed"):
+    """A new instance of subproblem ``name`` (P2.1, P2.2b, P2.3b or P2.4b) for ``scenario`` and ``scheme``
+    (its cvxpy problem is compiled at its first solve)."""
+    fix_u = scheme == "fuoj"
+    build = {"P2.1": lambda: ScheduleSubproblem(scenario), "P2.2b": lambda: PowerSubproblem(scenario),
+             "P2.3b": lambda: HorizontalSubproblem(scenario, fix_u=fix_u),
+             "P2.4b": lambda: VerticalSubproblem(scenario, fix_u=fix_u)}
+    if name not in build:
+        raise ValueError(f"subproblem: must be one of {list(build)}, got {name!r}")
+    return build[name]()
+
+
 @dataclass
 class _Block:
     name: str
     problem: Any
     trust_m: float | None = None
-    stats: dict = field(default_factory=lambda: {"compile_s": None, "solves": 0, "solve_s": 0.0, "setup_s": 0.0})
+    stats: dict = field(default_factory=lambda: {"compile_s": None, "solves": 0, "solve_s": 0.0, "setup_s": 0.0,
+                                                 "solver_iterations": 0})
 
 
 class BCDSolver:
@@ -97,21 +139,23 @@ class BCDSolver:
         self.scenario = scenario
         self.settings = settings or SolverSettings()
         st = self.settings
-        fix_u = st.scheme == "fuoj"
-        build = {"P2.1": lambda: ScheduleSubproblem(scenario), "P2.2b": lambda: PowerSubproblem(scenario),
-                 "P2.3b": lambda: HorizontalSubproblem(scenario, fix_u=fix_u),
-                 "P2.4b": lambda: VerticalSubproblem(scenario, fix_u=fix_u)}
         trust = {"P2.3b": st.horizontal_trust_m, "P2.4b": st.vertical_trust_m}
         start = time.perf_counter()
-        self.blocks = [_Block(name, build[name](), trust.get(name)) for name in blocks_of(st.scheme)]
+        self.blocks = [_Block(name, build_subproblem(name, scenario, st.scheme), trust.get(name))
+                       for name in blocks_of(st.scheme)]
         self.build_s = time.perf_counter() - start
 
     def _candidate(self, block: _Block, plan: Plan) -> tuple[Plan | None, dict]:
         sub = block.problem
-        if block.trust_m is None:
-            sub.set_point(plan)
-        else:
-            sub.set_point(plan, block.trust_m)
+        try:
+            if block.trust_m is None:
+                sub.set_point(plan)
+            else:
+                sub.set_point(plan, block.trust_m)
+        except NonFiniteParameterError as exc:  # reported as this block's failed solve; the plan is kept
+            status = f"error ({exc})"
+            return None, {"block": block.name, "status": status, "attempts": [status], "solver": "", "setup_s": 0.0,
+                          "solve_s": 0.0, "solver_iterations": None, "surrogate": None, "trust_m": block.trust_m}
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # cvxpy's notes on inaccurate solves: the status is recorded instead
             report = solve_problem(block.name, sub.problem, self.settings.solvers)
@@ -122,22 +166,24 @@ class BCDSolver:
             stats["setup_s"] += report.setup_s
         stats["solves"] += 1
         stats["solve_s"] += report.solve_s
+        stats["solver_iterations"] += report.iterations or 0
         entry = {"block": block.name, "status": report.status, "attempts": list(report.attempts),
                  "solver": report.solver, "setup_s": report.setup_s, "solve_s": report.solve_s,
-                 "surrogate": report.objective, "trust_m": block.trust_m}
+                 "solver_iterations": report.iterations, "surrogate": report.objective, "trust_m": block.trust_m}
         if not report.usable:
             return None, entry
-        if block.name == "P2.1":
-            cand = Plan(u=plan.u, j=plan.j, p_gd=plan.p_gd, p_j=plan.p_j, schedule=sub.schedule())
-        elif block.name == "P2.2b":
-            p_gd, p_j = sub.powers()
-            cand = Plan(u=plan.u, j=plan.j, p_gd=np.where(plan.schedule >= 0, p_gd, 0.0), p_j=p_j,
-                        schedule=plan.schedule)
-        else:
-            u, j = sub.positions()
-            cand = Plan(u=u, j=j, p_gd=plan.p_gd, p_j=plan.p_j, schedule=plan.schedule)
-        if not all(np.all(np.isfinite(getattr(cand, k))) for k in ("u", "j", "p_gd", "p_j")):
-            entry["status"] += " (non-finite values)"
+        try:  # Plan refuses NaN, infinite and absurdly large values (an inaccurate solve's junk)
+            if block.name == "P2.1":
+                cand = Plan(u=plan.u, j=plan.j, p_gd=plan.p_gd, p_j=plan.p_j, schedule=sub.schedule())
+            elif block.name == "P2.2b":
+                p_gd, p_j = sub.powers()
+                cand = Plan(u=plan.u, j=plan.j, p_gd=np.where(plan.schedule >= 0, p_gd, 0.0), p_j=p_j,
+                            schedule=plan.schedule)
+            else:
+                u, j = sub.positions()
+                cand = Plan(u=u, j=j, p_gd=plan.p_gd, p_j=plan.p_j, schedule=plan.schedule)
+        except PlanError as exc:
+            entry["status"] += f" (unusable values: {exc})"
             return None, entry
         return cand, entry
 
@@ -154,15 +200,15 @@ class BCDSolver:
         else:  # the configured start first, then the other one if the first misses a constraint (e.g. R_min)
             order = [st.start] + [other for other in STARTS if other != st.start]
             starts = [(name, initial_plan(s, st.scheme, name)) for name in order]
-        tried = {}
+        tried, rejected = {}, {}
         for name, candidate in starts:
             score = score_plan(s, candidate)
-            if score.feasible:
+            if score.feasible and np.isfinite(score.asse):
                 plan, start_name = candidate, name
                 break
-            tried[name] = score.violations
+            tried[name], rejected[name] = score.violations, score
         else:
-            raise SolverError(f"no feasible starting plan; violations by start: {tried}")
+            raise SolverError(_infeasible_start_message(s, rejected), violations=tried)
         best = score.asse
         history = [{"iteration": 0, "asse": best, "asse_exact": score.asse_exact, "start": start_name,
                     "rejected_starts": tried, "blocks": []}]
@@ -176,11 +222,14 @@ class BCDSolver:
                 accepted = False
                 if cand is not None:
                     cand_score = score_plan(s, cand)
-                    entry["asse"] = cand_score.asse
-                    entry["feasible"] = cand_score.feasible
-                    if not cand_score.feasible:
+                    finite = bool(np.isfinite(cand_score.asse) and np.isfinite(cand_score.asse_exact))
+                    entry["asse"] = cand_score.asse if finite else None
+                    entry["feasible"] = cand_score.feasible and finite
+                    if not finite:
+                        entry["status"] += " (non-finite ASSE)"
+                    elif not cand_score.feasible:
                         entry["violations"] = cand_score.violations
-                    accepted = cand_score.feasible and cand_score.asse >= best - 1e-12
+                    accepted = entry["feasible"] and cand_score.asse >= best - 1e-12
                     if accepted:
                         plan, best, score = cand, cand_score.asse, cand_score
                 entry["accepted"] = accepted

@@ -22,6 +22,11 @@ The interference at P (ITnew1) is ``P_J rho0 (u_L / L^alpha_L + mu u_N / L^alpha
 (lambdasca); minimum distances use the tangent of the squared distance (Da-Dc; the paper's Db is
 not the standard first-order bound). Every bound is tight at the current plan, so that plan is
 feasible for the subproblem and its surrogate objective equals its true ASSE.
+
+Implementation: every cone is stated explicitly and stacked into one cvxpy constraint per cone type
+(:mod:`solvers.cones`), and the SCA point is one parameter vector (:mod:`solvers.params`). With
+cvxpy's atoms (exp, log, logistic, norm, power) P2.3b's first compile took about 4 s and each
+Clarabel solve about twice as long; the feasible set is the same.
 """
 
 from __future__ import annotations
@@ -33,12 +38,15 @@ from uav_secure_env import Plan
 from uav_secure_env.scenario import Scenario
 
 from . import bounds
+from .cones import ConeSet
+from .params import ParameterPack
 from .sca_point import DEG, LENGTH_SCALE_M, SHARED_KEYS, trajectory_point
 
 __all__ = ["HorizontalSubproblem", "POWER_SCALE_W"]
 
 LN2 = float(np.log(2.0))
 POWER_SCALE_W = 100.0
+_PAIRS = (("u", "j"), ("u", "e"), ("j", "e"))  # the minimum-distance pairs (Da-Dc)
 
 
 class HorizontalSubproblem:
@@ -61,103 +69,117 @@ class HorizontalSubproblem:
         self.q_u = cp.Variable((n, 2), name="q_U")
         self.q_j = cp.Variable((n, 2), name="q_J")
         V = lambda name, size=n: cp.Variable(size, name=name)  # noqa: E731
-        P = lambda name, size=n, **kw: cp.Parameter(size, name=name, **kw)  # noqa: E731
         x, t, theta, y, e_l, e_n, sse = (V(nm) for nm in ("x_k", "t_kU", "theta_kU", "y_JE", "e_L", "e_N", "R_sec_lb"))
-        theta_jp, phi_jp, p_l, p_n = V("theta_JP"), V("phi_JP"), V("p_L"), V("p_N")
-        t_l, t_n, u_l, u_n, delta = V("t_PL"), V("t_PN"), V("u_L"), V("u_N"), V("delta_JP")
-        # --- parameters: the SCA point and what the other blocks fix
-        self.p = dict(
-            w=P("w_k", (n, 2)), z_u=P("z_U", nonneg=True), f_c=P("f_const"), f_x=P("f_x", nonpos=True),
-            f_t=P("f_t", nonpos=True), k5a=P("kappa5_a"), k5b=P("kappa5_b", nonneg=True),
-            w_l=P("w_L", nonneg=True), w_n=P("w_N", nonneg=True), ln_b_l=P("ln_b_L"), ln_b_n=P("ln_b_N"),
-            dz_je2=P("dz_JE2", nonneg=True), yy_a=P("yy_a", nonneg=True), yy_b=P("yy_b", nonneg=True),
-            y_cap=P("y_cap", nonneg=True), y0=P("y0", nonneg=True),
-            k1a=P("kappa1_a"), k1b=P("kappa1_b", nonneg=True), k2a=P("kappa2_a"), k2b=P("kappa2_b", nonneg=True),
-            k3a=P("kappa3_a"), k3b=P("kappa3_b", nonneg=True), b_u0=P("B_u0", (n, 2)), b_c=P("B_c"),
-            b_f0=P("B_f0"), b_f1=P("B_f1"), b_m=P("B_m", nonneg=True),
-            k4l_a=P("kappa4L_a"), k4l_g=P("kappa4L_g", (n, 2)), k4n_a=P("kappa4N_a"), k4n_g=P("kappa4N_g", (n, 2)),
-            ln_it_l=P("ln_it_L"), ln_it_n=P("ln_it_N"), it_gd=P("it_gd", nonneg=True),
-            e_cap_l=P("e_cap_L", nonneg=True), e_cap_n=P("e_cap_N", nonneg=True),
-            assign=cp.Parameter((k, n), nonneg=True, name="a"),
-        )
+        theta_jp, phi_jp, u_l, u_n, delta = V("theta_JP"), V("phi_JP"), V("u_L"), V("u_N"), V("delta_JP")
+        # --- parameters: the SCA point and what the other blocks fix, in one vector (solvers.params)
+        vec = ("z_u", "f_c", "f_x", "f_t", "k5a", "k5b", "w_l", "w_n", "ln_b_l", "ln_b_n", "dz_je2", "yy_a", "yy_b",
+               "y_cap", "y0", "k1a", "k1b", "k2a", "k2b", "k3a", "k3b", "b_c", "b_f0", "b_f1", "b_m", "k4l_a", "k4n_a",
+               "it_root_l", "it_root_n", "it_gd", "e_cap_l", "e_cap_n") + tuple(
+            f"D_{a_}{b_}_rhs" for a_, b_ in _PAIRS)
+        mat = ("w", "b_u0", "k4l_g", "k4n_g", "q_u0", "q_j0") + tuple(f"D_{a_}{b_}_grad" for a_, b_ in _PAIRS)
+        shapes = {**{key: n for key in vec}, **{key: (n, 2) for key in mat}, "assign": (k, n), "radius": ()}
+        for uav in ("u", "j"):
+            shapes.update({f"lambda0_{uav}": n - 1, f"lambda_const_{uav}": n - 1, f"v0_{uav}": (n - 1, 2)})
+        self.p = ParameterPack(shapes, "P2.3b_point")
         p = self.p
         c = s.plos_a * np.exp(s.plos_a * s.plos_b)  # a e^{ab} of (A)
         e_hat = s.e_track[:, :2] / L
         w_p = s.pu_xy / L
+        ones = np.ones(n)
+        # Every cone is stated explicitly and stacked (solvers.cones): one cvxpy object per cone type
+        # compiles far faster than the atoms' own cones, and with fewer auxiliary variables.
+        cones = ConeSet()
         cons = []
-        # U's rate (secure2lb) with F1 and the convex t-constraint
-        off_u = cp.Variable((n, 2), name="q_U_minus_w_k")  # keeps the norms parameter-free (DPP)
-        cons += [off_u == self.q_u - p["w"],
-                 t >= cp.power(cp.norm(cp.hstack([off_u, cp.reshape(p["z_u"], (n, 1), order="C")]), 2, axis=1),
-                               s.alpha_los, approx=False),
-                 x >= 1 + c * cp.exp(-s.plos_b * theta),
-                 theta <= p["k5a"] - cp.multiply(p["k5b"], cp.norm(off_u, 2, axis=1))]  # F1
+        # U's rate (secure2lb) with F1 and the convex t-constraint t >= d_kU^alpha_L
+        off_u = self.q_u - p["w"]
+        d_u, r_u = V("d_kU"), V("r_kU")  # 3D and horizontal distance to the scheduled GD (upper bounds)
+        cones.norm_le([off_u[:, 0], off_u[:, 1], p["z_u"]], d_u)
+        cones.pow_ge(t, ones, d_u, 1.0 / s.alpha_los)  # t >= d_u^alpha_L
+        cones.exp_le(-s.plos_b * theta, (x - 1) / c)  # x >= 1 + c e^{-b theta}
+        cones.norm_le([off_u[:, 0], off_u[:, 1]], r_u)
+        cons += [theta <= p["k5a"] - cp.multiply(p["k5b"], r_u)]  # F1
         rate_u = p["f_c"] + cp.multiply(p["f_x"], x) + cp.multiply(p["f_t"], t)
-        # E's worst-case rate through the jamming ratio y (yySCA)
-        dist_je = cp.norm(self.q_j - e_hat, 2, axis=1) + s.r_e_m / L
-        cons += [cp.square(dist_je) + p["dz_je2"] <= p["yy_a"] - cp.multiply(p["yy_b"], y), y >= 0, y <= p["y_cap"],
-                 e_l >= cp.logistic(p["ln_b_l"] - cp.log(1 + cp.multiply(p["y0"], y))),
-                 e_n >= cp.logistic(p["ln_b_n"] - cp.log(1 + cp.multiply(p["y0"], y)))]
+        # E's worst-case rate through the jamming ratio y (yySCA); l_y <= ln(1 + y0 y) is shared by
+        # both logistic terms, e_h >= logistic(z_h) is exp(-e_h) + exp(z_h - e_h) <= 1
+        d_je, l_y = V("d_JE"), V("ln_1p_y")
+        cones.norm_le([self.q_j[:, 0] - e_hat[:, 0], self.q_j[:, 1] - e_hat[:, 1]], d_je)
+        cones.square_le(d_je + s.r_e_m / L, p["yy_a"] - cp.multiply(p["yy_b"], y) - p["dz_je2"])
+        cones.log_ge(1 + cp.multiply(p["y0"], y), l_y)
+        cons += [y >= 0, y <= p["y_cap"]]
+        for e_h, ln_b in ((e_l, p["ln_b_l"]), (e_n, p["ln_b_n"])):
+            v = cp.Variable((2, n), name=f"logistic_{e_h.name()}")
+            cones.exp_le(-e_h, v[0])
+            cones.exp_le(ln_b - l_y - e_h, v[1])
+            cons += [v[0] + v[1] <= 1]
         cons += [sse <= (rate_u - cp.multiply(p["w_l"], e_l) - cp.multiply(p["w_n"], e_n)) / LN2,
                  p["assign"] @ sse / n >= s.r_min_bps_hz * (1 + 10 * margin)]  # p01r
         # IT at P (ITnew1) with (A)-(E) made convex. u_h is the share of Gamma taken by J's LoS / NLoS
         # interference and p_N is divided by its value at the SCA point, so that every variable is O(1).
-        r_jp = cp.norm(self.q_j - w_p, 2, axis=1)
+        # The share u_h >= c_h / (p_h t_h) (c_h = it_root_h^3, p_h and t_h the affine lower bounds (A, C, E))
+        # is the product u_h p_h t_h >= c_h, stated as a rotated cone and a 3D power cone (instead of
+        # ln p_h + ln t_h + ln u_h >= ln c_h: three exponential cones, with which Clarabel often stalled
+        # short of its tolerance).
+        r_jp = V("r_JP")
+        cones.norm_le([self.q_j[:, 0] - w_p[0], self.q_j[:, 1] - w_p[1]], r_jp)
+        delta_sq = V("delta_JP_sq")
+        cones.square_le(delta, delta_sq)
         cons += [delta == cp.sum(cp.multiply(p["b_u0"], self.q_j), axis=1) - p["b_c"],
-                 theta_jp >= DEG * (p["b_f0"] + cp.multiply(p["b_f1"], delta) + cp.multiply(p["b_m"],
-                                                                                         cp.square(delta)) / 2),  # B
-                 p_l <= p["k1a"] - cp.multiply(p["k1b"], theta_jp),  # Aconvex
-                 phi_jp <= DEG * (p["k3a"] - cp.multiply(p["k3b"], r_jp)),  # Dconvex
-                 p_n <= p["k2a"] + cp.multiply(p["k2b"], phi_jp),  # Cconvex (scaled by p_N at the SCA point)
-                 t_l <= p["k4l_a"] + cp.sum(cp.multiply(p["k4l_g"], self.q_j), axis=1),  # Econvex, h = L
-                 t_n <= p["k4n_a"] + cp.sum(cp.multiply(p["k4n_g"], self.q_j), axis=1),  # Econvex, h = N
-                 cp.log(p_l) + cp.log(t_l) + cp.log(u_l) >= p["ln_it_l"],
-                 cp.log(p_n) + cp.log(t_n) + cp.log(u_n) >= p["ln_it_n"],
-                 u_l + u_n + p["it_gd"] <= 1 - margin]  # ITnew1 divided by Gamma
+                 theta_jp >= DEG * (p["b_f0"] + cp.multiply(p["b_f1"], delta)
+                                    + cp.multiply(p["b_m"], delta_sq) / 2),  # B
+                 phi_jp <= DEG * (p["k3a"] - cp.multiply(p["k3b"], r_jp))]  # Dconvex
+        p_l = p["k1a"] - cp.multiply(p["k1b"], theta_jp)  # Aconvex
+        p_n = p["k2a"] + cp.multiply(p["k2b"], phi_jp)  # Cconvex (scaled by p_N at the SCA point)
+        t_l = p["k4l_a"] + cp.sum(cp.multiply(p["k4l_g"], self.q_j), axis=1)  # Econvex, h = L
+        t_n = p["k4n_a"] + cp.sum(cp.multiply(p["k4n_g"], self.q_j), axis=1)  # Econvex, h = N
+        for h, p_h, t_h, u_h in (("L", p_l, t_l, u_l), ("N", p_n, t_n, u_n)):
+            g_h = V(f"g_{h}")  # g_h^2 <= p_h t_h, g_h^(2/3) u_h^(1/3) >= it_root_h
+            cones.hyperbolic_le(g_h, p_h, t_h)
+            cones.pow_ge(g_h, u_h, p[f"it_root_{h.lower()}"], 2.0 / 3.0)
+        cons += [u_l + u_n + p["it_gd"] <= 1 - margin]  # ITnew1 divided by Gamma
         # bounded slacks: none of these cuts a feasible trajectory, they keep the interior-point steps tame
         cons += [theta >= 0, x <= 1 + c, t <= 1e3, e_l <= p["e_cap_l"], e_n <= p["e_cap_n"]]
         # kinematics, propulsion and distances per UAV
-        self._lam, self._speed_par = {}, {}
         for uav, q in (("u", self.q_u), ("j", self.q_j)):
             start, end = s.endpoints(uav)
             cons += [q[0] == start[:2] / L, q[-1] == end[:2] / L]  # p01n
             step = q[1:] - q[:-1]
-            speed = cp.norm(step, 2, axis=1)
+            # speed >= ||step||, with speed^2 <= speed_sq and speed^3 <= speed_cu: the propulsion power
+            # grows with all three, so the budget makes these bounds exact
+            speed, speed_sq, speed_cu = (cp.Variable(n - 1, name=f"{nm}_{uav.upper()}")
+                                         for nm in ("speed", "speed_sq", "speed_cu"))
+            cones.norm_le([step[:, 0], step[:, 1]], speed)
+            cones.square_le(speed, speed_sq)
+            cones.pow_ge(speed_cu, np.ones(n - 1), speed, 1.0 / 3.0)
             cons += [speed <= s.v_xy_max_mps * s.slot_s / L * (1 - margin)]  # p01k
             lam = cp.Variable(n - 1, name=f"lambda_{uav.upper()}")
-            lam0 = cp.Parameter(n - 1, nonneg=True, name=f"lambda0_{uav.upper()}")
-            lam_c = cp.Parameter(n - 1, name=f"lambda_const_{uav.upper()}")
-            v_prev = cp.Parameter((n - 1, 2), name=f"v0_{uav.upper()}")
-            self._lam[uav], self._speed_par[uav] = (lam, lam0, lam_c), v_prev
+            lam0, lam_c, v_prev = p[f"lambda0_{uav}"], p[f"lambda_const_{uav}"], p[f"v0_{uav}"]
             r = s.rotor(uav)
             to_mps = L / s.slot_s
             v0sq = r["induced_velocity"] ** 2
-            power = (r["p0"] * (1 + 3 * to_mps**2 * cp.sum(cp.square(step), axis=1) / r["tip_speed"] ** 2)
+            power = (r["p0"] * (1 + 3 * to_mps**2 * speed_sq / r["tip_speed"] ** 2)
                      + 0.5 * r["fuselage_drag_ratio"] * r["air_density"] * r["rotor_solidity"] * r["disc_area"]
-                     * to_mps**3 * cp.power(speed, 3) + r["p1"] * lam)
+                     * to_mps**3 * speed_cu + r["p1"] * lam)
             budget = s.budgets(uav)[0]
-            cons += [cp.sum(power) / (n - 1) / POWER_SCALE_W <= budget * (1 - margin) / POWER_SCALE_W,  # shuipingslack
-                     # lambdasca: lam0^2 + 2 lam0 (lam - lam0) + (2 v0^T (v - v0) + |v0|^2) / v_0^2, with the
-                     # parameter-only part -lam0^2 - |v0|^2 / v_0^2 precomputed in lam_c (DPP)
-                     cp.power(lam, -2) <= lam_c + 2 * cp.multiply(lam0, lam)
-                     + 2 * to_mps * cp.sum(cp.multiply(v_prev, step), axis=1) / v0sq]
-        self._dist = {}
-        for a_, b_ in (("u", "j"), ("u", "e"), ("j", "e")):
-            g = cp.Parameter((n, 2), name=f"D_{a_}{b_}_grad")
-            rhs = cp.Parameter(n, name=f"D_{a_}{b_}_rhs")
+            cons += [cp.sum(power) / (n - 1) / POWER_SCALE_W <= budget * (1 - margin) / POWER_SCALE_W]  # shuipingslack
+            # lambdasca: lam^-2 <= lam0^2 + 2 lam0 (lam - lam0) + (2 v0^T (v - v0) + |v0|^2) / v_0^2, with the
+            # parameter-only part -lam0^2 - |v0|^2 / v_0^2 precomputed in lam_c (DPP); lam^-2 <= g is the
+            # power cone lam^(2/3) g^(1/3) >= 1
+            lam_rhs = (lam_c + 2 * cp.multiply(lam0, lam)
+                       + 2 * to_mps * cp.sum(cp.multiply(v_prev, step), axis=1) / v0sq)
+            cones.pow_ge(lam, lam_rhs, np.ones(n - 1), 2.0 / 3.0)
+        for a_, b_ in _PAIRS:
             qa = self.q_u if a_ == "u" else self.q_j
             qb = self.q_j if b_ == "j" else e_hat
-            cons += [cp.sum(cp.multiply(g, qa - qb), axis=1) >= rhs]  # Da-Dc
-            self._dist[(a_, b_)] = (g, rhs)
+            cons += [cp.sum(cp.multiply(p[f"D_{a_}{b_}_grad"], qa - qb), axis=1) >= p[f"D_{a_}{b_}_rhs"]]  # Da-Dc
         # trust region around the SCA point (the bounds are global, the region only keeps steps modest)
-        self.radius = cp.Parameter(nonneg=True, name="trust_radius")
-        self.q_u0 = cp.Parameter((n, 2), name="q_U0")
-        self.q_j0 = cp.Parameter((n, 2), name="q_J0")
-        cons += [cp.abs(self.q_j - self.q_j0) <= self.radius]
+        radius, q_u0, q_j0 = p["radius"], p["q_u0"], p["q_j0"]
+        cons += [self.q_j - q_j0 <= radius, q_j0 - self.q_j <= radius]
         if fix_u:
-            cons += [self.q_u == self.q_u0]
+            cons += [self.q_u == q_u0]
         else:
-            cons += [cp.abs(self.q_u - self.q_u0) <= self.radius]
+            cons += [self.q_u - q_u0 <= radius, q_u0 - self.q_u <= radius]
+        cons += cones.constraints()
+        self.cone_counts = cones.counts
         self.problem = cp.Problem(cp.Maximize(cp.sum(sse) / n), cons)
         if not self.problem.is_dpp():
             bad = [str(c)[:90] for c in cons if not c.is_dpp()]
@@ -165,30 +187,33 @@ class HorizontalSubproblem:
 
     # ------------------------------------------------------------------ SCA point
     def set_point(self, plan: Plan, trust_radius_m: float = 100.0) -> None:
-        """Expand every bound at ``plan``; moves are limited to ``trust_radius_m`` per coordinate."""
+        """Expand every bound at ``plan``; moves are limited to ``trust_radius_m`` per coordinate.
+
+        Raises :class:`~solvers.params.NonFiniteParameterError` if the point has non-finite values.
+        """
         s, p, L = self.scenario, self.p, LENGTH_SCALE_M
-        self.radius.value = trust_radius_m / L
+        p["radius"] = trust_radius_m / L
         pt = trajectory_point(s, plan)
         for key in SHARED_KEYS + ("dz_je2",):
-            p[key].value = pt[key]
+            p[key] = pt[key]
         u, j, e, w = pt["u"], pt["j"], pt["e"], pt["w"]
-        p["w"].value, p["z_u"].value = w, u[:, 2]
+        p["w"], p["z_u"] = w, u[:, 2]
         c0, c1 = bounds.arctan_lower_in_distance(u[:, 2], pt["r_u"])
-        p["k5a"].value, p["k5b"].value = DEG * c0, DEG * c1  # F1
+        p["k5a"], p["k5b"] = DEG * c0, DEG * c1  # F1
         # IT: the bounds in the horizontal position of J
         wp = s.pu_xy / L
         off, r_j, z_j = pt["off_jp"], pt["r_jp"], pt["z_j"]
         a3, b3 = bounds.arctan_lower_in_distance(z_j, r_j)
-        p["k3a"].value, p["k3b"].value = a3, b3
+        p["k3a"], p["k3b"] = a3, b3
         unit = np.where(r_j[:, None] > 1e-12, off / np.maximum(r_j, 1e-12)[:, None], np.array([1.0, 0.0]))
-        p["b_u0"].value = unit
-        p["b_c"].value = unit @ wp + r_j
+        p["b_u0"] = unit
+        p["b_c"] = unit @ wp + r_j
         f0b, f1b, mb = bounds.arctan_upper_in_linear_distance(z_j, r_j)
-        p["b_f0"].value, p["b_f1"].value, p["b_m"].value = f0b, f1b, mb
+        p["b_f0"], p["b_f1"], p["b_m"] = f0b, f1b, mb
         for key, alpha in (("k4l", s.alpha_los), ("k4n", s.alpha_nlos)):
             val, g_o, _ = bounds.distance_power_tangent(off, z_j, alpha)
-            p[f"{key}_a"].value = val - np.sum(g_o * j[:, :2], axis=1)
-            p[f"{key}_g"].value = g_o
+            p[f"{key}_a"] = val - np.sum(g_o * j[:, :2], axis=1)
+            p[f"{key}_g"] = g_o
         # propulsion slacks
         for uav, pos in (("u", plan.u), ("j", plan.j)):
             v = np.diff(pos[:, :2], axis=0) / s.slot_s
@@ -196,20 +221,21 @@ class HorizontalSubproblem:
             v0 = s.rotor(uav)["induced_velocity"]
             xx = speed**2 / (2 * v0**2)
             lam0 = np.sqrt(1.0 / (np.sqrt(1.0 + xx**2) + xx))
-            self._lam[uav][1].value = lam0
-            self._lam[uav][2].value = -(lam0**2) - speed**2 / v0**2
-            self._speed_par[uav].value = v
+            p[f"lambda0_{uav}"] = lam0
+            p[f"lambda_const_{uav}"] = -(lam0**2) - speed**2 / v0**2
+            p[f"v0_{uav}"] = v
         # minimum distances: tangent of the squared distance, vacuous where the altitude gap suffices
         d2min = (s.d_min_m / L) ** 2
         pos = {"u": u, "j": j, "e": e}
-        for (a_, b_), (g_par, rhs_par) in self._dist.items():
+        for a_, b_ in _PAIRS:
             delta = pos[a_][:, :2] - pos[b_][:, :2]
             dz2 = (pos[a_][:, 2] - pos[b_][:, 2]) ** 2
             needed = dz2 < d2min * (1 + 1e-6)
-            g_par.value = np.where(needed[:, None], 2 * delta, 0.0)
-            rhs_par.value = np.where(needed, d2min * (1 + 1e-6) - dz2 + np.sum(delta**2, axis=1), -1.0)
-        self.q_u0.value, self.q_j0.value = u[:, :2], j[:, :2]
+            p[f"D_{a_}{b_}_grad"] = np.where(needed[:, None], 2 * delta, 0.0)
+            p[f"D_{a_}{b_}_rhs"] = np.where(needed, d2min * (1 + 1e-6) - dz2 + np.sum(delta**2, axis=1), -1.0)
+        p["q_u0"], p["q_j0"] = u[:, :2], j[:, :2]
         self._z = (plan.u[:, 2], plan.j[:, 2])
+        p.commit()
 
     def positions(self) -> tuple[np.ndarray, np.ndarray]:
         """New (U, J) positions in metres with the altitudes kept; endpoints exact."""

@@ -9,6 +9,8 @@ from uav_secure_env import Plan, physics
 from uav_secure_env.scenario import Scenario
 
 from .channels import jammer_pu_gain, scheduled_channels
+from .cones import ConeSet
+from .params import ParameterPack
 
 __all__ = ["PowerSubproblem", "power_surrogate"]
 
@@ -52,22 +54,21 @@ class PowerSubproblem:
         self.r_u = cp.Variable(n, name="ln_1p_snr_U")
         self.r_j = cp.Variable(n, name="ln_1p_jnr_E")
         self.sse = cp.Variable(n, name="R_sec_lb")
-        par = lambda name, nonneg=True: cp.Parameter(n, nonneg=nonneg, name=name)  # noqa: E731
-        self.c_u, self.w_u, self.c_j, self.w_j = par("c_U"), par("P_kU^L"), par("c_JE"), par("w_JE")
-        self.g_p, self.g_j, self.g_0 = par("g_p", False), par("g_j", False), par("g_0", False)
-        self.it_j, self.it_gd = par("it_J"), par("it_gd")
-        self.active = par("active")
-        self.assign = cp.Parameter((k, n), nonneg=True, name="a")
-        surrogate = (cp.multiply(self.w_u, self.r_u) + cp.multiply(self.w_j, self.r_j) + cp.multiply(self.g_p, self.p)
-                     + cp.multiply(self.g_j, self.pj) + self.g_0) / LN2
-        eta = self.assign @ self.sse / n
-        constraints = [
-            self.r_u <= cp.log(1 + cp.multiply(self.c_u, self.p)),
-            self.r_j <= cp.log(1 + cp.multiply(self.c_j, self.pj)),
+        # the point in one parameter vector (solvers.params): c_U, P_kU^L, c_JE, w_JE, the Taylor terms
+        # g_p, g_j, g_0, the IT coefficients, the active-slot mask and the one-hot schedule
+        pk = self.params = ParameterPack({**{key: n for key in ("c_u", "w_u", "c_j", "w_j", "g_p", "g_j", "g_0", "it_j",
+                                                              "it_gd", "active")}, "assign": (k, n)}, "P2.2b_point")
+        surrogate = (cp.multiply(pk["w_u"], self.r_u) + cp.multiply(pk["w_j"], self.r_j)
+                     + cp.multiply(pk["g_p"], self.p) + cp.multiply(pk["g_j"], self.pj) + pk["g_0"]) / LN2
+        eta = pk["assign"] @ self.sse / n
+        cones = ConeSet()
+        cones.log_ge(1 + cp.multiply(pk["c_u"], self.p), self.r_u)
+        cones.log_ge(1 + cp.multiply(pk["c_j"], self.pj), self.r_j)
+        constraints = cones.constraints() + [
             self.sse <= surrogate,  # zhankai2
             eta >= s.r_min_bps_hz * (1 + r_min_margin),  # p01r
-            cp.multiply(self.it_j, self.pj) + cp.multiply(self.it_gd, self.p) <= 1 - it_margin,  # IT / Gamma
-            cp.sum(cp.multiply(self.active, self.p)) <= n * s.p_gd_avg_w / s.p_gd_max_w,  # p01b
+            cp.multiply(pk["it_j"], self.pj) + cp.multiply(pk["it_gd"], self.p) <= 1 - it_margin,  # IT / Gamma
+            cp.sum(cp.multiply(pk["active"], self.p)) <= n * s.p_gd_avg_w / s.p_gd_max_w,  # p01b
             cp.sum(self.pj) <= n * s.p_j_avg_w / s.p_j_max_w,  # p01f
             self.p >= 0, self.p <= 1, self.pj >= 0, self.pj <= 1,  # p01c, p01g
         ]
@@ -100,12 +101,14 @@ class PowerSubproblem:
             g_p = g_p - w * c / d0
             g_j = g_j - w * c_j / d0
             g_0 = g_0 - w * (np.log(d0) - (c * p0 + c_j * pj0) / d0)
-        self.c_u.value, self.w_u.value, self.c_j.value, self.w_j.value = c_u, w_u, c_j, w_l + w_n
-        self.g_p.value, self.g_j.value, self.g_0.value = g_p, g_j, g_0
-        self.it_j.value = s.p_j_max_w * jammer_pu_gain(s, j) / s.gamma_w
-        self.it_gd.value = s.p_gd_max_w * ch.gain_pu / s.gamma_w
-        self.active.value = act
-        self.assign.value = (plan.schedule[None, :] == np.arange(s.n_gds)[:, None]).astype(float)
+        pk = self.params
+        pk["c_u"], pk["w_u"], pk["c_j"], pk["w_j"] = c_u, w_u, c_j, w_l + w_n
+        pk["g_p"], pk["g_j"], pk["g_0"] = g_p, g_j, g_0
+        pk["it_j"] = s.p_j_max_w * jammer_pu_gain(s, j) / s.gamma_w
+        pk["it_gd"] = s.p_gd_max_w * ch.gain_pu / s.gamma_w
+        pk["active"] = act
+        pk["assign"] = (plan.schedule[None, :] == np.arange(s.n_gds)[:, None]).astype(float)
+        pk.commit()
 
     def powers(self) -> tuple[np.ndarray, np.ndarray]:
         """(P_k[n], P_J[n]) in watts, clipped to their boxes (solver round-off)."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import platform
 import time
@@ -14,12 +15,12 @@ from typing import Any
 from uav_secure_env import Plan, Scenario, __version__, score_plan
 from uav_secure_env.scenario import atomic_write_text, read_json
 
-from .bcd import BCDSolver, SolverSettings
+from .bcd import BCDSolver, SolverError, SolverSettings
 
 __all__ = ["SolveResult", "solve", "cache_key", "default_cache_dir", "SOLVER_REVISION"]
 
 #: Bumped whenever a change to the algorithm can change its answer, so that old cache entries are not reused.
-SOLVER_REVISION = 3
+SOLVER_REVISION = 4
 
 
 def default_cache_dir() -> Path:
@@ -49,9 +50,10 @@ class SolveResult:
     """A finished solve: the plan (Plan schema), its true ASSE, the per-iteration history and context.
 
     JSON keys: ``plan`` (the Plan schema), ``asse`` (score_plan's ASSE of the plan), ``asse_exact``,
-    ``feasible``, ``history`` (per iteration: true ASSE, and per block: status, attempts, setup and
-    solve time, surrogate objective, candidate ASSE, accepted), ``timings``, ``scenario``,
-    ``settings``, ``versions`` and ``cache_key``.
+    ``feasible``, ``iterations``, ``failed_solves`` (every solve that was not ``optimal`` at the first
+    solver's first attempt, with the status of each attempt), ``history`` (per iteration: true ASSE, and per
+    block: status, attempts, setup and solve time, solver iterations, surrogate objective, candidate
+    ASSE, accepted), ``timings``, ``scenario``, ``settings``, ``versions`` and ``cache_key``.
     """
 
     plan: Plan
@@ -69,11 +71,27 @@ class SolveResult:
     def iterations(self) -> int:
         return len(self.history) - 1
 
+    @property
+    def failed_solves(self) -> list[dict]:
+        """Every subproblem solve that was not ``optimal`` at its first solver's first attempt (a raised
+        error, an infeasible, inaccurate or non-finite answer, a fallback): iteration, block, status,
+        every attempt (``"SOLVER:status"``) and whether its candidate plan was accepted after re-scoring."""
+        first_ok = [f"{self.settings.solvers[0]}:optimal"]
+        return [{"iteration": h["iteration"], "block": b["block"], "status": b["status"], "attempts": b["attempts"],
+                 "accepted": b.get("accepted", False)}
+                for h in self.history[1:] for b in h["blocks"] if list(b["attempts"]) != first_ok]
+
     def to_dict(self) -> dict[str, Any]:
         return {"asse": self.asse, "asse_exact": self.asse_exact, "feasible": self.feasible,
-                "plan": self.plan.to_dict(), "iterations": self.iterations, "history": self.history,
-                "timings": self.timings, "scenario": self.scenario.to_dict(), "settings": self.settings.to_dict(),
-                "versions": self.versions, "cache_key": self.cache_key}
+                "plan": self.plan.to_dict(), "iterations": self.iterations, "failed_solves": self.failed_solves,
+                "history": self.history, "timings": self.timings, "scenario": self.scenario.to_dict(),
+                "settings": self.settings.to_dict(), "versions": self.versions, "cache_key": self.cache_key}
+
+    def check_finite(self) -> None:
+        """Raise :class:`~solvers.bcd.SolverError` naming the first NaN or infinite number in the result."""
+        where = _first_nonfinite(self.to_dict())
+        if where is not None:
+            raise SolverError(f"the solver's result holds a non-finite value at {where}; it is not returned")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "SolveResult":
@@ -85,8 +103,12 @@ class SolveResult:
                    versions=data["versions"], cache_key=data["cache_key"])
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write the result JSON atomically."""
-        atomic_write_text(path, json.dumps(self.to_dict(), indent=1) + "\n")
+        """Write the result JSON atomically (a temporary file in the same folder, then a rename).
+
+        Strict JSON: a NaN or infinity raises :class:`~solvers.bcd.SolverError` instead of being written.
+        """
+        self.check_finite()
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "SolveResult":
@@ -102,7 +124,10 @@ def solve(scenario: Scenario | None = None, settings: SolverSettings | None = No
     """Solve ``scenario`` with Algorithm 1 (or a benchmark scheme), reusing a cached result when present.
 
     A cached result is re-scored with ``score_plan`` before it is trusted; one whose score differs
-    (a changed physics model) is solved again.
+    (a changed physics model) is solved again. Raises :class:`~solvers.bcd.SolverError` when no
+    starting plan is feasible (a one-line report naming each violated constraint) or, as a guard, when
+    the result would hold a NaN; a failed subproblem solve never ends the run: its block keeps the
+    best feasible plan so far and the status of each attempt is recorded (``failed_solves``).
     """
     scenario = scenario or Scenario.paper_default()
     settings = settings or SolverSettings()
@@ -124,6 +149,24 @@ def solve(scenario: Scenario | None = None, settings: SolverSettings | None = No
                          history=history, timings={"total_s": total, "build_s": solver.build_s,
                                                    "blocks": solver.timings()},
                          scenario=scenario, settings=settings, versions=_versions(), cache_key=key)
+    result.check_finite()
     if use_cache:
         result.save(path)
     return result
+
+
+def _first_nonfinite(obj: Any, path: str = "result") -> str | None:
+    """The JSON path of the first NaN or infinite float in ``obj`` (dicts, lists, numbers), or None."""
+    if isinstance(obj, float):
+        return None if math.isfinite(obj) else path
+    if isinstance(obj, dict):
+        for key, value in obj.items():
+            found = _first_nonfinite(value, f"{path}.{key}")
+            if found:
+                return found
+    elif isinstance(obj, (list, tuple)):
+        for i, value in enumerate(obj):
+            found = _first_nonfinite(value, f"{path}[{i}]")
+            if found:
+                return found
+    return None

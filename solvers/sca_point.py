@@ -31,7 +31,8 @@ def trajectory_point(s: Scenario, plan: Plan) -> dict[str, np.ndarray]:
     ``w_l``, ``w_n``, ``ln_b_l``, ``ln_b_n``, ``e_cap_l``, ``e_cap_n``; the jamming terms ``h_je2``,
     ``dz_je2``, ``y0``, ``yy_a``, ``yy_b``, ``y_cap`` (yySCA as ``D <= D0 (2 - y)``); J's geometry to
     P ``off_jp``, ``r_jp``, ``z_j`` and the IT terms ``k1a``, ``k1b`` (kappa_1), ``k2a``, ``k2b``
-    (kappa_2, divided by p_N at the point), ``ln_it_l``, ``ln_it_n``, ``it_gd``; the one-hot ``assign``.
+    (kappa_2, divided by p_N at the point), ``ln_it_l``, ``ln_it_n`` (logs of J's interference coefficients
+    over Gamma) and their cube roots ``it_root_l``, ``it_root_n``, ``it_gd``; the one-hot ``assign``.
     """
     L = LENGTH_SCALE_M
     ch = scheduled_channels(s, plan.schedule)
@@ -76,10 +77,12 @@ def trajectory_point(s: Scenario, plan: Plan) -> dict[str, np.ndarray]:
               k2a=(1 + cn * e2 * (1 - s.plos_b * th0)) / p_n0, k2b=cn * e2 * s.plos_b / p_n0,
               ln_it_l=np.log(pj * s.rho0 * L ** (-s.alpha_los) / s.gamma_w),
               ln_it_n=np.log(pj * s.rho0 * s.mu * L ** (-s.alpha_nlos) / s.gamma_w) - np.log(p_n0),
+              it_root_l=np.cbrt(pj * s.rho0 * L ** (-s.alpha_los) / s.gamma_w),
+              it_root_n=np.cbrt(pj * s.rho0 * s.mu * L ** (-s.alpha_nlos) / s.gamma_w / p_n0),
               it_gd=np.where(ch.active, plan.p_gd, 0.0) * ch.gain_pu / s.gamma_w,
               assign=(plan.schedule[None, :] == np.arange(s.n_gds)[:, None]).astype(float))
     return pt
 
 
 SHARED_KEYS = ("f_c", "f_x", "f_t", "w_l", "w_n", "ln_b_l", "ln_b_n", "e_cap_l", "e_cap_n", "y0", "yy_a", "yy_b",
-               "y_cap", "k1a", "k1b", "k2a", "k2b", "ln_it_l", "ln_it_n", "it_gd", "assign")
+               "y_cap", "k1a", "k1b", "k2a", "k2b", "it_root_l", "it_root_n", "it_gd", "assign")

@@ -139,3 +139,76 @@ def test_shipped_ppo_agent_reaches_90_percent_of_bcd(scenario):
     assert episode.score.feasible, episode.score.violations
     assert episode.score.asse >= 0.9 * bcd.asse
     assert episode.episode_return == pytest.approx(episode.score.asse, rel=1e-9)  # no penalty paid
+
+
+def test_killed_training_resumes_to_the_same_final_step_count(small, tmp_path):
+    """SIGINT and SIGTERM mid-run: a loadable checkpoint, then --resume alone reaches the requested total.
+
+    Both runs go in parallel to keep the test short; PPO with one environment updates every 320
+    steps, so 1,920 steps are six updates and the signal arrives after the first checkpoint.
+    """
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    scen = tmp_path / "small.json"
+    small.save(scen)
+    total = 1920
+    runs = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        out = tmp_path / sig.name
+        cmd = [sys.executable, "train.py", "--scenario", str(scen), "--out", str(out), "--n-envs", "1",
+               "--total-timesteps", str(total), "--checkpoint-freq", "320", "--eval-freq", "1000000", "--seed", "4"]
+        runs[sig] = (out, subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                           text=True))
+    deadline = time.monotonic() + 180
+    pending = dict(runs)
+    while pending and time.monotonic() < deadline:
+        for sig, (out, proc) in list(pending.items()):
+            if (out / "checkpoints" / "latest" / "settings.json").is_file():
+                assert proc.poll() is None, "the run ended before it could be interrupted: raise `total`"
+                proc.send_signal(sig)
+                del pending[sig]
+        time.sleep(0.05)
+    assert not pending, "no checkpoint appeared"
+    for sig, (out, proc) in runs.items():
+        log, _ = proc.communicate(timeout=120)
+        assert proc.returncode == 128 + sig, log
+        assert "Traceback" not in log and "--resume" in log, log
+        latest = out / "checkpoints" / "latest"
+        agent = TrainedAgent.load(latest)
+        steps = json.loads((latest / "settings.json").read_text())["num_timesteps"]
+        assert 0 < steps < total and steps % 320 == 0 and agent.model.num_timesteps == steps
+        assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["latest"]  # no partial save left
+    resumed = {sig: subprocess.Popen([sys.executable, "train.py", "--resume", str(out / "checkpoints" / "latest")],
+                                     cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+               for sig, (out, _) in runs.items()}
+    for sig, proc in resumed.items():
+        log, _ = proc.communicate(timeout=300)
+        assert proc.returncode == 0, log
+        out = runs[sig][0]
+        for sub in ("final", "checkpoints/latest"):  # the same folder: --resume carries on the run's settings
+            assert json.loads((out / sub / "settings.json").read_text())["num_timesteps"] == total
+            assert TrainedAgent.load(out / sub).model.num_timesteps == total
+        assert (out / "report.md").is_file()
+
+
+def test_sac_trains_saves_and_reloads(small, tmp_path):
+    """train.py --algo sac end to end: gradient steps happen (past learning_starts) and best/ reloads."""
+    import train
+
+    scen = tmp_path / "scenario.json"
+    small.save(scen)
+    code = train.main(["--algo", "sac", "--scenario", str(scen), "--out", str(tmp_path / "run"),
+                       "--total-timesteps", "2400", "--n-envs", "2", "--eval-freq", "1200",
+                       "--checkpoint-freq", "1200", "--seed", "1"])
+    assert code == 0
+    agent = TrainedAgent.load(tmp_path / "run" / "final")
+    assert agent.settings["algo"] == "sac" and agent.model.num_timesteps == 2400
+    assert agent.model._n_updates > 0  # SAC updated its networks after learning_starts
+    obs = np.zeros(agent.model.observation_space.shape, dtype=np.float32)
+    assert np.array_equal(agent.predict(obs)[0], agent.predict(obs)[0])
+    assert TrainedAgent.load(tmp_path / "run" / "best").settings["algo"] == "sac"

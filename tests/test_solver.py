@@ -92,6 +92,8 @@ def test_result_json_and_cache(small, results, tmp_path):
     data = json.loads(path.read_text())
     assert set(data["plan"]) == {"u", "j", "p_gd", "p_j", "schedule"} and data["asse"] == result.asse
     assert data["history"][0]["iteration"] == 0 and "P2.3b" in data["timings"]["blocks"]
+    assert data["timings"]["blocks"]["P2.3b"]["solver_iterations"] > 0
+    assert data["failed_solves"] == json.loads(json.dumps(result.failed_solves))  # every non-optimal solve, listed
     again = solve(small, SolverSettings(scheme="proposed", max_iterations=8), cache_dir=cache)
     assert again.asse == result.asse and again.cache_key == result.cache_key
     assert again.timings == result.timings  # served from the cache, not re-solved

@@ -5,6 +5,7 @@ Importing the package registers ``DualUAVSecure-v0``::
     import gymnasium as gym
     import uav_secure_env  # noqa: F401
     env = gym.make("DualUAVSecure-v0")
+    envs = gym.make_vec("DualUAVSecure-v0", num_envs=1024, vectorization_mode="vector_entry_point")
 """
 
 from gymnasium.envs.registration import register, registry
@@ -27,4 +28,5 @@ __all__ = ["DualUAVSecureEnv", "EnvConfig", "Plan", "PlanError", "PlanPolicy", "
 
 if "DualUAVSecure-v0" not in registry:
     register(id="DualUAVSecure-v0", entry_point="uav_secure_env.env:DualUAVSecureEnv",
+             vector_entry_point="uav_secure_env.vector_env:DualUAVSecureVectorEnv",
              max_episode_steps=MAX_EPISODE_STEPS)

@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from . import PlanPolicy, score_plan, straight_line_plan
-from .cli import load_scenario, print_json, run_cli
+from .cli import ArgumentParser, load_scenario, print_json, run_cli
 from .scenario import Scenario, atomic_write_text
 
 
@@ -70,8 +70,8 @@ def _demo(args) -> int:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(prog="python -m uav_secure_env", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(prog="python -m uav_secure_env", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("scenario", help="print the scenario as JSON")
     p.add_argument("--scenario", help="scenario JSON to validate and print (default: the paper's Table III)")

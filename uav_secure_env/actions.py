@@ -17,7 +17,7 @@ index  meaning
 :func:`encode_action` is the exact inverse: it returns the action that :func:`decode_action` maps
 back to a given velocity, power pair and schedule (up to floating-point rounding), which is how
 :class:`~uav_secure_env.policies.PlanPolicy` replays a plan. The projections
-(:func:`project_horizontal`, :func:`project_vertical`, :func:`cap_power`) make the speed, altitude,
+(:func:`project_horizontal_xy`, :func:`project_vertical`, :func:`cap_power`) make the speed, altitude,
 endpoint and average-power constraints hold by construction; each is the identity on moves and
 powers that already keep the plan feasible.
 """
@@ -26,8 +26,11 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["action_size", "decode_action", "encode_action", "project_horizontal", "project_vertical", "cap_power",
-           "IDX_U_VEL", "IDX_J_VEL", "IDX_P_GD", "IDX_P_J", "IDX_SCHEDULE"]
+from .xp import namespace, scalar
+
+__all__ = ["action_size", "decode_velocity", "decode_power", "decode_action", "encode_action", "project_horizontal_xy",
+           "project_vertical", "cap_power", "IDX_U_VEL", "IDX_J_VEL", "IDX_P_GD", "IDX_P_J",
+           "IDX_SCHEDULE"]
 
 IDX_U_VEL = slice(0, 3)
 IDX_J_VEL = slice(3, 6)
@@ -41,10 +44,17 @@ def action_size(n_gds: int) -> int:
     return 9 + n_gds
 
 
-def _decode_velocity(a: np.ndarray, v_xy_max: float, v_z_max: float) -> np.ndarray:
-    norm = np.hypot(a[..., 0], a[..., 1])
-    scale = v_xy_max / np.maximum(norm, 1.0)
-    return np.stack([a[..., 0] * scale, a[..., 1] * scale, a[..., 2] * v_z_max], axis=-1)
+def decode_velocity(a0, a1, a2, v_xy_max: float, v_z_max: float):
+    """Velocity ``(vx, vy, vz)`` in m/s of action entries in [-1, 1]: ``V_xy (a0, a1)`` radially
+    clipped to the disc of radius V_xy (p01k) and ``V_z a2`` (p01m). Floats or arrays."""
+    xp = namespace(a0)
+    scale = v_xy_max / xp.maximum(xp.sqrt(a0 * a0 + a1 * a1), 1.0)
+    return a0 * scale, a1 * scale, a2 * v_z_max
+
+
+def decode_power(a, p_max: float):
+    """Power in W of an action entry in [-1, 1]: ``p_max (a + 1) / 2`` (p01c, p01g)."""
+    return p_max * (a + 1.0) / 2.0
 
 
 def decode_action(scenario, action: np.ndarray):
@@ -54,12 +64,13 @@ def decode_action(scenario, action: np.ndarray):
     scheduled GD index or -1. Broadcasts over leading dimensions.
     """
     a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-    v_u = _decode_velocity(a[..., IDX_U_VEL], scenario.v_xy_max_mps, scenario.v_z_max_mps)
-    v_j = _decode_velocity(a[..., IDX_J_VEL], scenario.v_xy_max_mps, scenario.v_z_max_mps)
-    p_gd = scenario.p_gd_max_w * (a[..., IDX_P_GD] + 1.0) / 2.0
-    p_j = scenario.p_j_max_w * (a[..., IDX_P_J] + 1.0) / 2.0
+    s = scenario
+    v_u = np.stack(decode_velocity(a[..., 0], a[..., 1], a[..., 2], s.v_xy_max_mps, s.v_z_max_mps), axis=-1)
+    v_j = np.stack(decode_velocity(a[..., 3], a[..., 4], a[..., 5], s.v_xy_max_mps, s.v_z_max_mps), axis=-1)
+    p_gd = decode_power(a[..., IDX_P_GD], s.p_gd_max_w)
+    p_j = decode_power(a[..., IDX_P_J], s.p_j_max_w)
     k = np.argmax(a[..., IDX_SCHEDULE:], axis=-1)
-    schedule = np.where(k == scenario.n_gds, -1, k)
+    schedule = np.where(k == s.n_gds, -1, k)
     return v_u, v_j, p_gd, p_j, schedule
 
 
@@ -75,50 +86,61 @@ def encode_action(scenario, v_u, v_j, p_gd: float, p_j: float, schedule: int) ->
     return np.clip(a, -1.0, 1.0)
 
 
-def project_horizontal(current, proposed, target, max_step: float, intervals_left: int) -> np.ndarray:
-    """Keep the endpoint reachable: the next horizontal position given the proposed one.
+def project_horizontal_xy(cx, cy, px, py, tx, ty, max_step: float, intervals_left):
+    """Keep the endpoint reachable: the next horizontal position ``(x, y)`` given the proposed one.
 
-    ``proposed`` lies within ``max_step`` of ``current`` (the speed disc). After this move,
-    ``intervals_left`` flight intervals remain, so the next position must lie within
-    ``intervals_left * max_step`` of ``target`` (p01n). If the proposal is outside that disc it is
-    moved along the segment towards ``c``, the point reached by flying straight at ``target`` at full
-    speed, until it enters the disc; both discs are convex, so the result respects the speed limit
-    too. With no interval left the result is ``target`` exactly. Works on ``[..., 2]`` arrays.
+    ``(px, py)`` lies within ``max_step`` of the current position ``(cx, cy)`` (the speed disc).
+    After this move ``intervals_left`` flight intervals remain, so the next position must lie within
+    ``intervals_left * max_step`` of the target ``(tx, ty)`` (p01n). If the proposal is outside that
+    disc it is moved along the segment towards ``c``, the point reached by flying straight at the
+    target at full speed, until it enters the disc; both discs are convex, so the result respects
+    the speed limit too. With no interval left the result is the target exactly. Coordinates are
+    floats or arrays of one shape (``intervals_left`` too).
     """
-    current = np.asarray(current, dtype=float)
-    proposed = np.asarray(proposed, dtype=float)
-    target = np.asarray(target, dtype=float)
+    xp = namespace(cx)
     radius = intervals_left * max_step
-    e = proposed - target
-    ee = np.sum(e * e, axis=-1)
+    ex, ey = px - tx, py - ty
+    ee = ex * ex + ey * ey
     outside = ee > radius * radius
-    if intervals_left <= 0:
-        return np.broadcast_to(target, proposed.shape).copy()
-    if not np.any(outside):
-        return proposed
-    to_target = target - current
-    dist = np.sqrt(np.sum(to_target * to_target, axis=-1, keepdims=True))
-    c = current + to_target * (np.minimum(max_step, dist) / np.maximum(dist, 1e-300))
-    g = c - proposed
-    gg = np.sum(g * g, axis=-1)
-    eg = np.sum(e * g, axis=-1)
-    disc = np.maximum(eg * eg - gg * (ee - radius * radius), 0.0)
-    t = np.clip((-eg - np.sqrt(disc)) / np.maximum(gg, 1e-300), 0.0, 1.0)
-    moved = proposed + t[..., None] * g
-    return np.where(outside[..., None], moved, proposed)
+    if xp is scalar and not (outside and intervals_left > 0):  # the common cases, without the general formula
+        return (tx, ty) if intervals_left <= 0 else (px, py)
+    if xp is not scalar and not xp.any(outside):
+        done = intervals_left <= 0
+        return xp.where(done, tx, px), xp.where(done, ty, py)
+    dx, dy = tx - cx, ty - cy
+    dist = xp.sqrt(dx * dx + dy * dy)
+    frac = xp.minimum(max_step, dist) / xp.maximum(dist, 1e-300)
+    gx, gy = cx + dx * frac - px, cy + dy * frac - py  # from the proposal to c
+    gg = gx * gx + gy * gy
+    eg = ex * gx + ey * gy
+    disc = xp.maximum(eg * eg - gg * (ee - radius * radius), 0.0)
+    t = xp.clip((-eg - xp.sqrt(disc)) / xp.maximum(gg, 1e-300), 0.0, 1.0)
+    done = intervals_left <= 0
+    x = xp.where(done, tx, xp.where(outside, px + t * gx, px))
+    y = xp.where(done, ty, xp.where(outside, py + t * gy, py))
+    return x, y
 
 
-def project_vertical(current, proposed, target, max_step: float, intervals_left: int, h_min: float,
-                     h_max: float) -> np.ndarray:
-    """Clip the next altitude to the altitude band (p01p) and to what keeps ``target`` reachable (p01o)."""
-    if intervals_left <= 0:
-        return np.broadcast_to(np.asarray(target, dtype=float), np.shape(proposed)).copy()
+def project_vertical(proposed, target, max_step: float, intervals_left, h_min: float, h_max: float):
+    """Clip the next altitude to the altitude band (p01p) and to what keeps ``target`` reachable (p01o).
+
+    With no interval left the result is ``target``. Floats or arrays of one shape.
+    """
+    xp = namespace(proposed)
     reach = intervals_left * max_step
-    lo = np.maximum(h_min, np.asarray(target) - reach)
-    hi = np.minimum(h_max, np.asarray(target) + reach)
-    return np.clip(proposed, lo, np.maximum(lo, hi))
+    if xp is scalar:  # the same clamp with conditionals (the single environment's step)
+        if intervals_left <= 0:
+            return target
+        lo, hi = target - reach, target + reach
+        lo, hi = (lo if lo > h_min else h_min), (hi if hi < h_max else h_max)
+        hi = hi if hi > lo else lo
+        return lo if proposed < lo else (hi if proposed > hi else proposed)
+    lo = xp.maximum(h_min, target - reach)
+    hi = xp.minimum(h_max, target + reach)
+    return xp.where(intervals_left <= 0, target, xp.clip(proposed, lo, xp.maximum(lo, hi)))
 
 
 def cap_power(requested, spent, budget_total):
     """Cap a slot's power so the running sum never exceeds the total budget ``N * P_ave`` (p01b, p01f)."""
-    return np.minimum(requested, np.maximum(budget_total - spent, 0.0))
+    xp = namespace(requested)
+    return xp.minimum(requested, xp.maximum(budget_total - spent, 0.0))

@@ -2,22 +2,20 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import actions, physics
+from . import actions, core, physics
 from .config import EnvConfig
-from .plan import Plan, tolerance
+from .plan import Plan
 from .randomizer import ScenarioRandomizer
 from .scenario import Scenario
 
-__all__ = ["DualUAVSecureEnv", "observation_layout"]
-
-_PAIRS = (("u", "j"), ("u", "e"), ("j", "e"))
-_BUDGETS = ("u_hor", "u_ver", "j_hor", "j_ver")
+__all__ = ["DualUAVSecureEnv", "observation_layout", "validated_action"]
 
 
 def observation_layout(n_gds: int) -> dict[str, slice]:
@@ -170,35 +168,30 @@ class DualUAVSecureEnv(gym.Env):
             raise ValueError("options['scenario']: reaches farther than this environment's observation bounds "
                              "allow; make a new environment with it (or raise config.position_scale_m)")
         self.scenario = s
-        n = s.n_slots
-        self._u_start, self._u_end = s.endpoints("u")
-        self._j_start, self._j_end = s.endpoints("j")
-        self._e_track = s.e_track
-        self._power_totals = np.array([n * s.p_gd_avg_w, n * s.p_j_avg_w])
-        self._energy_totals = (n - 1) * np.array([s.u_hor_budget_w, s.u_ver_budget_w, s.j_hor_budget_w,
-                                                  s.j_ver_budget_w])
-        self._energy_norm = (n - 1) * np.maximum(self._energy_totals / (n - 1), 1.0)
-        # allowances shared with score_plan, so that a penalty is paid exactly when a constraint fails
-        averages = self._energy_totals / (n - 1)
-        self._energy_allowed = (n - 1) * np.array([b + tolerance(b, "propulsion") for b in averages])
-        self._tol_it = tolerance(s.gamma_w, "interference")
-        self._tol_dist = tolerance(s.d_min_m, "length")
-        self._tol_rmin = tolerance(s.r_min_bps_hz, "rate")
-        self._rotor_u, self._rotor_j = s.rotor("u"), s.rotor("j")
+        self._c = core.StepConstants.of(s)
+        # the geometry as Python floats: the step computes with math on scalars (uav_secure_env.xp)
+        self._e_list = [tuple(p) for p in s.e_track.tolist()]
+        self._gd_list = [tuple(p) for p in s.gd_xy.tolist()]
+        self._gain_list = s.gd_pu_mean_gain.tolist()
+        table = physics.eavesdropper_channel_table(self._c.channel, s.e_track, s.gd_xy)  # [3, N, K]
+        self._e_channel = [[tuple(v) for v in per_slot] for per_slot in np.moveaxis(table, 0, -1).tolist()]
+        self._pu = tuple(s.pu_xy.tolist())
+        self._z_mid, self._z_half = (s.h_max_m + s.h_min_m) / 2.0, (s.h_max_m - s.h_min_m) / 2.0
+        # the observation entries that depend on the slot only: time_left, e_now and e_next
+        n_slots, scale = s.n_slots, self.config.position_scale_m
+        e_obs = [(p[0] / scale, p[1] / scale, (p[2] - self._z_mid) / self._z_half) for p in self._e_list]
+        self._slot_obs = [((n_slots - 1 - n) / (n_slots - 1), *e_obs[n], *e_obs[min(n + 1, n_slots - 1)])
+                          for n in range(n_slots)]
 
     def _reset_state(self) -> None:
-        n = self.scenario.n_slots
+        c = self._c
         self._slot = 0  # 0-based index of the current slot
-        self._u = self._u_start.copy()
-        self._j = self._j_start.copy()
-        self._energy = np.zeros(4)  # W x slots spent: U hor, U ver, J hor, J ver
-        self._power_spent = np.zeros(2)  # W x slots: GDs, J
-        self._gd_sse = np.zeros(self.scenario.n_gds)  # sum over slots of each GD's SSE
-        self._hist_u = np.zeros((n, 3))
-        self._hist_j = np.zeros((n, 3))
-        self._hist_p = np.zeros((n, 2))
-        self._hist_k = np.full(n, -1, dtype=np.int64)
-        self._hist_sse = np.zeros(n)
+        self._u = c.u_start
+        self._j = c.j_start
+        self._energy = [0.0] * 4  # W x slots spent: U hor, U ver, J hor, J ver
+        self._power_spent = [0.0, 0.0]  # W x slots: GDs, J
+        self._gd_sse = [0.0] * self.scenario.n_gds  # sum over slots of each GD's SSE
+        self._hist_u, self._hist_j, self._hist_p, self._hist_k = [], [], [], []
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -223,112 +216,93 @@ class DualUAVSecureEnv(gym.Env):
         return self._observation(), self._reset_info()
 
     def step(self, action):
-        s, cfg = self.scenario, self.config
-        n_slots, n = s.n_slots, self._slot
+        c, cfg = self._c, self.config
+        n_slots, n = c.n_slots, self._slot
         if n >= n_slots:
             raise RuntimeError("step() called after the episode ended; call reset()")
-        a = np.asarray(action, dtype=float)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action: expected shape {self.action_space.shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError("action: must be finite (got NaN or inf)")
-        v_u, v_j, p_gd, p_j, k = actions.decode_action(s, a)
-        k = int(k)
-        p_gd = float(actions.cap_power(p_gd, self._power_spent[0], self._power_totals[0])) if k >= 0 else 0.0
-        p_j = float(actions.cap_power(p_j, self._power_spent[1], self._power_totals[1]))
-        e_now = self._e_track[n]
-        out = physics.slot_outcome(s, self._u, self._j, e_now, p_gd, p_j, k)
-        sse = float(out.sse)
-        interference = float(out.interference)
-        penalty_it = 0.0
-        if interference > s.gamma_w + self._tol_it:
-            penalty_it = cfg.it_penalty * (interference / s.gamma_w - 1.0) / n_slots
-        penalty_dist = 0.0
-        if s.d_min_m > 0.0:
-            pos = {"u": self._u, "j": self._j, "e": e_now}
-            dist = [float(np.linalg.norm(pos[a_] - pos[b_])) for a_, b_ in _PAIRS]
-            breach = sum(1.0 - d / s.d_min_m for d in dist if d < s.d_min_m - self._tol_dist)
-            penalty_dist = cfg.distance_penalty * breach / n_slots
+        a = validated_action(action, self.action_space.shape)
+        vux, vuy, vuz = actions.decode_velocity(a[0], a[1], a[2], c.v_xy_max, c.v_z_max)
+        vjx, vjy, vjz = actions.decode_velocity(a[3], a[4], a[5], c.v_xy_max, c.v_z_max)
+        scores = a[actions.IDX_SCHEDULE:]
+        best = scores.index(max(scores))  # the first maximum, as np.argmax
+        k = -1 if best == len(self._gd_list) else best
+        spent = self._power_spent
+        p_gd = actions.cap_power(actions.decode_power(a[actions.IDX_P_GD], c.p_gd_max), spent[0], c.power_totals[0])
+        p_gd = p_gd if k >= 0 else 0.0
+        p_j = actions.cap_power(actions.decode_power(a[actions.IDX_P_J], c.p_j_max), spent[1], c.power_totals[1])
+        u, j, e_now = self._u, self._j, self._e_list[n]
+        w = self._gd_list[max(k, 0)]
+        rate_u, rate_u_exp, rate_e, sse, sse_exact, interference = physics.slot_kernel(
+            c.channel, u[0], u[1], u[2], j[0], j[1], j[2], e_now[0], e_now[1], e_now[2], w[0], w[1],
+            self._gain_list[max(k, 0)], self._pu[0], self._pu[1], p_gd, p_j, k >= 0, self._e_channel[n][max(k, 0)])
+        penalty_it = core.penalty_it(c, cfg, interference)
+        penalty_dist = core.penalty_distance(c, cfg, u, j, e_now)
         # record slot n, then move to slot n + 1
-        self._hist_u[n], self._hist_j[n] = self._u, self._j
-        self._hist_p[n] = p_gd, p_j
-        self._hist_k[n] = k
-        self._hist_sse[n] = sse
-        self._power_spent += (p_gd, p_j)
+        self._hist_u.append(u)
+        self._hist_j.append(j)
+        self._hist_p.append((p_gd, p_j))
+        self._hist_k.append(k)
+        self._power_spent = [spent[0] + p_gd, spent[1] + p_j]
         if k >= 0:
             self._gd_sse[k] += sse
-        powers = np.zeros(4)
+        powers = (0.0, 0.0, 0.0, 0.0)
         if n < n_slots - 1:
             left = n_slots - 2 - n
-            self._u, powers[0], powers[1] = self._move(self._u, v_u, self._u_end, left, "u")
-            self._j, powers[2], powers[3] = self._move(self._j, v_j, self._j_end, left, "j")
-        over_before = self._energy > self._energy_allowed
-        overrun_before = np.where(over_before, self._energy - self._energy_totals, 0.0)
-        self._energy += powers
-        over_now = self._energy > self._energy_allowed
-        overrun_growth = np.where(over_now, self._energy - self._energy_totals, 0.0) - overrun_before
-        penalty_energy = cfg.energy_penalty * float(np.sum(overrun_growth / self._energy_norm))
+            *self._u, p_hor_u, p_ver_u = core.move(c, "u", u[0], u[1], u[2], vux, vuy, vuz, left)
+            *self._j, p_hor_j, p_ver_j = core.move(c, "j", j[0], j[1], j[2], vjx, vjy, vjz, left)
+            powers = (p_hor_u, p_ver_u, p_hor_j, p_ver_j)
+        growth = 0.0
+        before = self._energy
+        self._energy = [before[0] + powers[0], before[1] + powers[1], before[2] + powers[2], before[3] + powers[3]]
+        for i in range(4):
+            if self._energy[i] > c.energy_allowed[i]:  # spending only grows: otherwise no overrun before or after
+                growth += core.energy_overrun_growth(before[i], self._energy[i], c.energy_allowed[i],
+                                                     c.energy_totals[i], c.energy_norm[i])
+        penalty_energy = cfg.energy_penalty * growth
         self._slot = n + 1
         terminated = self._slot >= n_slots
         penalty_rmin = 0.0
-        if terminated and s.r_min_bps_hz > 0.0:
-            average = self._gd_sse / n_slots
-            short = average < s.r_min_bps_hz - self._tol_rmin
-            penalty_rmin = cfg.rmin_penalty * float(np.sum(np.where(short, 1.0 - average / s.r_min_bps_hz, 0.0)))
+        if terminated and c.r_min > 0.0:
+            penalty_rmin = cfg.rmin_penalty * sum(core.rmin_shortfall(c, g / n_slots) for g in self._gd_sse)
         reward_sse = sse / n_slots
         reward = reward_sse - penalty_it - penalty_dist - penalty_energy - penalty_rmin
-        info = {"slot": n + 1, "sse": sse, "sse_exact": float(out.sse_exact), "rate_u": float(out.rate_u),
-                "rate_u_expected": float(out.rate_u_expected), "rate_e": float(out.rate_e),
-                "interference_w": interference, "p_hor_u_w": float(powers[0]), "p_ver_u_w": float(powers[1]),
-                "p_hor_j_w": float(powers[2]), "p_ver_j_w": float(powers[3]), "p_gd_w": p_gd, "p_j_w": p_j,
-                "scheduled": k, "reward_sse": reward_sse, "penalty_it": penalty_it, "penalty_distance": penalty_dist,
+        info = {"slot": n + 1, "sse": sse, "sse_exact": sse_exact, "rate_u": rate_u, "rate_u_expected": rate_u_exp,
+                "rate_e": rate_e, "interference_w": interference, "p_hor_u_w": powers[0], "p_ver_u_w": powers[1],
+                "p_hor_j_w": powers[2], "p_ver_j_w": powers[3], "p_gd_w": p_gd, "p_j_w": p_j, "scheduled": k,
+                "reward_sse": reward_sse, "penalty_it": penalty_it, "penalty_distance": penalty_dist,
                 "penalty_energy": penalty_energy, "penalty_rmin": penalty_rmin}
         if self.render_mode == "human":
             self.render()
         return self._observation(), float(reward), bool(terminated), False, info
 
-    def _move(self, pos, velocity, target, intervals_left, uav):
-        s = self.scenario
-        dt = s.slot_s
-        xy = actions.project_horizontal(pos[:2], pos[:2] + velocity[:2] * dt, target[:2], s.v_xy_max_mps * dt,
-                                        intervals_left)
-        z = actions.project_vertical(pos[2], pos[2] + velocity[2] * dt, target[2], s.v_z_max_mps * dt,
-                                     intervals_left, s.h_min_m, s.h_max_m)
-        new = np.array([xy[0], xy[1], float(z)])
-        speed = float(np.hypot(new[0] - pos[0], new[1] - pos[1])) / dt
-        rotor = self._rotor_u if uav == "u" else self._rotor_j
-        p_hor = float(physics.propulsion_power_horizontal(speed, **rotor))
-        p_ver = float(physics.propulsion_power_vertical((new[2] - pos[2]) / dt, weight=s.weight(uav)))
-        return new, p_hor, p_ver
-
     def _reset_info(self) -> dict[str, Any]:
         return {"slot": 1}
 
     def _observation(self) -> np.ndarray:
-        s, lay = self.scenario, self._layout
-        n_slots = s.n_slots
+        c = self._c
+        n_slots = c.n_slots
         n = min(self._slot, n_slots - 1)
         scale = self.config.position_scale_m
-        z_mid, z_half = (s.h_max_m + s.h_min_m) / 2.0, (s.h_max_m - s.h_min_m) / 2.0
-
-        def pos(p):
-            return np.array([p[0] / scale, p[1] / scale, (p[2] - z_mid) / z_half])
-
-        obs = np.empty(lay["rmin_progress"].stop)
-        obs[lay["time_left"]] = (n_slots - 1 - min(self._slot, n_slots - 1)) / (n_slots - 1)
-        obs[lay["u"]] = pos(self._u)
-        obs[lay["j"]] = pos(self._j)
-        obs[lay["e_now"]] = pos(self._e_track[n])
-        obs[lay["e_next"]] = pos(self._e_track[min(n + 1, n_slots - 1)])
-        obs[lay["u_to_gd"]] = ((self._u[:2] - s.gd_xy) / scale).ravel()
-        obs[lay["j_to_pu"]] = (self._j[:2] - s.pu_xy) / scale
-        obs[lay["energy_left"]] = np.clip(1.0 - self._energy / self._energy_norm, -1.0, 1.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            left = np.where(self._power_totals > 0, 1.0 - self._power_spent / self._power_totals, 0.0)
-        obs[lay["power_left"]] = np.clip(left, 0.0, 1.0)
-        target = n_slots * s.r_min_bps_hz
-        obs[lay["rmin_progress"]] = np.minimum(self._gd_sse / target, 1.0) if target > 0 else 1.0
-        return obs.astype(np.float32)
+        z_mid, z_half = self._z_mid, self._z_half
+        u, j = self._u, self._j
+        time_left, *e_now_next = self._slot_obs[n]
+        obs = [time_left, u[0] / scale, u[1] / scale, (u[2] - z_mid) / z_half, j[0] / scale, j[1] / scale,
+               (j[2] - z_mid) / z_half, *e_now_next]
+        for gx, gy in self._gd_list:
+            obs += ((u[0] - gx) / scale, (u[1] - gy) / scale)
+        obs += ((j[0] - self._pu[0]) / scale, (j[1] - self._pu[1]) / scale)
+        # clipped fractions, with conditionals in place of function calls (this runs every step)
+        for e, norm in zip(self._energy, c.energy_norm):
+            x = 1.0 - e / norm
+            obs.append(-1.0 if x < -1.0 else (1.0 if x > 1.0 else x))
+        for p, total in zip(self._power_spent, c.power_totals):
+            x = 1.0 - p / total if total > 0 else 0.0
+            obs.append(0.0 if x < 0.0 else (1.0 if x > 1.0 else x))
+        target = n_slots * c.r_min
+        for g in self._gd_sse:
+            x = g / target if target > 0 else 1.0
+            obs.append(1.0 if x > 1.0 else x)
+        return np.array(obs, dtype=np.float32)
 
     # ------------------------------------------------------------------ results and rendering
     @property
@@ -340,8 +314,9 @@ class DualUAVSecureEnv(gym.Env):
         """The finished episode as a :class:`Plan` (raises if the episode has not ended)."""
         if self._slot < self.scenario.n_slots:
             raise RuntimeError(f"episode_plan: the episode has played {self._slot} of {self.scenario.n_slots} slots")
-        return Plan(u=self._hist_u.copy(), j=self._hist_j.copy(), p_gd=self._hist_p[:, 0].copy(),
-                    p_j=self._hist_p[:, 1].copy(), schedule=self._hist_k.copy())
+        p = np.array(self._hist_p)
+        return Plan(u=np.array(self._hist_u), j=np.array(self._hist_j), p_gd=p[:, 0], p_j=p[:, 1],
+                    schedule=np.array(self._hist_k, dtype=np.int64))
 
     def render(self):
         if self.render_mode is None:
@@ -350,9 +325,10 @@ class DualUAVSecureEnv(gym.Env):
         from .rendering import draw_episode  # matplotlib is imported only when rendering
 
         played = self._slot
-        u = np.vstack([self._hist_u[:played], self._u[None]]) if played < self.scenario.n_slots else self._hist_u
-        j = np.vstack([self._hist_j[:played], self._j[None]]) if played < self.scenario.n_slots else self._hist_j
-        image, self._figure = draw_episode(self.scenario, u, j, self._hist_k[:played], self._figure,
+        ended = played >= self.scenario.n_slots
+        u = np.array(self._hist_u + ([] if ended else [self._u])).reshape(-1, 3)
+        j = np.array(self._hist_j + ([] if ended else [self._j])).reshape(-1, 3)
+        image, self._figure = draw_episode(self.scenario, u, j, np.array(self._hist_k, dtype=np.int64), self._figure,
                                            human=self.render_mode == "human", fps=self.metadata["render_fps"])
         return image if self.render_mode == "rgb_array" else None
 
@@ -380,3 +356,23 @@ def _as_config(value, base: EnvConfig) -> EnvConfig:
     if isinstance(value, dict):
         return base.replace(**value)
     raise ValueError(f"config: expected an EnvConfig or a dict of its fields, got {type(value).__name__}")
+
+
+def validated_action(action, shape: tuple[int, ...]) -> list[float]:
+    """The action as a list of floats clipped to [-1, 1]; a wrong shape or a non-finite entry is a ValueError."""
+    if isinstance(action, np.ndarray) and action.dtype.kind == "f":
+        a = action
+    elif isinstance(action, (bool, np.bool_)) or (isinstance(action, np.ndarray) and action.dtype.kind == "b"):
+        raise ValueError(f"action: expected {shape[0]} numbers in [-1, 1], got booleans")
+    else:
+        try:
+            a = np.asarray(action, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action: expected {shape[0]} numbers, got {action!r:.80} ({exc})") from None
+    if a.shape != shape:
+        raise ValueError(f"action: expected shape {shape}, got {a.shape}")
+    values = a.tolist()
+    total = sum(values)
+    if total - total != 0.0 and not all(map(math.isfinite, values)):  # the sum is finite when every entry is
+        raise ValueError(f"action: must be finite, got NaN or inf at index {[i for i, v in enumerate(values) if not math.isfinite(v)]}")
+    return [v if -1.0 <= v <= 1.0 else (1.0 if v > 1.0 else -1.0) for v in values]

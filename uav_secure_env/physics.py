@@ -6,6 +6,10 @@ candidate positions). Nothing else in the toolkit recomputes a channel, a rate, 
 the primary user or a propulsion power. Equation labels refer to
 ``shared/paper/dual_uav_secure_underlay.tex``.
 
+Every function also takes plain Python floats and then computes with :mod:`math` (see
+:mod:`uav_secure_env.xp`): the single environment's step uses that path, the vector environment
+and the solver the numpy one, and both run the same formula code.
+
 Conventions: distances in metres, powers in watts, gains and SNRs linear, rates (spectral
 efficiencies) in bps/Hz, angles in degrees (as in the paper's LoS-probability model).
 
@@ -18,8 +22,11 @@ step and by :func:`~uav_secure_env.plan.score_plan`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
+
+from .xp import namespace
 
 __all__ = [
     "elevation_deg",
@@ -39,24 +46,107 @@ __all__ = [
     "propulsion_power_vertical",
     "minimum_mean_horizontal_power",
     "channel_constants",
+    "ChannelConstants",
+    "slot_kernel",
+    "eavesdropper_channel_table",
     "SlotOutcome",
     "slot_outcome",
 ]
 
-_LN2 = float(np.log(2.0))
+_LN2 = float(np.log(2.0))  # log2(1 + x) is computed as log1p(x) / ln 2, accurate for small x
 
 
-def _log2_1p(x: np.ndarray) -> np.ndarray:
-    """``log2(1 + x)`` computed accurately for small ``x``."""
-    return np.log1p(x) / _LN2
+# ----------------------------------------------------------------------------- the formulas
+# Each ``_name(xp, ..., c)`` below holds one formula of the paper, written once against the array
+# namespace ``xp`` (uav_secure_env.xp), with the constants as attributes of ``c`` (a
+# ChannelConstants, or a SimpleNamespace built by a public function), so that slot_kernel can chain
+# them without re-dispatching; the public functions after them coerce their inputs and call them.
 
 
+def _elevation(xp, height, horizontal_distance):
+    """(p01h, p01i): ``arctan2`` makes a node straight overhead exactly 90 degrees."""
+    return xp.degrees(xp.arctan2(height, horizontal_distance))
+
+
+def _los(xp, elevation, a, b):
+    """Al-Hourani LoS probability."""
+    return 1.0 / (1.0 + a * xp.exp(-b * (elevation - a)))
+
+
+def _g2a_channel(xp, horizontal_distance, height, c):
+    """``(P^L, h^L, h^N)`` of a ground-to-air link."""
+    p_los = _los(xp, _elevation(xp, height, horizontal_distance), c.plos_a, c.plos_b)
+    d_sq = horizontal_distance * horizontal_distance + height * height
+    return p_los, c.rho0 * d_sq ** (-c.alpha_los / 2.0), c.mu * c.rho0 * d_sq ** (-c.alpha_nlos / 2.0)
+
+
+def _g2a_rates(xp, power, horizontal_distance, height, c):
+    """LoS probability and the LoS / NLoS rates of a ground-to-air link with noise only."""
+    p_los, h_los, h_nlos = _g2a_channel(xp, horizontal_distance, height, c)
+    return p_los, xp.log1p(power * h_los / c.noise_power) / _LN2, xp.log1p(power * h_nlos / c.noise_power) / _LN2
+
+
+#: Smallest squared J -> E distance in the gain, m^2 (1 mm): the far-field model rho0 / d^2 has no
+#: meaning at d = 0, which only r_E = 0 with J exactly at E's estimate reaches.
+MIN_A2A_DISTANCE_SQ = 1e-6
+
+
+def _jammer_gain_lb(xp, horizontal_distance_to_estimate, height_difference, r_e, rho0):
+    """h_JE^lb: E may be up to r_E further from J than its estimate."""
+    d = horizontal_distance_to_estimate + r_e
+    return rho0 / xp.maximum(d * d + height_difference * height_difference, MIN_A2A_DISTANCE_SQ)
+
+
+def _eavesdropper_channel_ub(xp, gd_to_estimate_distance, height_e, c):
+    """``(P^{L,ub}, h^{L,ub}, h^{N,ub})``: E may be up to r_E closer to D_k than its estimate."""
+    return _g2a_channel(xp, xp.maximum(gd_to_estimate_distance - c.r_e, 0.0), height_e, c)
+
+
+def _eavesdropper_rate_ub(xp, power_gd, power_j, gd_to_estimate_distance, height_e, j_to_estimate_distance,
+                          height_difference_je, c):
+    channel = _eavesdropper_channel_ub(xp, gd_to_estimate_distance, height_e, c)
+    return _eavesdropper_rate_given_channel(xp, power_gd, power_j, channel, j_to_estimate_distance,
+                                            height_difference_je, c)
+
+
+def _eavesdropper_rate_given_channel(xp, power_gd, power_j, channel, j_to_estimate_distance, height_difference_je, c):
+    """E's rate upper bound from its worst-case channel ``(P^{L,ub}, h^{L,ub}, h^{N,ub})`` and J's jamming."""
+    p_los, h_los, h_nlos = channel
+    denominator = c.noise_power + power_j * _jammer_gain_lb(xp, j_to_estimate_distance, height_difference_je, c.r_e,
+                                                            c.rho0)
+    return (p_los * xp.log1p(power_gd * h_los / denominator) / _LN2
+            + (1.0 - p_los) * xp.log1p(power_gd * h_nlos / denominator) / _LN2)
+
+
+def _jammer_interference(xp, power_j, horizontal_distance, height, c):
+    p_los, h_los, h_nlos = _g2a_channel(xp, horizontal_distance, height, c)
+    return power_j * (p_los * h_los + (1.0 - p_los) * h_nlos)
+
+
+def _propulsion_horizontal(xp, v, p0, p1, tip_speed, induced_velocity, fuselage_drag_ratio, air_density,
+                           rotor_solidity, disc_area):
+    x = v * v / (2.0 * induced_velocity * induced_velocity)
+    induced = p1 * xp.sqrt(1.0 / (xp.sqrt(1.0 + x * x) + x))
+    blade = p0 * (1.0 + 3.0 * v * v / (tip_speed * tip_speed))
+    parasite = 0.5 * fuselage_drag_ratio * air_density * rotor_solidity * disc_area * v * v * v
+    return blade + parasite + induced
+
+
+def _coerce(*values):
+    """The namespace of ``values`` and the values as float arrays (numpy) or as they are (scalars)."""
+    xp = namespace(*values)
+    if xp is np:
+        values = tuple(np.asarray(v, dtype=float) for v in values)
+    return (xp, *values)
+
+
+# ----------------------------------------------------------------------------- the public functions
 def elevation_deg(height, horizontal_distance):
     """Elevation angle in degrees, ``theta = (180/pi) arctan(z / ||q - w||)`` (p01h, p01i).
 
     ``arctan2`` makes a node straight overhead (zero horizontal distance) exactly 90 degrees.
     """
-    return np.degrees(np.arctan2(height, horizontal_distance))
+    return _elevation(*_coerce(height, horizontal_distance))
 
 
 def los_probability(elevation, *, a: float, b: float):
@@ -64,24 +154,13 @@ def los_probability(elevation, *, a: float, b: float):
 
     ``elevation`` is in degrees; ``a`` and ``b`` are the environment constants of Table III.
     """
-    return 1.0 / (1.0 + a * np.exp(-b * (np.asarray(elevation, dtype=float) - a)))
+    return _los(*_coerce(elevation), a, b)
 
 
 def ground_to_air_gains(distance, *, rho0: float, mu: float, alpha_los: float, alpha_nlos: float):
     """LoS and NLoS channel gains ``h^L = rho0 d^-alpha_L`` and ``h^N = mu rho0 d^-alpha_N``."""
-    d = np.asarray(distance, dtype=float)
+    _, d = _coerce(distance)
     return rho0 * d ** (-alpha_los), mu * rho0 * d ** (-alpha_nlos)
-
-
-def _g2a_rates(power, horizontal_distance, height, *, rho0, mu, alpha_los, alpha_nlos, plos_a, plos_b, noise_power):
-    """LoS probability and the LoS / NLoS rates of a ground-to-air link with noise only."""
-    h_xy = np.asarray(horizontal_distance, dtype=float)
-    z = np.asarray(height, dtype=float)
-    p_los = los_probability(elevation_deg(z, h_xy), a=plos_a, b=plos_b)
-    h_los, h_nlos = ground_to_air_gains(np.sqrt(h_xy**2 + z**2), rho0=rho0, mu=mu, alpha_los=alpha_los,
-                                        alpha_nlos=alpha_nlos)
-    p = np.asarray(power, dtype=float)
-    return p_los, _log2_1p(p * h_los / noise_power), _log2_1p(p * h_nlos / noise_power)
 
 
 def expected_rate_gd_to_u(power, horizontal_distance, height, *, rho0, mu, alpha_los, alpha_nlos, plos_a, plos_b,
@@ -90,8 +169,9 @@ def expected_rate_gd_to_u(power, horizontal_distance, height, *, rho0, mu, alpha
 
     ``horizontal_distance`` is ``||q_U - w_k||`` and ``height`` is ``z_U``.
     """
-    p_los, r_los, r_nlos = _g2a_rates(power, horizontal_distance, height, rho0=rho0, mu=mu, alpha_los=alpha_los,
-                                      alpha_nlos=alpha_nlos, plos_a=plos_a, plos_b=plos_b, noise_power=noise_power)
+    c = SimpleNamespace(rho0=rho0, mu=mu, alpha_los=alpha_los, alpha_nlos=alpha_nlos, plos_a=plos_a, plos_b=plos_b,
+                        noise_power=noise_power)
+    p_los, r_los, r_nlos = _g2a_rates(*_coerce(power, horizontal_distance, height), c)
     return p_los * r_los + (1.0 - p_los) * r_nlos
 
 
@@ -101,26 +181,25 @@ def rate_gd_to_u_lower_bound(power, horizontal_distance, height, *, rho0, alpha_
     It drops the non-negative NLoS term of (expectedRkU), so it never exceeds
     :func:`expected_rate_gd_to_u`. This is the rate of the paper's objective.
     """
-    h_xy = np.asarray(horizontal_distance, dtype=float)
-    z = np.asarray(height, dtype=float)
-    p_los = los_probability(elevation_deg(z, h_xy), a=plos_a, b=plos_b)
-    h_los = rho0 * (h_xy**2 + z**2) ** (-alpha_los / 2.0)
-    return p_los * _log2_1p(np.asarray(power, dtype=float) * h_los / noise_power)
+    c = SimpleNamespace(rho0=rho0, mu=0.0, alpha_los=alpha_los, alpha_nlos=alpha_los, plos_a=plos_a, plos_b=plos_b,
+                        noise_power=noise_power)  # the NLoS term is not used
+    p_los, r_los, _ = _g2a_rates(*_coerce(power, horizontal_distance, height), c)
+    return p_los * r_los
 
 
 def a2a_gain(distance_sq, *, rho0: float):
     """Air-to-air LoS channel gain ``h = rho0 / d^2`` for a squared 3D distance ``d^2`` (eq. h_JE)."""
-    return rho0 / np.asarray(distance_sq, dtype=float)
+    return rho0 / _coerce(distance_sq)[1]
 
 
 def jammer_to_eavesdropper_gain_lb(horizontal_distance_to_estimate, height_difference, *, r_e: float, rho0: float):
     """Worst-case (smallest) J -> E gain under the bounded location error (h_JE^lb).
 
     ``h_JE^lb = rho0 / ((||q_J - q_E_hat|| + r_E)^2 + (z_J - z_E)^2)``: E may be up to ``r_E`` further
-    from J than its estimate (triangle inequality).
+    from J than its estimate (triangle inequality). The squared distance is floored at
+    :data:`MIN_A2A_DISTANCE_SQ` (1 mm), where the far-field model stops meaning anything.
     """
-    d = np.asarray(horizontal_distance_to_estimate, dtype=float) + r_e
-    return a2a_gain(d**2 + np.asarray(height_difference, dtype=float) ** 2, rho0=rho0)
+    return _jammer_gain_lb(*_coerce(horizontal_distance_to_estimate, height_difference), r_e, rho0)
 
 
 def eavesdropper_channel_ub(gd_to_estimate_distance, height_e, *, r_e, rho0, mu, alpha_los, alpha_nlos, plos_a,
@@ -131,12 +210,9 @@ def eavesdropper_channel_ub(gd_to_estimate_distance, height_e, *, r_e, rho0, mu,
     ``||q_E_hat - w_k|| - r_E`` (clamped at zero): this raises h_kE^{L,ub}, h_kE^{N,ub} and the
     elevation theta_kE^ub, hence the LoS probability P_kE^{L,ub}.
     """
-    d_xy = np.maximum(np.asarray(gd_to_estimate_distance, dtype=float) - r_e, 0.0)
-    z = np.asarray(height_e, dtype=float)
-    p_los = los_probability(elevation_deg(z, d_xy), a=plos_a, b=plos_b)
-    h_los, h_nlos = ground_to_air_gains(np.sqrt(d_xy**2 + z**2), rho0=rho0, mu=mu, alpha_los=alpha_los,
-                                        alpha_nlos=alpha_nlos)
-    return p_los, h_los, h_nlos
+    c = SimpleNamespace(r_e=r_e, rho0=rho0, mu=mu, alpha_los=alpha_los, alpha_nlos=alpha_nlos, plos_a=plos_a,
+                        plos_b=plos_b)
+    return _eavesdropper_channel_ub(*_coerce(gd_to_estimate_distance, height_e), c)
 
 
 def eavesdropper_rate_ub(power_gd, power_j, gd_to_estimate_distance, height_e, j_to_estimate_distance,
@@ -147,35 +223,28 @@ def eavesdropper_rate_ub(power_gd, power_j, gd_to_estimate_distance, height_e, j
     h_JE^lb (:func:`jammer_to_eavesdropper_gain_lb`). Because R^L >= R^N, the mixture grows with
     the LoS probability, so using P^{L,ub} gives an upper bound.
     """
-    p_los, h_los, h_nlos = eavesdropper_channel_ub(gd_to_estimate_distance, height_e, r_e=r_e, rho0=rho0, mu=mu,
-                                                   alpha_los=alpha_los, alpha_nlos=alpha_nlos, plos_a=plos_a,
-                                                   plos_b=plos_b)
-    jamming = np.asarray(power_j, dtype=float) * jammer_to_eavesdropper_gain_lb(
-        j_to_estimate_distance, height_difference_je, r_e=r_e, rho0=rho0)
-    p = np.asarray(power_gd, dtype=float)
-    denominator = noise_power + jamming
-    return p_los * _log2_1p(p * h_los / denominator) + (1.0 - p_los) * _log2_1p(p * h_nlos / denominator)
+    c = SimpleNamespace(r_e=r_e, rho0=rho0, mu=mu, alpha_los=alpha_los, alpha_nlos=alpha_nlos, plos_a=plos_a,
+                        plos_b=plos_b, noise_power=noise_power)
+    return _eavesdropper_rate_ub(*_coerce(power_gd, power_j, gd_to_estimate_distance, height_e,
+                                          j_to_estimate_distance, height_difference_je), c)
 
 
 def secrecy_rate(rate_legitimate, rate_eavesdropper):
     """Secrecy SE ``[R_U - R_E]^+`` (securerate1); with (keda1) and R^ub it is the paper's lower bound."""
-    return np.maximum(np.asarray(rate_legitimate, dtype=float) - rate_eavesdropper, 0.0)
+    xp, r_u, r_e = _coerce(rate_legitimate, rate_eavesdropper)
+    return xp.maximum(r_u - r_e, 0.0)
 
 
 def mean_gain_gd_to_pu(distance, *, rho0: float, alpha_pu: float):
     """Mean D_k -> P gain ``E[h_kP] = rho0 / d_kP^alpha_P`` (unit-mean exponential fading xi_kP, eq. IT)."""
-    return rho0 * np.asarray(distance, dtype=float) ** (-alpha_pu)
+    return rho0 * _coerce(distance)[1] ** (-alpha_pu)
 
 
 def jammer_interference_at_pu(power_j, horizontal_distance, height, *, rho0, mu, alpha_los, alpha_nlos, plos_a,
                               plos_b):
     """J's expected interference at P, ``P_JP^L P_J rho0 d^-alpha_L + P_JP^N P_J mu rho0 d^-alpha_N`` (IT)."""
-    h_xy = np.asarray(horizontal_distance, dtype=float)
-    z = np.asarray(height, dtype=float)
-    p_los = los_probability(elevation_deg(z, h_xy), a=plos_a, b=plos_b)
-    h_los, h_nlos = ground_to_air_gains(np.sqrt(h_xy**2 + z**2), rho0=rho0, mu=mu, alpha_los=alpha_los,
-                                        alpha_nlos=alpha_nlos)
-    return np.asarray(power_j, dtype=float) * (p_los * h_los + (1.0 - p_los) * h_nlos)
+    c = SimpleNamespace(rho0=rho0, mu=mu, alpha_los=alpha_los, alpha_nlos=alpha_nlos, plos_a=plos_a, plos_b=plos_b)
+    return _jammer_interference(*_coerce(power_j, horizontal_distance, height), c)
 
 
 def interference_at_pu(power_j, j_to_pu_distance, height_j, power_gd_scheduled, mean_gain_scheduled, *, rho0, mu,
@@ -185,9 +254,9 @@ def interference_at_pu(power_j, j_to_pu_distance, height_j, power_gd_scheduled, 
     ``power_gd_scheduled * mean_gain_scheduled`` is ``sum_k a_k[n] P_k[n] E[h_kP]`` for a one-hot
     schedule (pass zero power when no GD is scheduled).
     """
-    jam = jammer_interference_at_pu(power_j, j_to_pu_distance, height_j, rho0=rho0, mu=mu, alpha_los=alpha_los,
-                                    alpha_nlos=alpha_nlos, plos_a=plos_a, plos_b=plos_b)
-    return jam + np.asarray(power_gd_scheduled, dtype=float) * mean_gain_scheduled
+    xp, p_j, d, z, p_gd, gain = _coerce(power_j, j_to_pu_distance, height_j, power_gd_scheduled, mean_gain_scheduled)
+    c = SimpleNamespace(rho0=rho0, mu=mu, alpha_los=alpha_los, alpha_nlos=alpha_nlos, plos_a=plos_a, plos_b=plos_b)
+    return _jammer_interference(xp, p_j, d, z, c) + p_gd * gain
 
 
 def propulsion_power_horizontal(speed, *, p0, p1, tip_speed, induced_velocity, fuselage_drag_ratio, air_density,
@@ -198,23 +267,89 @@ def propulsion_power_horizontal(speed, *, p0, p1, tip_speed, induced_velocity, f
     The induced term uses the identity ``sqrt(1 + x^2) - x = 1 / (sqrt(1 + x^2) + x)`` so that it
     stays accurate at high speed. At ``V = 0`` it is the hover power ``P0 + P1``.
     """
-    v = np.asarray(speed, dtype=float)
-    x = v**2 / (2.0 * induced_velocity**2)
-    induced = p1 * np.sqrt(1.0 / (np.sqrt(1.0 + x**2) + x))
-    blade = p0 * (1.0 + 3.0 * v**2 / tip_speed**2)
-    parasite = 0.5 * fuselage_drag_ratio * air_density * rotor_solidity * disc_area * v**3
-    return blade + parasite + induced
+    return _propulsion_horizontal(*_coerce(speed), p0, p1, tip_speed, induced_velocity, fuselage_drag_ratio,
+                                  air_density, rotor_solidity, disc_area)
 
 
 def propulsion_power_vertical(vertical_speed, *, weight):
     """Vertical propulsion power ``W v_z`` when climbing and zero when descending (speedz)."""
-    return weight * np.maximum(np.asarray(vertical_speed, dtype=float), 0.0)
+    xp, v = _coerce(vertical_speed)
+    return weight * xp.maximum(v, 0.0)
 
 
 def channel_constants(scenario) -> dict:
     """The channel constants of a scenario as the keyword arguments of the functions above."""
     s = scenario
     return dict(rho0=s.rho0, mu=s.mu, alpha_los=s.alpha_los, alpha_nlos=s.alpha_nlos, plos_a=s.plos_a, plos_b=s.plos_b)
+
+
+@dataclass(frozen=True)
+class ChannelConstants:
+    """The scenario constants that :func:`slot_kernel` needs, as plain floats."""
+
+    rho0: float
+    mu: float
+    alpha_los: float
+    alpha_nlos: float
+    plos_a: float
+    plos_b: float
+    noise_power: float
+    r_e: float
+
+    @classmethod
+    def of(cls, scenario) -> "ChannelConstants":
+        s = scenario
+        return cls(rho0=float(s.rho0), mu=float(s.mu), alpha_los=float(s.alpha_los), alpha_nlos=float(s.alpha_nlos),
+                   plos_a=float(s.plos_a), plos_b=float(s.plos_b), noise_power=float(s.noise_power_w),
+                   r_e=float(s.r_e_m))
+
+
+def slot_kernel(c: ChannelConstants, ux, uy, uz, jx, jy, jz, ex, ey, ez, wx, wy, gain_kp, pux, puy, p_gd, p_j,
+                active, e_channel=None):
+    """The per-slot rates, secrecy SE and interference, coordinate by coordinate.
+
+    Positions: U ``(ux, uy, uz)``, J ``(jx, jy, jz)``, E's estimate ``(ex, ey, ez)``, the scheduled
+    GD ``(wx, wy)`` with mean gain ``gain_kp`` to P (:func:`mean_gain_gd_to_pu`) and P ``(pux,
+    puy)``; powers in W; ``active`` is False in slots where no GD is scheduled. Every argument is a
+    float (the single environment) or an array of one broadcast shape (a batch of slots or
+    environments). ``e_channel`` is the scheduled GD's worst-case channel to E,
+    :func:`eavesdropper_channel_ub` of ``||q_E_hat - w_k||`` and ``z_E``; it depends on the slot and
+    the GD only, so the environments look it up in :func:`eavesdropper_channel_table` (computed
+    here when it is None). Returns ``(rate_u, rate_u_expected, rate_e, sse, sse_exact,
+    interference)`` as in :class:`SlotOutcome`.
+    """
+    xp = namespace(ux, jx, ex, wx, gain_kp, pux, p_gd, p_j, active)
+    p = xp.where(active, p_gd, 0.0)
+    sqrt = xp.sqrt  # horizontal distances as sqrt(dx^2 + dy^2): a tenth of the cost of numpy's hypot
+    dx, dy = ux - wx, uy - wy
+    p_los, r_los, r_nlos = _g2a_rates(xp, p, sqrt(dx * dx + dy * dy), uz, c)
+    rate_u = p_los * r_los  # (keda1), as rate_gd_to_u_lower_bound
+    rate_u_exp = rate_u + (1.0 - p_los) * r_nlos  # (expectedRkU), as expected_rate_gd_to_u
+    if e_channel is None:
+        dx, dy = ex - wx, ey - wy
+        e_channel = _eavesdropper_channel_ub(xp, sqrt(dx * dx + dy * dy), ez, c)
+    dx, dy = jx - ex, jy - ey
+    rate_e = _eavesdropper_rate_given_channel(xp, p, p_j, e_channel, sqrt(dx * dx + dy * dy), jz - ez, c)
+    dx, dy = jx - pux, jy - puy
+    interference = _jammer_interference(xp, p_j, sqrt(dx * dx + dy * dy), jz, c) + p * gain_kp
+    rate_u = xp.where(active, rate_u, 0.0)
+    rate_u_exp = xp.where(active, rate_u_exp, 0.0)
+    rate_e = xp.where(active, rate_e, 0.0)
+    return (rate_u, rate_u_exp, rate_e, xp.maximum(rate_u - rate_e, 0.0), xp.maximum(rate_u_exp - rate_e, 0.0),
+            interference)
+
+
+def eavesdropper_channel_table(c: ChannelConstants, e_track, gd_xy) -> np.ndarray:
+    """``[3, ..., N, K]``: E's worst-case channel ``(P^{L,ub}, h^{L,ub}, h^{N,ub})`` from each GD in each slot.
+
+    ``e_track`` is ``[..., N, 3]`` (E's estimated positions) and ``gd_xy`` ``[..., K, 2]``; the
+    channel is :func:`eavesdropper_channel_ub` of the horizontal distance and E's altitude.
+    """
+    e_track, gd_xy = np.asarray(e_track, dtype=float), np.asarray(gd_xy, dtype=float)
+    dx = e_track[..., :, None, 0] - gd_xy[..., None, :, 0]
+    dy = e_track[..., :, None, 1] - gd_xy[..., None, :, 1]
+    z = np.broadcast_to(e_track[..., :, None, 2], dx.shape)
+    return np.stack(_eavesdropper_channel_ub(np, np.sqrt(dx * dx + dy * dy), z, c))
 
 
 @dataclass(frozen=True)
@@ -254,29 +389,13 @@ def slot_outcome(scenario, u, j, e_hat, p_gd, p_j, schedule) -> SlotOutcome:
     j = np.asarray(j, dtype=float)
     e_hat = np.asarray(e_hat, dtype=float)
     k = np.asarray(schedule, dtype=np.int64)
-    active = k >= 0
-    p_gd = np.where(active, np.asarray(p_gd, dtype=float), 0.0)
     w = s.gd_xy[np.maximum(k, 0)]
-    ch = dict(rho0=s.rho0, plos_a=s.plos_a, plos_b=s.plos_b)
-    d_ku = np.hypot(u[..., 0] - w[..., 0], u[..., 1] - w[..., 1])
-    p_los, r_los, r_nlos = _g2a_rates(p_gd, d_ku, u[..., 2], mu=s.mu, alpha_los=s.alpha_los, alpha_nlos=s.alpha_nlos,
-                                      noise_power=s.noise_power_w, **ch)
-    rate_u = p_los * r_los  # (keda1), as rate_gd_to_u_lower_bound
-    rate_u_exp = rate_u + (1.0 - p_los) * r_nlos  # (expectedRkU), as expected_rate_gd_to_u
-    d_ke = np.hypot(e_hat[..., 0] - w[..., 0], e_hat[..., 1] - w[..., 1])
-    d_je = np.hypot(j[..., 0] - e_hat[..., 0], j[..., 1] - e_hat[..., 1])
-    rate_e = eavesdropper_rate_ub(p_gd, p_j, d_ke, e_hat[..., 2], d_je, j[..., 2] - e_hat[..., 2], r_e=s.r_e_m,
-                                  mu=s.mu, alpha_los=s.alpha_los, alpha_nlos=s.alpha_nlos,
-                                  noise_power=s.noise_power_w, **ch)
-    d_jp = np.hypot(j[..., 0] - s.pu_xy[0], j[..., 1] - s.pu_xy[1])
-    interference = interference_at_pu(p_j, d_jp, j[..., 2], p_gd, s.gd_pu_mean_gain[np.maximum(k, 0)], mu=s.mu,
-                                      alpha_los=s.alpha_los, alpha_nlos=s.alpha_nlos, **ch)
-    zero = np.zeros_like(rate_u)
-    rate_u = np.where(active, rate_u, zero)
-    rate_u_exp = np.where(active, rate_u_exp, zero)
-    rate_e = np.where(active, rate_e, zero)
-    return SlotOutcome(rate_u=rate_u, rate_u_expected=rate_u_exp, rate_e=rate_e, sse=secrecy_rate(rate_u, rate_e),
-                       sse_exact=secrecy_rate(rate_u_exp, rate_e), interference=interference)
+    pu = s.pu_xy
+    terms = slot_kernel(ChannelConstants.of(s), u[..., 0], u[..., 1], u[..., 2], j[..., 0], j[..., 1], j[..., 2],
+                        e_hat[..., 0], e_hat[..., 1], e_hat[..., 2], w[..., 0], w[..., 1],
+                        s.gd_pu_mean_gain[np.maximum(k, 0)], pu[0], pu[1], np.asarray(p_gd, dtype=float),
+                        np.asarray(p_j, dtype=float), k >= 0)
+    return SlotOutcome(*(np.asarray(t, dtype=float) for t in terms))
 
 
 def minimum_mean_horizontal_power(mean_speed, *, max_speed, rotor, grid_points: int = 4001) -> float:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from . import physics
-from .scenario import Scenario, atomic_write_text, read_json
+from .scenario import Scenario, _contains_bool, atomic_write_text, read_json
 
 __all__ = ["Plan", "PlanError", "Constraint", "PlanScore", "score_plan", "propulsion_profile", "tolerance",
            "TOLERANCES"]
@@ -70,15 +70,26 @@ class Plan:
             if arrays[name].shape != shape:
                 raise PlanError(f"plan.{name}: expected shape {list(shape)} (N = {n} from plan.u), "
                                 f"got {list(arrays[name].shape)}")
-        sched = np.asarray(self.schedule)
+        for name in ("p_gd", "p_j"):
+            if np.any(arrays[name] < 0.0):
+                slot = int(np.argmax(arrays[name] < 0.0))
+                raise PlanError(f"plan.{name}: powers must be >= 0 W, got {arrays[name][slot]} in slot {slot + 1}")
+        try:
+            if _contains_bool(self.schedule):
+                raise TypeError
+            sched = np.asarray(self.schedule)
+        except (TypeError, ValueError, OverflowError):
+            raise PlanError("plan.schedule: expected a 1-D array of integers (a GD index, or -1 for none)") from None
         if sched.shape != (n,):
             raise PlanError(f"plan.schedule: expected shape [{n}], got {list(sched.shape)}")
-        if sched.dtype.kind not in "iu" and not (sched.dtype.kind == "f" and np.all(np.isfinite(sched))
-                                                 and np.all(sched == np.round(sched))):
+        if sched.dtype.kind not in "iuf" or (sched.dtype.kind == "f" and not (
+                np.all(np.isfinite(sched)) and np.all(sched == np.round(sched)))):
             raise PlanError("plan.schedule: expected integers (a GD index, or -1 for none)")
+        if np.any(sched < -1) or np.any(sched > _MAX_INDEX):
+            bad = sched[(sched < -1) | (sched > _MAX_INDEX)][0]
+            raise PlanError(f"plan.schedule: values must be >= -1 (a GD index, or -1 for none), got {bad}"
+                            if bad < -1 else f"plan.schedule: values must be GD indices (< 2^31), got {bad}")
         arrays["schedule"] = sched.astype(np.int64)
-        if np.any(arrays["schedule"] < -1):
-            raise PlanError(f"plan.schedule: values must be >= -1, got {int(arrays['schedule'].min())}")
         for name, arr in arrays.items():
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -116,7 +127,12 @@ class Plan:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Plan":
-        return cls.from_dict(read_json(path, "plan", PlanError))
+        """Read a plan JSON; a bad file raises :class:`PlanError` with the path and the field."""
+        data = read_json(path, "plan", PlanError)
+        try:
+            return cls.from_dict(data)
+        except PlanError as exc:
+            raise PlanError(f"plan file {path}: {exc}") from None
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Plan) and all(np.array_equal(getattr(self, k), getattr(other, k)) for k in PLAN_KEYS)
@@ -124,15 +140,24 @@ class Plan:
     __hash__ = None  # mutable-looking container of arrays; compare with ==
 
 
+#: Largest |value| of a plan entry (metres or watts); beyond it the physics overflows to inf.
+MAX_ABS_VALUE = 1e12
+_MAX_INDEX = 2**31 - 1
+
+
 def _array(name: str, value, ndim: int) -> np.ndarray:
+    if isinstance(value, (str, bytes, dict)) or _contains_bool(value):
+        raise PlanError(f"plan.{name}: expected a {ndim}-D array of numbers")
     try:
         arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise PlanError(f"plan.{name}: expected a {ndim}-D array of numbers") from None
     if arr.ndim != ndim:
         raise PlanError(f"plan.{name}: expected a {ndim}-D array, got {arr.ndim}-D")
     if not np.all(np.isfinite(arr)):
         raise PlanError(f"plan.{name}: values must be finite (no NaN or inf)")
+    if arr.size and np.max(np.abs(arr)) > MAX_ABS_VALUE:
+        raise PlanError(f"plan.{name}: values must be within +-{MAX_ABS_VALUE:.0e}, got {np.max(np.abs(arr)):.6g}")
     return arr
 
 

@@ -28,12 +28,13 @@ aliases ``gamma_db``, ``noise_power_dbm``, ``rho0_db`` and ``mu_db`` for conveni
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import math
 import os
-import tempfile
+import secrets
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -41,11 +42,18 @@ import numpy as np
 
 from . import physics, units
 
-__all__ = ["Scenario", "ScenarioError", "paper_default", "atomic_write_text", "read_json", "constant_speed_track"]
+__all__ = ["Scenario", "ScenarioError", "paper_default", "atomic_write_text", "atomic_write_bytes", "fsync_dir",
+           "read_json", "constant_speed_track", "MAX_SLOTS", "MAX_LENGTH_M"]
 
 
 class ScenarioError(ValueError):
     """An impossible or malformed scenario; the message names the field and the allowed range."""
+
+
+#: Most slots a scenario may have (N = T / delta_t); the registered TimeLimit is far above any N.
+MAX_SLOTS = 100_000
+#: Largest |coordinate|, altitude, distance or reach in metres (observations are float32).
+MAX_LENGTH_M = 1e9
 
 
 def _f(default, unit: str, doc: str, source: str = "Table III"):
@@ -155,7 +163,12 @@ class Scenario:
             if alias in changes:
                 if name in changes:
                     raise ScenarioError(f"scenario: give {alias} or {name}, not both")
-                changes[name] = convert(_as_float(alias, changes.pop(alias)))
+                value = _as_float(alias, changes.pop(alias))
+                try:
+                    changes[name] = convert(value)
+                except OverflowError:
+                    raise ScenarioError(f"scenario.{alias}: {value} dB is out of range (it overflows in "
+                                        f"{name})") from None
         _check_known(changes)
         return dataclasses.replace(self, **changes)
 
@@ -188,8 +201,15 @@ class Scenario:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Scenario":
-        """Read a scenario JSON written by :meth:`save` (or by ``python -m uav_secure_env scenario``)."""
-        return cls.from_dict(read_json(path, "scenario", ScenarioError))
+        """Read a scenario JSON written by :meth:`save` (or by ``python -m uav_secure_env scenario``).
+
+        A bad file raises :class:`ScenarioError` with the path, then the field and its allowed range.
+        """
+        data = read_json(path, "scenario", ScenarioError)
+        try:
+            return cls.from_dict(data)
+        except ScenarioError as exc:
+            raise ScenarioError(f"scenario file {path}: {exc}") from None
 
     @classmethod
     def describe(cls) -> list[dict[str, str]]:
@@ -264,9 +284,16 @@ class Scenario:
         start, end = self.endpoints(uav)
         flight_time = (self.n_slots - 1) * self.slot_s
         mean_speed = float(np.hypot(*(end[:2] - start[:2]))) / flight_time
-        hor = physics.minimum_mean_horizontal_power(mean_speed, max_speed=self.v_xy_max_mps, rotor=self.rotor(uav))
+        hor = _minimum_mean_horizontal_power(mean_speed, self.v_xy_max_mps, tuple(sorted(self.rotor(uav).items())))
         ver = self.weight(uav) * max(end[2] - start[2], 0.0) / flight_time
         return hor, ver
+
+
+@lru_cache(maxsize=256)
+def _minimum_mean_horizontal_power(mean_speed: float, max_speed: float, rotor: tuple) -> float:
+    """Cached :func:`physics.minimum_mean_horizontal_power` (a convex hull of 4001 points, ~20 ms): scenarios
+    drawn by the randomiser share their endpoints and rotors, so validating them costs almost nothing."""
+    return physics.minimum_mean_horizontal_power(mean_speed, max_speed=max_speed, rotor=dict(rotor))
 
 
 def paper_default() -> Scenario:
@@ -277,29 +304,68 @@ def paper_default() -> Scenario:
 # ---------------------------------------------------------------------- helpers
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and an atomic rename."""
+    """Write ``text`` (UTF-8) to ``path`` through a temporary file in the same folder and an atomic rename."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: a crash leaves either the old file or the new one, never a part.
+
+    The temporary file ``.<name>.<random>.tmp`` in the same folder is created with the usual
+    permissions (``0o666`` less the umask), flushed to disk, then renamed over ``path``.
+    """
     path = Path(path)
+    if path.is_dir():  # checked first: os.replace would name the temporary file in its error
+        raise IsADirectoryError(errno.EISDIR, "Is a directory (cannot write a file there)", str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+    fsync_dir(path.parent)
+
+
+def fsync_dir(folder: str | os.PathLike) -> None:
+    """Flush a folder's entries (a rename) to disk where the platform allows it; best effort."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def read_json(path: str | os.PathLike, what: str, error: type[ValueError] = ValueError):
-    """Parse the JSON file ``path``; an unreadable or malformed file raises ``error`` naming ``what``."""
+    """Parse the JSON file ``path``; an unreadable or malformed file raises ``error`` naming ``what``.
+
+    A missing file, a folder, an unreadable or non-UTF-8 file, malformed JSON (truncated, empty,
+    nested too deeply, numbers too long) all end in ``error`` with the path and the reason.
+    """
     try:
-        return json.loads(Path(path).read_text())
+        text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
-        raise error(f"{what} file {path}: cannot read ({exc.strerror})") from None
+        raise error(f"{what} file {path}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{what} file {path}: not UTF-8 text, so not JSON (byte {exc.start})") from None
+    except ValueError as exc:  # e.g. an embedded NUL in the path
+        raise error(f"{what} file {path!r}: invalid path ({exc})") from None
+    try:
+        return json.loads(text)
     except json.JSONDecodeError as exc:
         raise error(f"{what} file {path}: not valid JSON ({exc})") from None
+    except (ValueError, RecursionError) as exc:  # over-long integers, absurd nesting
+        raise error(f"{what} file {path}: not usable JSON ({type(exc).__name__}: {exc})") from None
 
 
 def constant_speed_track(start, end, n: int) -> np.ndarray:
@@ -323,22 +389,44 @@ def _check_known(keys) -> None:
 
 
 def _as_float(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ScenarioError(f"scenario.{name}: expected a number, got {value!r}")
-    value = float(value)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ScenarioError(f"scenario.{name}: expected a number, got {_short(value)}")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ScenarioError(f"scenario.{name}: must be a finite number, got an integer of {len(str(value))} "
+                            "digits") from None
     if not math.isfinite(value):
         raise ScenarioError(f"scenario.{name}: must be finite, got {value}")
     return value
 
 
+def _short(value, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _contains_bool(value, depth: int = 0) -> bool:
+    """True if a (nested) list holds a JSON ``true``/``false``, which numpy would quietly read as 1/0."""
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, np.ndarray):
+        return value.dtype == bool
+    if isinstance(value, (list, tuple)) and depth < 3:
+        return any(_contains_bool(v, depth + 1) for v in value)
+    return False
+
+
 def _as_tuple(name: str, value, shape: tuple) -> tuple:
+    want = f"[K >= 1, {shape[0]}]" if name == "gd_xy_m" else str(list(shape))
+    if isinstance(value, (str, bytes, dict)) or _contains_bool(value):
+        raise ScenarioError(f"scenario.{name}: expected numbers of shape {want}, got {_short(value)}")
     try:
         arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ScenarioError(f"scenario.{name}: expected numbers of shape {shape}, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ScenarioError(f"scenario.{name}: expected numbers of shape {want}, got {_short(value)}") from None
     ok = arr.shape == shape if name != "gd_xy_m" else (arr.ndim == 2 and arr.shape[1:] == shape and len(arr) >= 1)
     if not ok:
-        want = f"[K >= 1, {shape[0]}]" if name == "gd_xy_m" else str(list(shape))
         raise ScenarioError(f"scenario.{name}: expected shape {want}, got {list(arr.shape)}")
     if not np.all(np.isfinite(arr)):
         raise ScenarioError(f"scenario.{name}: must be finite, got {arr.tolist()}")
@@ -364,8 +452,23 @@ def _validate(s: Scenario) -> None:
                  "j_hor_budget_w", "j_ver_budget_w"):
         _require(getattr(s, name) >= 0.0, name, ">= 0", getattr(s, name))
     ratio = s.duration_s / s.slot_s
-    _require(abs(ratio - round(ratio)) < 1e-9 * max(ratio, 1.0) and round(ratio) >= 2, "duration_s",
-             f"an integer multiple >= 2 of slot_s ({s.slot_s} s)", s.duration_s)
+    _require(math.isfinite(ratio) and abs(ratio - round(ratio)) < 1e-9 * max(ratio, 1.0) and round(ratio) >= 2,
+             "duration_s", f"an integer multiple >= 2 of slot_s ({s.slot_s} s)", s.duration_s)
+    _require(s.n_slots <= MAX_SLOTS, "duration_s", f"at most {MAX_SLOTS} slots of slot_s ({s.slot_s} s), i.e. "
+             f"<= {MAX_SLOTS * s.slot_s:.6g} s", f"{s.duration_s} (N = {s.n_slots})")
+    for name in ("u_start_m", "u_end_m", "j_start_m", "j_end_m", "e_start_m", "e_end_m", "gd_xy_m", "pu_xy_m"):
+        biggest = float(np.max(np.abs(getattr(s, name))))
+        _require(biggest <= MAX_LENGTH_M, name, f"coordinates within +-{MAX_LENGTH_M:.0e} m", biggest)
+    for name in ("h_max_m", "d_min_m", "r_e_m"):
+        _require(getattr(s, name) <= MAX_LENGTH_M, name, f"<= {MAX_LENGTH_M:.0e} m", getattr(s, name))
+    for name in ("v_xy_max_mps", "v_z_max_mps"):
+        reach = getattr(s, name) * (s.n_slots - 1) * s.slot_s
+        _require(reach <= MAX_LENGTH_M, name, f"<= {MAX_LENGTH_M / ((s.n_slots - 1) * s.slot_s):.6g} m/s (the "
+                 f"reach over the N - 1 intervals must stay within {MAX_LENGTH_M:.0e} m)", getattr(s, name))
+    _require(s.plos_a <= 90.0, "plos_a", "in (0, 90] (an elevation angle in degrees)", s.plos_a)
+    _require(s.plos_b <= 5.0, "plos_b", "in (0, 5] per degree (Al-Hourani's b is about 0.1 to 0.5)", s.plos_b)
+    for name in ("alpha_los", "alpha_nlos", "alpha_pu"):
+        _require(getattr(s, name) <= 10.0, name, "in (0, 10] (a path-loss exponent)", getattr(s, name))
     _require(s.h_min_m < s.h_max_m, "h_min_m", f"< h_max_m ({s.h_max_m} m)", s.h_min_m)
     _require(s.mu <= 1.0, "mu", "in (0, 1] (an attenuation)", s.mu)
     _require(s.alpha_nlos >= s.alpha_los, "alpha_nlos", f">= alpha_los ({s.alpha_los})", s.alpha_nlos)
@@ -377,6 +480,7 @@ def _validate(s: Scenario) -> None:
                      f"[{s.h_min_m}, {s.h_max_m}] m", z)
     for name in ("e_start_m", "e_end_m"):
         _require(getattr(s, name)[2] > 0.0, name, "at an altitude > 0 m", getattr(s, name)[2])
+    _validate_rotors(s)
     flight_time = (s.n_slots - 1) * s.slot_s
     for uav in "uj":
         start, end = s.endpoints(uav)
@@ -403,3 +507,58 @@ def _validate(s: Scenario) -> None:
     d_pu = np.hypot(*(gd - np.asarray(s.pu_xy_m)).T)
     _require(bool(np.all(d_pu > 0.0)), "pu_xy_m", "apart from every GD (E[h_kP] = rho0 / d_kP^alpha_P)",
              list(s.pu_xy_m))
+    _validate_channel(s)
+
+
+def _validate_channel(s: Scenario) -> None:
+    """Reject channel parameters whose physics overflows, which would give inf or NaN rewards.
+
+    Checked at the extremes the environment can reach: the largest SNR (peak GD power at the
+    shortest ground-to-air distance, min(H_min, z_E)) and the largest interference at P relative
+    to Gamma.
+    """
+    with np.errstate(all="ignore"):  # numpy floats: an overflow gives inf (checked below), not an exception
+        d = np.float64(min(s.h_min_m, s.e_start_m[2], s.e_end_m[2]))
+        gain = max(s.rho0 * d ** -s.alpha_los, s.mu * s.rho0 * d ** -s.alpha_nlos) if d > 0 else math.inf
+        snr = s.p_gd_max_w * gain / s.noise_power_w
+        _require(math.isfinite(snr) and snr < 1e300, "noise_power_w", "large enough that the peak SNR "
+                 f"p_gd_max_w * rho0 * d^-alpha / noise_power_w at the closest distance d = {d:.6g} m stays finite "
+                 "(or h_min_m, E's altitude larger, or rho0, p_gd_max_w smaller)",
+                 f"{s.noise_power_w} (peak SNR {snr:.3g})")
+        h = np.float64(s.h_min_m)
+        jam = max(s.rho0 * h ** -s.alpha_los, s.mu * s.rho0 * h ** -s.alpha_nlos) * s.p_j_max_w
+        d_pu = np.hypot(*(np.asarray(s.gd_xy_m) - np.asarray(s.pu_xy_m)).T)
+        gd = s.p_gd_max_w * float(np.max(s.rho0 * d_pu ** -s.alpha_pu))
+        ratio = (jam + gd) / s.gamma_w
+        _require(math.isfinite(ratio) and ratio < 1e300, "gamma_w", "large enough that the interference at P "
+                 "relative to Gamma stays finite (check pu_xy_m, alpha_pu, p_j_max_w, p_gd_max_w too)",
+                 f"{s.gamma_w} (peak interference / Gamma {ratio:.3g})")
+
+
+def _validate_rotors(s: Scenario) -> None:
+    """Reject rotor parameters for which the propulsion power over [0, V_xy] is not finite."""
+    for uav in "uj":
+        rotor = s.rotor(uav)
+        if _rotor_finite(rotor, s.v_xy_max_mps):
+            continue
+        # name the parameter that breaks it: the first whose default value repairs the model
+        default = Scenario().rotor(uav)
+        key = next((k for k in rotor if _rotor_finite({**rotor, k: default[k]}, s.v_xy_max_mps)), "tip_speed")
+        name = "air_density_kg_m3" if key == "air_density" else f"{uav}_{_ROTOR_FIELDS[key]}"
+        _require(False, name, f"a value for which {uav.upper()}'s rotor model gives a finite propulsion power over "
+                 f"[0, v_xy_max_mps = {s.v_xy_max_mps}] m/s", getattr(s, name))
+
+
+#: keyword of physics.propulsion_power_horizontal -> Scenario field suffix (after "u_" / "j_")
+_ROTOR_FIELDS = {"p0": "blade_power_w", "p1": "induced_power_w", "tip_speed": "tip_speed_mps",
+                 "induced_velocity": "induced_velocity_mps", "fuselage_drag_ratio": "fuselage_drag_ratio",
+                 "rotor_solidity": "rotor_solidity", "disc_area": "disc_area_m2"}
+
+
+def _rotor_finite(rotor: dict, v_max: float) -> bool:
+    try:
+        with np.errstate(all="ignore"):
+            p = physics.propulsion_power_horizontal(np.linspace(0.0, v_max, 9), **rotor)
+        return bool(np.all(np.isfinite(p))) and float(np.max(p)) < 1e300
+    except (OverflowError, ZeroDivisionError, FloatingPointError, ValueError):
+        return False

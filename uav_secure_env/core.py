@@ -1,0 +1,148 @@
+"""One slot of the environment's dynamics, shared by the single and the vector environment.
+
+:class:`~uav_secure_env.env.DualUAVSecureEnv` calls these functions with Python floats (one
+environment) and :class:`~uav_secure_env.vector_env.DualUAVSecureVectorEnv` with ``[B]`` arrays
+(B environments at once); :mod:`uav_secure_env.xp` makes the same code run on both. The physics
+itself (rates, interference, propulsion) comes from :mod:`uav_secure_env.physics`; this module adds
+the kinematic projections, the budget caps and the penalties of the reward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from . import actions, physics
+from .config import EnvConfig
+from .plan import tolerance
+from .scenario import Scenario
+from .xp import namespace
+
+__all__ = ["StepConstants", "move", "penalty_it", "penalty_distance", "energy_overrun_growth", "rmin_shortfall"]
+
+
+@dataclass(frozen=True)
+class StepConstants:
+    """The scenario numbers one step needs, as plain floats (everything but the geometry of GDs, E and P).
+
+    The allowances (``tol_*``, ``energy_allowed``) are :func:`~uav_secure_env.plan.tolerance`, shared
+    with :func:`~uav_secure_env.plan.score_plan`, so a penalty is paid exactly when a constraint fails.
+    """
+
+    n_slots: int
+    slot_s: float
+    v_xy_max: float
+    v_z_max: float
+    h_min: float
+    h_max: float
+    p_gd_max: float
+    p_j_max: float
+    power_totals: tuple[float, float]  # N * P_ave of the GDs and of J (p01b, p01f)
+    energy_totals: tuple[float, ...]  # (N - 1) * budget: U hor, U ver, J hor, J ver (p01d, p01e)
+    energy_allowed: tuple[float, ...]
+    energy_norm: tuple[float, ...]  # (N - 1) * max(budget, 1 W): the unit of an overrun's penalty
+    gamma: float
+    tol_it: float
+    d_min: float
+    tol_dist: float
+    r_min: float
+    tol_rmin: float
+    rotor_u: tuple[float, ...]  # the rotor constants of propulsion_power_horizontal, in its keyword order
+    rotor_j: tuple[float, ...]
+    weight_u: float
+    weight_j: float
+    u_start: tuple[float, float, float]
+    u_end: tuple[float, float, float]
+    j_start: tuple[float, float, float]
+    j_end: tuple[float, float, float]
+    channel: physics.ChannelConstants
+
+    @classmethod
+    def of(cls, s: Scenario) -> "StepConstants":
+        n = s.n_slots
+        budgets = (s.u_hor_budget_w, s.u_ver_budget_w, s.j_hor_budget_w, s.j_ver_budget_w)
+        f = lambda v: tuple(float(x) for x in v)  # noqa: E731
+        return cls(n_slots=n, slot_s=float(s.slot_s), v_xy_max=float(s.v_xy_max_mps), v_z_max=float(s.v_z_max_mps),
+                   h_min=float(s.h_min_m), h_max=float(s.h_max_m), p_gd_max=float(s.p_gd_max_w),
+                   p_j_max=float(s.p_j_max_w), power_totals=(n * s.p_gd_avg_w, n * s.p_j_avg_w),
+                   energy_totals=tuple((n - 1) * b for b in budgets),
+                   energy_allowed=tuple((n - 1) * (b + tolerance(b, "propulsion")) for b in budgets),
+                   energy_norm=tuple((n - 1) * max(b, 1.0) for b in budgets),
+                   gamma=float(s.gamma_w), tol_it=tolerance(s.gamma_w, "interference"), d_min=float(s.d_min_m),
+                   tol_dist=tolerance(s.d_min_m, "length"), r_min=float(s.r_min_bps_hz),
+                   tol_rmin=tolerance(s.r_min_bps_hz, "rate"),
+                   rotor_u=_rotor_tuple(s.rotor("u")), rotor_j=_rotor_tuple(s.rotor("j")),
+                   weight_u=float(s.weight("u")), weight_j=float(s.weight("j")),
+                   u_start=f(s.u_start_m), u_end=f(s.u_end_m), j_start=f(s.j_start_m), j_end=f(s.j_end_m),
+                   channel=physics.ChannelConstants.of(s))
+
+
+_ROTOR_ORDER = ("p0", "p1", "tip_speed", "induced_velocity", "fuselage_drag_ratio", "air_density", "rotor_solidity",
+                "disc_area")
+
+
+def _rotor_tuple(rotor: dict) -> tuple[float, ...]:
+    return tuple(float(rotor[name]) for name in _ROTOR_ORDER)
+
+
+def move(c: StepConstants, uav: str, x, y, z, vx, vy, vz, intervals_left):
+    """The move to the next slot at velocity ``(vx, vy, vz)``, and its propulsion powers.
+
+    The speed limits are already in the velocity (:func:`~uav_secure_env.actions.decode_velocity`);
+    the projections keep the endpoint reachable in ``intervals_left`` further intervals and the
+    altitude in band (p01n-p01p). Returns ``(x', y', z', P_hor, P_ver)``: the horizontal power at the
+    realised speed (speedxy) and the vertical power at the realised climb rate (speedz).
+    """
+    xp = namespace(x)
+    dt = c.slot_s
+    tx, ty, tz = c.u_end if uav == "u" else c.j_end
+    nx, ny = actions.project_horizontal_xy(x, y, x + vx * dt, y + vy * dt, tx, ty, c.v_xy_max * dt, intervals_left)
+    nz = actions.project_vertical(z + vz * dt, tz, c.v_z_max * dt, intervals_left, c.h_min, c.h_max)
+    rotor, weight = (c.rotor_u, c.weight_u) if uav == "u" else (c.rotor_j, c.weight_j)
+    # the formulas of propulsion_power_horizontal / _vertical, without their input coercion
+    dx, dy = nx - x, ny - y
+    p_hor = physics._propulsion_horizontal(xp, xp.sqrt(dx * dx + dy * dy) / dt, *rotor)
+    p_ver = weight * xp.maximum((nz - z) / dt, 0.0)
+    return nx, ny, nz, p_hor, p_ver
+
+
+def penalty_it(c: StepConstants, cfg: EnvConfig, interference):
+    """``it_penalty * (I/Gamma - 1) / N`` where the interference at P exceeds Gamma (IT)."""
+    xp = namespace(interference)
+    return xp.where(interference > c.gamma + c.tol_it, cfg.it_penalty * (interference / c.gamma - 1.0) / c.n_slots,
+                    0.0)
+
+
+def penalty_distance(c: StepConstants, cfg: EnvConfig, u, j, e):
+    """``distance_penalty * sum (1 - d/D_min) / N`` over the pairs of U, J and E closer than D_min (p01q).
+
+    ``u``, ``j`` and ``e`` are ``(x, y, z)`` triples of floats or arrays.
+    """
+    xp = namespace(u[0])
+    breach = 0.0
+    limit = c.d_min - c.tol_dist
+    if limit > 0.0:
+        for a, b in ((u, j), (u, e), (j, e)):
+            dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+            d_sq = dx * dx + dy * dy + dz * dz
+            if xp.any(d_sq < 1.000001 * limit * limit):  # a cheap pre-check; the test itself is on d
+                d = xp.sqrt(d_sq)
+                breach = breach + xp.where(d < limit, 1.0 - d / c.d_min, 0.0)
+    return cfg.distance_penalty * breach / c.n_slots
+
+
+def energy_overrun_growth(spent_before, spent_after, allowed: float, total: float, norm: float):
+    """How much one budget's overrun grew in a step, in units of ``norm`` (p01d, p01e).
+
+    An overrun counts from the budget itself once the spending passes the allowance, so the
+    penalty starts exactly where :func:`~uav_secure_env.plan.score_plan` calls the budget broken.
+    """
+    xp = namespace(spent_before, spent_after)
+    before = xp.where(spent_before > allowed, spent_before - total, 0.0)
+    after = xp.where(spent_after > allowed, spent_after - total, 0.0)
+    return (after - before) / norm
+
+
+def rmin_shortfall(c: StepConstants, average_sse):
+    """``max(0, 1 - SSE_k / R_min)`` of each GD whose average secrecy SE misses R_min (p01r)."""
+    xp = namespace(average_sse)
+    return xp.where(average_sse < c.r_min - c.tol_rmin, 1.0 - average_sse / c.r_min, 0.0)

@@ -1,0 +1,306 @@
+"""A natively vectorised DualUAVSecure-v0: B environments stepped at once with batched numpy."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import actions, core, physics
+from .config import EnvConfig
+from .env import DualUAVSecureEnv, observation_layout
+from .randomizer import ScenarioRandomizer
+from .scenario import Scenario
+
+__all__ = ["DualUAVSecureVectorEnv"]
+
+_INFO_FLOAT_KEYS = ("sse", "sse_exact", "rate_u", "rate_u_expected", "rate_e", "interference_w", "p_hor_u_w",
+                    "p_ver_u_w", "p_hor_j_w", "p_ver_j_w", "p_gd_w", "p_j_w", "reward_sse", "penalty_it",
+                    "penalty_distance", "penalty_energy", "penalty_rmin")
+
+
+class DualUAVSecureVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~uav_secure_env.env.DualUAVSecureEnv` in one batched step.
+
+    The state of all B environments lives in ``[B, ...]`` arrays and one :meth:`step` runs the
+    shared slot dynamics (:mod:`uav_secure_env.core`, :mod:`uav_secure_env.physics`) on them
+    together, with no per-environment Python loop. Environment ``i`` behaves exactly like a
+    single ``DualUAVSecure-v0`` seeded with ``seed + i``: the same observations, rewards, flags and
+    info values (to floating-point rounding), which ``tests/test_vector_env.py`` checks against
+    ``SyncVectorEnv``.
+
+    ## Spaces
+    ``single_observation_space`` and ``single_action_space`` are the single environment's (see its
+    docstring for the tables); ``observation_space`` and ``action_space`` are their batches. The
+    observations are a ``[B, D]`` float32 array in Fortran (feature-major) memory order, which is
+    how they are computed; ``np.ascontiguousarray`` turns them into C order where that matters.
+
+    ## Autoreset
+    ``metadata["autoreset_mode"]`` is ``AutoresetMode.NEXT_STEP`` by default (Gymnasium's): the
+    step after an episode ends resets that environment, ignores its action and returns its first
+    observation with reward 0. ``AutoresetMode.DISABLED`` leaves resets to the caller, through
+    ``reset(options={"reset_mask": mask})``.
+
+    ## Info
+    A dict of ``[B]`` arrays, each with its ``_key`` mask (Gymnasium's vector convention), with
+    the single environment's keys: ``slot``, ``scheduled``, every reward component and the
+    physics quantities. Environments that were reset in this step carry only ``slot``.
+
+    ## Arguments
+    ``gymnasium.make_vec("DualUAVSecure-v0", num_envs=B, vectorization_mode="vector_entry_point",
+    scenario=None, config=None, randomizer=None, autoreset_mode=AutoresetMode.NEXT_STEP)``.
+    ``max_episode_steps`` (set by the registry) truncates like the single environment's
+    ``TimeLimit``. A ``randomizer`` draws each environment's scenario at its reset from that
+    environment's generator; it may change the GDs, E's track and P, which are per-environment
+    arrays here, and nothing else. Episode plans and rendering are the single environment's job.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int, scenario: Scenario | None = None, config: EnvConfig | dict | None = None,
+                 randomizer: ScenarioRandomizer | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, max_episode_steps: int | None = None,
+                 render_mode: str | None = None):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs: must be an integer >= 1, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError(f"render_mode: the vector environment does not render (got {render_mode!r}); render "
+                             f"a single DualUAVSecure-v0 instead")
+        mode = AutoresetMode(autoreset_mode)
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED):
+            raise ValueError(f"autoreset_mode: must be NEXT_STEP or DISABLED, got {mode}")
+        if max_episode_steps is not None and max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps: must be >= 1 or None, got {max_episode_steps}")
+        self._proto = DualUAVSecureEnv(scenario=scenario, config=config, randomizer=randomizer)
+        self.num_envs = int(num_envs)
+        self.render_mode = None
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        self.autoreset_mode = mode
+        self.max_episode_steps = max_episode_steps
+        self.randomizer = randomizer
+        self.config = self._proto.config
+        self.single_observation_space = self._proto.observation_space
+        self.single_action_space = self._proto.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        base = self._proto.scenario
+        self._c = core.StepConstants.of(base)
+        self._k = base.n_gds
+        self._layout = observation_layout(self._k)
+        self._scenarios = [base] * self.num_envs
+        b, n = self.num_envs, base.n_slots
+        self._e_track = np.broadcast_to(base.e_track, (b, n, 3)).copy()
+        self._gd_xy = np.broadcast_to(base.gd_xy, (b, self._k, 2)).copy()
+        self._gain = np.broadcast_to(base.gd_pu_mean_gain, (b, self._k)).copy()
+        self._pu = np.broadcast_to(base.pu_xy, (b, 2)).copy()
+        table = physics.eavesdropper_channel_table(physics.ChannelConstants.of(base), base.e_track, base.gd_xy)
+        self._e_channel = np.broadcast_to(table[:, None], (3, b, *table.shape[1:])).copy()  # [3, B, N, K]
+        self._rngs = [seeding.np_random()[0] for _ in range(b)]
+        self._slot = np.zeros(b, dtype=np.int64)
+        self._elapsed = np.zeros(b, dtype=np.int64)
+        self._u = np.zeros((b, 3))
+        self._j = np.zeros((b, 3))
+        self._energy = np.zeros((b, 4))
+        self._spent = np.zeros((b, 2))
+        self._gd_sse = np.zeros((b, self._k))
+        self._autoreset = np.zeros(b, dtype=bool)
+        self._rows = np.arange(b)
+        self._allowed, self._totals, self._norms = (np.array(v) for v in (self._c.energy_allowed,
+                                                                          self._c.energy_totals, self._c.energy_norm))
+        self._needs_reset = True
+
+    # ------------------------------------------------------------------ state
+    def _reset_envs(self, mask: np.ndarray) -> None:
+        """Put the environments in ``mask`` at slot 1, drawing new scenarios if there is a randomizer."""
+        if self.randomizer is not None:
+            for i in np.flatnonzero(mask):
+                s = self.randomizer.sample(self._scenarios[i], self._rngs[i])
+                if core.StepConstants.of(s) != self._c:
+                    raise ValueError("randomizer: changed more than the GDs, E's track and P; the vector "
+                                     "environment shares every other scenario number across environments")
+                self._scenarios[i] = s
+                self._e_track[i], self._gd_xy[i] = s.e_track, s.gd_xy
+                self._gain[i], self._pu[i] = s.gd_pu_mean_gain, s.pu_xy
+                self._e_channel[:, i] = physics.eavesdropper_channel_table(self._c.channel, s.e_track, s.gd_xy)
+        c = self._c
+        self._slot[mask] = 0
+        self._elapsed[mask] = 0
+        self._u[mask] = c.u_start
+        self._j[mask] = c.j_start
+        self._energy[mask] = 0.0
+        self._spent[mask] = 0.0
+        self._gd_sse[mask] = 0.0
+        self._autoreset[mask] = False
+
+    def _observations(self) -> np.ndarray:
+        """The single environment's observation formulas, on all rows at once.
+
+        Built feature-major (``[D, B]``, so every write is contiguous); returned as its transpose.
+        """
+        c, lay = self._c, self._layout
+        n_slots = c.n_slots
+        n = np.minimum(self._slot, n_slots - 1)
+        scale = self.config.position_scale_m
+        z_mid, z_half = self._proto._z_mid, self._proto._z_half
+        e_now = self._per_slot(self._e_track, n)
+        e_next = self._per_slot(self._e_track, np.minimum(n + 1, n_slots - 1))
+        obs = np.empty((lay["rmin_progress"].stop, self.num_envs))
+        obs[0] = (n_slots - 1 - n) / (n_slots - 1)
+        for name, p in (("u", self._u), ("j", self._j), ("e_now", e_now), ("e_next", e_next)):
+            start = lay[name].start
+            np.divide(p[:, 0], scale, out=obs[start])
+            np.divide(p[:, 1], scale, out=obs[start + 1])
+            np.divide(p[:, 2] - z_mid, z_half, out=obs[start + 2])
+        obs[lay["u_to_gd"]] = ((self._u[:, None, :2] - self._gd_xy) / scale).reshape(self.num_envs, -1).T
+        pu = lay["j_to_pu"].start
+        np.divide(self._j[:, 0] - self._pu[:, 0], scale, out=obs[pu])
+        np.divide(self._j[:, 1] - self._pu[:, 1], scale, out=obs[pu + 1])
+        obs[lay["energy_left"]] = np.clip(1.0 - self._energy / self._norms, -1.0, 1.0).T
+        totals = np.array(c.power_totals)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            left = np.where(totals > 0, 1.0 - self._spent / totals, 0.0)
+        obs[lay["power_left"]] = np.clip(left, 0.0, 1.0).T
+        target = n_slots * c.r_min
+        obs[lay["rmin_progress"]] = np.minimum(self._gd_sse / target, 1.0).T if target > 0 else 1.0
+        # [B, D] in Fortran order: a transposed view of the float32 cast (a C-order copy would cost a
+        # fifth of the step); np.ascontiguousarray gives C order where a consumer needs it
+        return obs.astype(np.float32).T
+
+    def _per_slot(self, table: np.ndarray, slot: np.ndarray) -> np.ndarray:
+        """``table[i, slot[i]]`` for every environment i; a plain slice when all are in the same slot."""
+        first = slot[0]
+        if (slot == first).all():
+            return table[:, first]
+        return table[self._rows, slot]
+
+    # ------------------------------------------------------------------ VectorEnv API
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset every environment (or those in ``options["reset_mask"]``); ``seed`` seeds env i with seed + i."""
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if options:
+            raise ValueError(f"options: unknown keys {sorted(options)}; the vector environment accepts 'reset_mask'")
+        if mask is None:
+            mask = np.ones(self.num_envs, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
+                raise ValueError(f"options['reset_mask']: must be a bool array of shape ({self.num_envs},), got "
+                                 f"dtype {mask.dtype} and shape {mask.shape}")
+        if seed is not None:
+            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed: expected an int or {self.num_envs} seeds, got {len(seeds)}")
+            for i in np.flatnonzero(mask):
+                if seeds[i] is not None:
+                    self._rngs[i] = seeding.np_random(int(seeds[i]))[0]
+        elif self._needs_reset and not mask.all():
+            raise ValueError("options['reset_mask']: the first reset must reset every environment")
+        self._needs_reset = False
+        self._reset_envs(mask)
+        count = int(mask.sum())
+        return self._observations(), {"slot": np.where(mask, 1, 0), "_slot": mask.copy()} if count else {}
+
+    def step(self, actions_batch):
+        if self._needs_reset:
+            raise RuntimeError("step() called before reset()")
+        a = np.asarray(actions_batch, dtype=float)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions: expected shape {self.action_space.shape}, got {a.shape}")
+        bad = ~np.isfinite(a.sum(axis=1))  # finite entries sum to a finite number (rare overflows: checked below)
+        if bad.any():
+            bad = ~np.isfinite(a).all(axis=1)
+        if bad.any():
+            raise ValueError(f"actions: must be finite, got NaN or inf in environments {np.flatnonzero(bad).tolist()}")
+        c, cfg = self._c, self.config
+        n_slots = c.n_slots
+        if self.autoreset_mode is AutoresetMode.DISABLED and (self._slot >= n_slots).any():
+            raise RuntimeError(f"step(): environments {np.flatnonzero(self._slot >= n_slots).tolist()} have ended; "
+                               f"reset them with options={{'reset_mask': ...}}")
+        resetting = self._autoreset.copy()
+        if resetting.any():
+            self._reset_envs(resetting)
+        stepping = ~resetting
+        a = np.clip(a, -1.0, 1.0)
+        n = self._slot
+        vux, vuy, vuz = actions.decode_velocity(a[:, 0], a[:, 1], a[:, 2], c.v_xy_max, c.v_z_max)
+        vjx, vjy, vjz = actions.decode_velocity(a[:, 3], a[:, 4], a[:, 5], c.v_xy_max, c.v_z_max)
+        best = np.argmax(a[:, actions.IDX_SCHEDULE:], axis=1)  # the first maximum
+        k = np.where(best == self._k, -1, best)
+        active = k >= 0
+        k0 = np.maximum(k, 0)
+        p_gd = actions.cap_power(actions.decode_power(a[:, actions.IDX_P_GD], c.p_gd_max), self._spent[:, 0],
+                                 c.power_totals[0])
+        p_gd = np.where(active, p_gd, 0.0)
+        p_j = actions.cap_power(actions.decode_power(a[:, actions.IDX_P_J], c.p_j_max), self._spent[:, 1],
+                                c.power_totals[1])
+        u, j = self._u, self._j
+        slot = np.minimum(n, n_slots - 1)
+        e_now = self._per_slot(self._e_track, slot)
+        w = self._gd_xy[self._rows, k0]
+        rate_u, rate_u_exp, rate_e, sse, sse_exact, interference = physics.slot_kernel(
+            c.channel, u[:, 0], u[:, 1], u[:, 2], j[:, 0], j[:, 1], j[:, 2], e_now[:, 0], e_now[:, 1], e_now[:, 2],
+            w[:, 0], w[:, 1], self._gain[self._rows, k0], self._pu[:, 0], self._pu[:, 1], p_gd, p_j, active,
+            self._e_channel[:, self._rows, slot, k0])
+        penalty_it = core.penalty_it(c, cfg, interference)
+        penalty_dist = np.broadcast_to(core.penalty_distance(c, cfg, u.T, j.T, e_now.T), (self.num_envs,))
+        # slot n's outcome; then the move to slot n + 1 (none after the last slot)
+        all_stepping = bool(stepping.all())
+        if all_stepping:
+            self._spent[:, 0] += p_gd
+            self._spent[:, 1] += p_j
+        else:
+            self._spent[:, 0] += np.where(stepping, p_gd, 0.0)
+            self._spent[:, 1] += np.where(stepping, p_j, 0.0)
+        self._gd_sse[self._rows, k0] += np.where(stepping & active, sse, 0.0)  # one GD per row: no repeats
+        left = n_slots - 2 - n
+        moving = stepping & (left >= 0)
+        powers = np.zeros((self.num_envs, 4))
+        all_moving = bool(moving.all())  # the usual case: every environment in the same slot, none at the end
+        for col, (uav, pos, (vx, vy, vz)) in enumerate((("u", u, (vux, vuy, vuz)), ("j", j, (vjx, vjy, vjz)))):
+            x, y, z, p_hor, p_ver = core.move(c, uav, pos[:, 0], pos[:, 1], pos[:, 2], vx, vy, vz, left)
+            for axis, value in enumerate((x, y, z)):
+                pos[:, axis] = value if all_moving else np.where(moving, value, pos[:, axis])
+            powers[:, 2 * col] = p_hor if all_moving else np.where(moving, p_hor, 0.0)
+            powers[:, 2 * col + 1] = p_ver if all_moving else np.where(moving, p_ver, 0.0)
+        before = self._energy.copy()
+        self._energy += powers
+        growth = core.energy_overrun_growth(before, self._energy, self._allowed, self._totals, self._norms)
+        penalty_energy = cfg.energy_penalty * growth.sum(axis=1)
+        self._slot = np.where(stepping, n + 1, n)
+        self._elapsed += stepping
+        terminated = stepping & (self._slot >= n_slots)
+        penalty_rmin = np.zeros(self.num_envs)
+        if c.r_min > 0.0 and terminated.any():
+            shortfall = core.rmin_shortfall(c, self._gd_sse[terminated] / n_slots).sum(axis=1)
+            penalty_rmin[terminated] = cfg.rmin_penalty * shortfall
+        reward_sse = sse / n_slots
+        reward = reward_sse - penalty_it - penalty_dist - penalty_energy - penalty_rmin
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        if self.max_episode_steps is not None:
+            truncated = stepping & (self._elapsed >= self.max_episode_steps)
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            self._autoreset = terminated | truncated
+        info_values = dict(zip(_INFO_FLOAT_KEYS, (sse, sse_exact, rate_u, rate_u_exp, rate_e, interference,
+                                                  powers[:, 0], powers[:, 1], powers[:, 2], powers[:, 3], p_gd, p_j,
+                                                  reward_sse, penalty_it, penalty_dist, penalty_energy,
+                                                  penalty_rmin)))
+        infos: dict[str, Any] = {"slot": np.where(stepping, n + 1, 1), "_slot": np.ones(self.num_envs, dtype=bool)}
+        if stepping.any():  # as Gymnasium's vector infos: a key is present when some environment has it
+            info_values["scheduled"] = k
+            for key, value in info_values.items():
+                infos[key] = value if all_stepping else np.where(stepping, value, 0 * value)  # fresh arrays
+                infos[f"_{key}"] = stepping
+        return (self._observations(), reward if all_stepping else np.where(stepping, reward, 0.0), terminated,
+                truncated, infos)
+
+    @property
+    def scenarios(self) -> list[Scenario]:
+        """The scenario each environment is playing (differs per environment only with a randomizer)."""
+        return list(self._scenarios)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._proto.close()

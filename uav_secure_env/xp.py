@@ -1,0 +1,67 @@
+"""Array namespaces: one formula, evaluated on Python floats or on numpy arrays.
+
+The physics (:mod:`uav_secure_env.physics`) and the action mapping (:mod:`uav_secure_env.actions`)
+are written once against a small namespace of elementwise functions. :func:`namespace` picks
+``math``-based scalar functions when every argument is a plain number, which is what the single
+environment's step uses (a numpy call on a scalar costs about a microsecond, twenty times a
+``math`` call), and :mod:`numpy` otherwise (the vector environment, the solver and
+:func:`~uav_secure_env.plan.score_plan`). Both give the same value up to floating-point rounding.
+
+The public physics functions check all their arguments, so floats and arrays may be mixed there.
+The step functions of :mod:`~uav_secure_env.core` and :mod:`~uav_secure_env.actions` pick the
+namespace from their first state argument (the current position, the action entry): pass the state
+either as floats or as arrays; constants are floats in both cases.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+
+__all__ = ["scalar", "namespace"]
+
+
+# Conditionals rather than the builtins max/min, which cost five times more; like numpy's, they
+# return a NaN first argument unchanged.
+def _maximum(a, b):
+    return b if b > a else a
+
+
+def _minimum(a, b):
+    return b if b < a else a
+
+
+def _where(condition, if_true, if_false):
+    return if_true if condition else if_false
+
+
+def _clip(x, low, high):
+    return low if x < low else (high if x > high else x)
+
+
+def _asarray(x, dtype=None):
+    return x
+
+
+def _any(x):
+    return bool(x)
+
+
+# the subset of numpy's elementwise API that the formulas use, on Python floats (a plain namespace:
+# attribute lookups on it are faster than on a class)
+scalar = SimpleNamespace(exp=math.exp, log1p=math.log1p, sqrt=math.sqrt, hypot=math.hypot, arctan2=math.atan2,
+                         degrees=math.degrees, maximum=_maximum, minimum=_minimum, where=_where, clip=_clip,
+                         asarray=_asarray, any=_any)
+
+
+_SCALAR_TYPES = frozenset((float, int, bool))
+
+
+def namespace(*values):
+    """``scalar`` when every value is a Python number (or a numpy float64 scalar), else :mod:`numpy`."""
+    for v in values:
+        if type(v) not in _SCALAR_TYPES and not isinstance(v, (float, int)):
+            return np
+    return scalar
