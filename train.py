@@ -52,8 +52,9 @@ class Args:
     """seed of the environments (seed + rank), the networks and the evaluation"""
     n_envs: int | None = None
     """parallel environments (default: 8 for PPO, 4 for SAC)"""
-    vec_env: str = "native"
-    """native (one batched DualUAVSecureVectorEnv) or dummy (SB3's DummyVecEnv); the same episodes, bit for bit"""
+    vec_env: str = "auto"
+    """native (one batched DualUAVSecureVectorEnv), dummy (SB3's DummyVecEnv) or auto (native from 16 envs on);
+    the same episodes, bit for bit"""
     scenario: str | None = None
     """scenario JSON (default: the paper's Table III)"""
     out: str | None = None

@@ -1,10 +1,29 @@
 """Hyperparameters of the PPO and SAC agents (Stable-Baselines3), one documented dataclass each.
 
-Starting points: SB3's defaults and the RL Zoo's settings for short-horizon continuous control,
-adapted to this task's 40-step episodes (gamma close to 1, because the objective is the
-undiscounted sum of per-slot secrecy SE; rollouts that hold whole episodes). They have not been
-tuned by a search yet; ``train.py --quick`` and the learning curves in a run folder are the way to
-compare changes.
+How they were found. Starting points: SB3's defaults and the RL Zoo's settings for short-horizon
+continuous control, adapted to this task's 40-step episodes: gamma close to 1 (the objective is
+the undiscounted sum of per-slot secrecy SE), rollouts of whole episodes (n_steps 320 = 8 episodes
+per environment), running observation and reward normalisation (the observation entries span very
+different ranges and the penalties dwarf the per-slot SE). Then ``python scripts/tune_ppo.py``
+changed one PPO field at a time on the default scenario (seed 0, native vector env, 8 envs) and
+graded the deterministic policy against BCD every 20k steps (best feasible ASSE, % of BCD):
+
+=============  =========================  =====================
+variant        200k steps (~2.4 min)      1M steps
+=============  =========================  =====================
+baseline       50.5 (44.8 feasible)       95.5 (feasible)
+lr 1e-4        49.3 (none feasible)
+lr 1e-3        52.8 (52.8)
+log_std -1.0   55.8 (55.8)                96.0 (feasible)
+gamma 0.99     46.9 (46.0)
+net 64x64      48.1 (none feasible)
+=============  =========================  =====================
+
+No variant beat the baseline by more than the spread between seeds (seed 0: 95.5 %, seed 1:
+93.9 % at 1M), so the baseline stays; ``log_std_init = -1.0`` (less initial exploration) learns
+fastest early and is the first thing to try with a smaller budget. SAC has not been swept: on
+two CPU cores its gradient steps make it ~100 steps/s (four environments, one update per vector
+step), so one 300k-step run takes about an hour.
 """
 
 from __future__ import annotations

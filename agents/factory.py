@@ -14,8 +14,13 @@ from .sb3_vector import SB3VectorEnv
 __all__ = ["make_env", "make_vec_env", "VECTORIZATIONS"]
 
 #: "native": one batched DualUAVSecureVectorEnv (uav_secure_env.vector_env) behind SB3VectorEnv;
-#: "dummy": SB3's DummyVecEnv of single Monitor-wrapped environments. Same episodes, same seeds.
-VECTORIZATIONS = ("native", "dummy")
+#: "dummy": SB3's DummyVecEnv of single Monitor-wrapped environments; "auto": native from
+#: NATIVE_FROM_N_ENVS environments on, dummy below. Same episodes, same seeds, bit for bit.
+VECTORIZATIONS = ("auto", "native", "dummy")
+
+#: Where the native vector env overtakes DummyVecEnv (benchmarks/env_steps.py and train_throughput.py):
+#: its batched step has a fixed cost of ~0.9 ms (a few hundred numpy calls), about 12 single steps.
+NATIVE_FROM_N_ENVS = 16
 
 
 def make_env(scenario: Scenario, seed: int, rank: int):
@@ -31,11 +36,12 @@ def make_env(scenario: Scenario, seed: int, rank: int):
 
 
 def make_vec_env(scenario: Scenario, n_envs: int, seed: int, normalize: bool = True, gamma: float = 0.995,
-                 vectorization: str = "native") -> VecNormalize | DummyVecEnv | SB3VectorEnv:
+                 vectorization: str = "auto") -> VecNormalize | DummyVecEnv | SB3VectorEnv:
     """``n_envs`` environments seeded ``seed + rank``, with running observation and reward normalisation.
 
     ``vectorization`` is one of :data:`VECTORIZATIONS`; both give the same observations, rewards
-    and episode statistics for the same seed (tests/test_vector_env.py), the native one faster.
+    and episode statistics for the same seed (tests/test_vector_env.py); the native one is the
+    faster from :data:`NATIVE_FROM_N_ENVS` environments on.
 
     Observations are normalised (their entries span very different ranges) and rewards scaled by
     a running estimate of the return's spread; both statistics are saved with the agent, and
@@ -45,6 +51,8 @@ def make_vec_env(scenario: Scenario, n_envs: int, seed: int, normalize: bool = T
         raise ValueError(f"n_envs: must be >= 1, got {n_envs}")
     if vectorization not in VECTORIZATIONS:
         raise ValueError(f"vectorization: must be one of {VECTORIZATIONS}, got {vectorization!r}")
+    if vectorization == "auto":
+        vectorization = "native" if n_envs >= NATIVE_FROM_N_ENVS else "dummy"
     if vectorization == "native":
         venv = SB3VectorEnv(scenario, n_envs)
     else:

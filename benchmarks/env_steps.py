@@ -15,7 +15,6 @@ and the machine is shared, so CPU time is the steadier measure. Each table gives
 from __future__ import annotations
 
 import argparse
-import platform
 import statistics
 import time
 
@@ -24,6 +23,7 @@ import numpy as np
 from gymnasium.vector import SyncVectorEnv
 
 import uav_secure_env  # noqa: F401
+from machine import describe
 
 
 def single_env_seconds_per_step(env_id: str, steps: int, seed: int = 0) -> float:
@@ -48,18 +48,6 @@ def vector_env_seconds_per_step(envs, steps: int) -> float:
     return (time.process_time() - start) / steps
 
 
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    import os
-
-    return f"{cpu}, {os.cpu_count()} logical cores, Python {platform.python_version()}, numpy {np.__version__}"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=20_000, help="single-env steps per measurement (default: 20000)")
@@ -67,7 +55,7 @@ def main() -> None:
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 4096],
                         help="vector batch sizes B (default: 1 64 1024 4096)")
     args = parser.parse_args()
-    print(f"machine: {machine()}\n")
+    print(describe(np, gym) + "\n")
 
     per_step = {"Pendulum-v1": [], "DualUAVSecure-v0": []}
     for _ in range(args.repeats):  # interleaved, so both see the same machine load

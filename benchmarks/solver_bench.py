@@ -30,7 +30,6 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # 
 
 import argparse  # noqa: E402
 import multiprocessing  # noqa: E402
-import platform  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
@@ -40,30 +39,13 @@ from solvers import SolverSettings, solve  # noqa: E402
 from solvers.bcd import blocks_of, build_subproblem  # noqa: E402
 from solvers.convex import solve_problem  # noqa: E402
 from uav_secure_env import Plan, Scenario  # noqa: E402
+from machine import describe  # noqa: E402  (benchmarks/machine.py)
 
 #: (label, scenario changes) of the sweep: the Gamma and U-budget variants of reproduce_paper.py's Fig. 2.
 SWEEP = (("default (Gamma -105 dB, U 175/65 W)", {}), ("Gamma -115 dB", {"gamma_db": -115.0}),
          ("Gamma -95 dB", {"gamma_db": -95.0}), ("U budgets 175/25 W", {"u_ver_budget_w": 25.0}),
          ("U budgets 145/65 W", {"u_hor_budget_w": 145.0}))
 QUICK_SWEEP = (SWEEP[1], SWEEP[4])
-
-
-def machine() -> str:
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            model = next(line.split(":", 1)[1].strip() for line in fh if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    load = ", ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
-    import clarabel
-    import cvxpy
-    import numpy
-
-    return (f"machine: {model}; {os.cpu_count()} logical CPUs ({usable} usable); load average {load}\n"
-            f"python {platform.python_version()}, numpy {numpy.__version__}, cvxpy {cvxpy.__version__}, "
-            f"clarabel {getattr(clarabel, '__version__', '?')}, {platform.system()} {platform.release()}")
 
 
 def sweep_job(changes: dict, max_iterations: int, scheme: str) -> tuple[float, int, float]:
@@ -103,7 +85,11 @@ def main() -> None:
     args = parser.parse_args()
     repeats = args.repeats or (1 if args.quick else 3)
     warnings.simplefilter("ignore")
-    print(machine())
+    import clarabel
+    import cvxpy
+    import numpy
+
+    print(describe(numpy, cvxpy, clarabel))
     print()
 
     # 1. full default solve

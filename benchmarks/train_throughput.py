@@ -3,7 +3,8 @@
 Run: ``python benchmarks/train_throughput.py [--steps 40960] [--envs 8 64] [--repeats 3]``. For each
 number of environments, PPO (the shipped ``agents.config.PPOConfig``, one torch thread) trains
 ``--steps`` environment steps on each vectorisation, interleaved so both see the same machine load;
-the table gives the median steps/s and their ratio. It also checks that the learning result is the
+the table gives the median steps/s and their ratio, for the whole training and for its rollout
+collection alone (the part the environment takes part in: PPO's updates cost the same on both). It also checks that the learning result is the
 same: after training with the same seed the two policies' parameters must be identical, because
 the native environment reproduces the single environments bit for bit.
 """
@@ -20,15 +21,26 @@ from stable_baselines3 import PPO
 from agents.config import PPOConfig
 from agents.factory import make_vec_env
 from uav_secure_env import Scenario
+from machine import describe
 
 
-def train(vectorization: str, n_envs: int, steps: int, seed: int = 0) -> tuple[float, PPO]:
+def train(vectorization: str, n_envs: int, steps: int, seed: int = 0) -> tuple[float, float, PPO]:
+    """Steps/s of the whole training and of its rollout collection alone (policy forward + environments)."""
     cfg = PPOConfig()
     venv = make_vec_env(Scenario.paper_default(), n_envs, seed, gamma=cfg.gamma, vectorization=vectorization)
     model = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **cfg.sb3_kwargs())
+    collect, spent = model.collect_rollouts, [0.0]
+
+    def timed_collect(*args, **kwargs):
+        t = time.perf_counter()
+        result = collect(*args, **kwargs)
+        spent[0] += time.perf_counter() - t
+        return result
+
+    model.collect_rollouts = timed_collect
     start = time.perf_counter()
     model.learn(total_timesteps=steps)
-    return model.num_timesteps / (time.perf_counter() - start), model
+    return model.num_timesteps / (time.perf_counter() - start), model.num_timesteps / spent[0], model
 
 
 def same_parameters(a: PPO, b: PPO) -> bool:
@@ -43,18 +55,27 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="runs per setting (default: 3)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    print(f"{'n_envs':>6} {'DummyVecEnv steps/s':>20} {'native steps/s':>15} {'ratio':>6} {'same policy':>12}")
+    import stable_baselines3
+
+    print(describe(torch, stable_baselines3) + "\n")
+    print("steps/s of the whole training (rollouts + updates) and of the rollout collection alone")
+    print(f"{'n_envs':>6} {'dummy':>8} {'native':>8} {'ratio':>6} | {'rollouts: dummy':>16} {'native':>8} "
+          f"{'ratio':>6} | {'same policy':>11}")
     for n_envs in args.envs:
         rates = {"dummy": [], "native": []}
+        rollout = {"dummy": [], "native": []}
         same = True
         for _ in range(args.repeats):
             models = {}
             for vec in rates:
-                rate, models[vec] = train(vec, n_envs, args.steps)
+                rate, collect_rate, models[vec] = train(vec, n_envs, args.steps)
                 rates[vec].append(rate)
+                rollout[vec].append(collect_rate)
             same &= same_parameters(models["dummy"], models["native"])
-        dummy, native = statistics.median(rates["dummy"]), statistics.median(rates["native"])
-        print(f"{n_envs:>6} {dummy:>20,.0f} {native:>15,.0f} {native / dummy:>6.2f} {str(same):>12}")
+        d, n = statistics.median(rates["dummy"]), statistics.median(rates["native"])
+        rd, rn = statistics.median(rollout["dummy"]), statistics.median(rollout["native"])
+        print(f"{n_envs:>6} {d:>8,.0f} {n:>8,.0f} {n / d:>6.2f} | {rd:>16,.0f} {rn:>8,.0f} {rn / rd:>6.2f} | "
+              f"{str(same):>11}")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,9 @@ from cvxpy.constraints import SOC, ExpCone, PowCone3D
 __all__ = ["ConeSet"]
 
 
+LN2 = float(np.log(2.0))
+
+
 def _vec(expr) -> cp.Expression:
     expr = cp.Expression.cast_to_const(expr) if not isinstance(expr, cp.Expression) else expr
     return cp.reshape(expr, (expr.size,), order="C") if expr.ndim != 1 else expr
@@ -82,3 +85,24 @@ class ConeSet:
         """Number of cones per type (for diagnostics)."""
         return {"exp": sum(x.size for x, _ in self._exp), "pow": sum(x.size for x, *_ in self._pow),
                 **{f"soc{d + 1}": sum(t.size for t, _ in items) for d, items in self._soc.items()}}
+
+
+def eavesdropper_and_secrecy(cones: ConeSet, p, y, l_y, e_l, e_n, sse, rate_u, n: int, r_min: float,
+                             margin: float) -> list[cp.Constraint]:
+    """The part of P2.3b and P2.4b after the jamming ratio ``y``: E's rate (yySCA), the SSE and R_min.
+
+    ``l_y <= ln(1 + y0 y)`` is shared by both logistic terms; ``e_h >= logistic(z_h)`` is stated as
+    ``exp(-e_h) + exp(z_h - e_h) <= 1``; the SSE is the legitimate rate's bound minus E's
+    (secure2lb), and the schedule's average SSE meets R_min with a small margin (p01r). Returns the
+    non-cone constraints; the cones go into ``cones``.
+    """
+    cones.log_ge(1 + cp.multiply(p["y0"], y), l_y)
+    cons = [y >= 0, y <= p["y_cap"]]
+    for e_h, ln_b in ((e_l, p["ln_b_l"]), (e_n, p["ln_b_n"])):
+        v = cp.Variable((2, n), name=f"logistic_{e_h.name()}")
+        cones.exp_le(-e_h, v[0])
+        cones.exp_le(ln_b - l_y - e_h, v[1])
+        cons += [v[0] + v[1] <= 1]
+    cons += [sse <= (rate_u - cp.multiply(p["w_l"], e_l) - cp.multiply(p["w_n"], e_n)) / LN2,
+             p["assign"] @ sse / n >= r_min * (1 + 10 * margin)]  # p01r
+    return cons

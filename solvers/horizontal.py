@@ -38,13 +38,12 @@ from uav_secure_env import Plan
 from uav_secure_env.scenario import Scenario
 
 from . import bounds
-from .cones import ConeSet
+from .cones import ConeSet, eavesdropper_and_secrecy
 from .params import ParameterPack
 from .sca_point import DEG, LENGTH_SCALE_M, SHARED_KEYS, trajectory_point
 
 __all__ = ["HorizontalSubproblem", "POWER_SCALE_W"]
 
-LN2 = float(np.log(2.0))
 POWER_SCALE_W = 100.0
 _PAIRS = (("u", "j"), ("u", "e"), ("j", "e"))  # the minimum-distance pairs (Da-Dc)
 
@@ -104,15 +103,7 @@ class HorizontalSubproblem:
         d_je, l_y = V("d_JE"), V("ln_1p_y")
         cones.norm_le([self.q_j[:, 0] - e_hat[:, 0], self.q_j[:, 1] - e_hat[:, 1]], d_je)
         cones.square_le(d_je + s.r_e_m / L, p["yy_a"] - cp.multiply(p["yy_b"], y) - p["dz_je2"])
-        cones.log_ge(1 + cp.multiply(p["y0"], y), l_y)
-        cons += [y >= 0, y <= p["y_cap"]]
-        for e_h, ln_b in ((e_l, p["ln_b_l"]), (e_n, p["ln_b_n"])):
-            v = cp.Variable((2, n), name=f"logistic_{e_h.name()}")
-            cones.exp_le(-e_h, v[0])
-            cones.exp_le(ln_b - l_y - e_h, v[1])
-            cons += [v[0] + v[1] <= 1]
-        cons += [sse <= (rate_u - cp.multiply(p["w_l"], e_l) - cp.multiply(p["w_n"], e_n)) / LN2,
-                 p["assign"] @ sse / n >= s.r_min_bps_hz * (1 + 10 * margin)]  # p01r
+        cons += eavesdropper_and_secrecy(cones, p, y, l_y, e_l, e_n, sse, rate_u, n, s.r_min_bps_hz, margin)
         # IT at P (ITnew1) with (A)-(E) made convex. u_h is the share of Gamma taken by J's LoS / NLoS
         # interference and p_N is divided by its value at the SCA point, so that every variable is O(1).
         # The share u_h >= c_h / (p_h t_h) (c_h = it_root_h^3, p_h and t_h the affine lower bounds (A, C, E))

@@ -27,9 +27,9 @@ from uav_secure_env import Plan
 from uav_secure_env.scenario import Scenario
 
 from . import bounds
-from .cones import ConeSet
+from .cones import ConeSet, eavesdropper_and_secrecy
 from .params import ParameterPack
-from .horizontal import _PAIRS, LN2, POWER_SCALE_W
+from .horizontal import _PAIRS, POWER_SCALE_W
 from .sca_point import DEG, LENGTH_SCALE_M, SHARED_KEYS, trajectory_point
 
 __all__ = ["VerticalSubproblem"]
@@ -79,15 +79,7 @@ class VerticalSubproblem:
         # E's rate (yySCA in z), with l_y <= ln(1 + y0 y) shared by the two logistic terms
         l_y = V("ln_1p_y")
         cones.square_le(self.z_j - e_z, p["yy_a"] - cp.multiply(p["yy_b"], y) - p["h_je2"])
-        cones.log_ge(1 + cp.multiply(p["y0"], y), l_y)
-        cons += [y >= 0, y <= p["y_cap"]]
-        for e_h, ln_b in ((e_l, p["ln_b_l"]), (e_n, p["ln_b_n"])):
-            v = cp.Variable((2, n), name=f"logistic_{e_h.name()}")
-            cones.exp_le(-e_h, v[0])
-            cones.exp_le(ln_b - l_y - e_h, v[1])
-            cons += [v[0] + v[1] <= 1]
-        cons += [sse <= (rate_u - cp.multiply(p["w_l"], e_l) - cp.multiply(p["w_n"], e_n)) / LN2,
-                 p["assign"] @ sse / n >= s.r_min_bps_hz * (1 + 10 * margin)]  # p01r
+        cons += eavesdropper_and_secrecy(cones, p, y, l_y, e_l, e_n, sse, rate_u, n, s.r_min_bps_hz, margin)
         # IT (ITnew1) with F7, F8 and the concave (D); the logs as in P2.3b
         dz_j_sq = V("dz_J_sq")
         cones.square_le(dz_j, dz_j_sq)

@@ -141,6 +141,24 @@ def test_shipped_ppo_agent_reaches_90_percent_of_bcd(scenario):
     assert episode.episode_return == pytest.approx(episode.score.asse, rel=1e-9)  # no penalty paid
 
 
+def test_shipped_sac_agent_replays_its_recorded_evaluation(scenario):
+    """models/sac, the best/ of `python train.py --algo sac` (resumed to 600k steps), graded deterministically.
+
+    It reaches 85.1 % of BCD, below PPO's 95.5 % (see README); this checks that the shipped folder
+    reproduces the evaluation that chose it as best/, meets every constraint and keeps 80 % of BCD.
+    """
+    from pathlib import Path
+
+    from solvers import solve
+
+    agent = TrainedAgent.load(Path(__file__).parents[1] / "models" / "sac")
+    assert agent.settings["algo"] == "sac" and agent.scenario == scenario
+    episode = play(agent, scenario)
+    assert episode.episode_return == pytest.approx(agent.settings["best_eval"]["return"], rel=1e-9, abs=1e-9)
+    assert episode.score.feasible and agent.settings["best_eval"]["feasible"], episode.score.violations
+    assert episode.score.asse >= 0.8 * solve(scenario).asse
+
+
 def test_killed_training_resumes_to_the_same_final_step_count(small, tmp_path):
     """SIGINT and SIGTERM mid-run: a loadable checkpoint, then --resume alone reaches the requested total.
 

@@ -137,7 +137,8 @@ def project_vertical(proposed, target, max_step: float, intervals_left, h_min: f
         return lo if proposed < lo else (hi if proposed > hi else proposed)
     lo = xp.maximum(h_min, target - reach)
     hi = xp.minimum(h_max, target + reach)
-    return xp.where(intervals_left <= 0, target, xp.clip(proposed, lo, xp.maximum(lo, hi)))
+    clipped = xp.minimum(xp.maximum(proposed, lo), xp.maximum(lo, hi))  # np.clip costs twice as much
+    return xp.where(intervals_left <= 0, target, clipped)
 
 
 def cap_power(requested, spent, budget_total):

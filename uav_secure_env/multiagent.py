@@ -22,7 +22,7 @@ from pettingzoo import ParallelEnv
 
 from .actions import IDX_J_VEL, IDX_P_GD, IDX_P_J, IDX_SCHEDULE, IDX_U_VEL
 from .config import EnvConfig
-from .env import DualUAVSecureEnv, observation_layout
+from .env import DualUAVSecureEnv, observation_layout, validated_action
 from .plan import Plan
 from .randomizer import ScenarioRandomizer
 from .scenario import Scenario
@@ -209,16 +209,12 @@ class DualUAVSecureParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         return {"U": u, "J": j}
 
     def _check_action(self, agent: str, value) -> np.ndarray:
-        shape = self.action_spaces[agent].shape
+        """The single environment's action check (shape, finiteness), naming the agent; it clips later."""
         try:
-            a = np.asarray(value, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"actions[{agent!r}]: expected a numeric array of shape {shape}, got {value!r}") from exc
-        if a.shape != shape:
-            raise ValueError(f"actions[{agent!r}]: expected shape {shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"actions[{agent!r}]: must be finite (got NaN or inf)")
-        return a
+            validated_action(value, self.action_spaces[agent].shape)
+        except ValueError as exc:
+            raise ValueError(f"actions[{agent!r}]: {str(exc).removeprefix('action: ')}") from None
+        return np.asarray(value, dtype=float)
 
     # ------------------------------------------------------------------ PettingZoo API
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):

@@ -158,11 +158,11 @@ class DualUAVSecureVectorEnv(VectorEnv):
         pu = lay["j_to_pu"].start
         np.divide(self._j[:, 0] - self._pu[:, 0], scale, out=obs[pu])
         np.divide(self._j[:, 1] - self._pu[:, 1], scale, out=obs[pu + 1])
-        obs[lay["energy_left"]] = np.clip(1.0 - self._energy / self._norms, -1.0, 1.0).T
+        obs[lay["energy_left"]] = np.minimum(np.maximum(1.0 - self._energy / self._norms, -1.0), 1.0).T
         totals = np.array(c.power_totals)
         with np.errstate(divide="ignore", invalid="ignore"):
             left = np.where(totals > 0, 1.0 - self._spent / totals, 0.0)
-        obs[lay["power_left"]] = np.clip(left, 0.0, 1.0).T
+        obs[lay["power_left"]] = np.minimum(np.maximum(left, 0.0), 1.0).T
         target = n_slots * c.r_min
         obs[lay["rmin_progress"]] = np.minimum(self._gd_sse / target, 1.0).T if target > 0 else 1.0
         # [B, D] in Fortran order: a transposed view of the float32 cast (a C-order copy would cost a
@@ -224,7 +224,7 @@ class DualUAVSecureVectorEnv(VectorEnv):
         if resetting.any():
             self._reset_envs(resetting)
         stepping = ~resetting
-        a = np.clip(a, -1.0, 1.0)
+        a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip, at half the cost
         n = self._slot
         vux, vuy, vuz = actions.decode_velocity(a[:, 0], a[:, 1], a[:, 2], c.v_xy_max, c.v_z_max)
         vjx, vjy, vjz = actions.decode_velocity(a[:, 3], a[:, 4], a[:, 5], c.v_xy_max, c.v_z_max)
