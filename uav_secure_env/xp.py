@@ -41,19 +41,14 @@ def _clip(x, low, high):
     return low if x < low else (high if x > high else x)
 
 
-def _asarray(x, dtype=None):
-    return x
-
-
 def _any(x):
     return bool(x)
 
 
 # the subset of numpy's elementwise API that the formulas use, on Python floats (a plain namespace:
 # attribute lookups on it are faster than on a class)
-scalar = SimpleNamespace(exp=math.exp, log1p=math.log1p, sqrt=math.sqrt, hypot=math.hypot, arctan2=math.atan2,
-                         degrees=math.degrees, maximum=_maximum, minimum=_minimum, where=_where, clip=_clip,
-                         asarray=_asarray, any=_any)
+scalar = SimpleNamespace(exp=math.exp, log1p=math.log1p, sqrt=math.sqrt, arctan2=math.atan2, degrees=math.degrees,
+                         maximum=_maximum, minimum=_minimum, where=_where, clip=_clip, any=_any)
 
 
 _SCALAR_TYPES = frozenset((float, int, bool))
