@@ -39,7 +39,7 @@ __all__ = ["PPOConfig", "SACConfig", "ALGORITHMS", "config_for"]
 class PPOConfig:
     """PPO settings (``stable_baselines3.PPO`` keyword arguments plus the network shape)."""
 
-    default_timesteps: ClassVar[int] = 1_000_000  # train.py's budget: ~20 min on 2 CPU cores
+    default_timesteps: ClassVar[int] = 1_000_000  # train.py's budget: ~11 min on 2 CPU cores
     default_n_envs: ClassVar[int] = 8
 
     learning_rate: float = 3e-4
@@ -69,7 +69,7 @@ class SACConfig:
     with one environment SAC runs ~40 steps/s on one CPU thread, with four ~140.
     """
 
-    default_timesteps: ClassVar[int] = 300_000  # train.py's budget: ~35 min on 2 CPU cores
+    default_timesteps: ClassVar[int] = 300_000  # train.py's budget: about an hour on 2 busy CPU cores
     default_n_envs: ClassVar[int] = 4
 
     learning_rate: float = 3e-4
