@@ -61,9 +61,11 @@ def decode_action(scenario, action: np.ndarray):
     """Map an action (clipped to [-1, 1]) to ``(v_u, v_j, p_gd, p_j, schedule)``.
 
     Velocities are ``[..., 3]`` in m/s, powers in W before the average-budget cap, ``schedule`` the
-    scheduled GD index or -1. Broadcasts over leading dimensions.
+    scheduled GD index or -1. Broadcasts over leading dimensions: the vector environment decodes its
+    ``[B, 9 + K]`` batch with it; the single environment decodes its floats entry by entry with
+    :func:`decode_velocity` and :func:`decode_power`.
     """
-    a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+    a = np.minimum(np.maximum(np.asarray(action, dtype=float), -1.0), 1.0)  # np.clip, at half the cost
     s = scenario
     v_u = np.stack(decode_velocity(a[..., 0], a[..., 1], a[..., 2], s.v_xy_max_mps, s.v_z_max_mps), axis=-1)
     v_j = np.stack(decode_velocity(a[..., 3], a[..., 4], a[..., 5], s.v_xy_max_mps, s.v_z_max_mps), axis=-1)

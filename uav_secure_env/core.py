@@ -34,6 +34,8 @@ class StepConstants:
     v_z_max: float
     h_min: float
     h_max: float
+    z_mid: float  # the middle and half-width of [H_min, H_max]: the observation maps the band to [-1, 1]
+    z_half: float
     p_gd_max: float
     p_j_max: float
     power_totals: tuple[float, float]  # N * P_ave of the GDs and of J (p01b, p01f)
@@ -62,7 +64,8 @@ class StepConstants:
         budgets = (s.u_hor_budget_w, s.u_ver_budget_w, s.j_hor_budget_w, s.j_ver_budget_w)
         f = lambda v: tuple(float(x) for x in v)  # noqa: E731
         return cls(n_slots=n, slot_s=float(s.slot_s), v_xy_max=float(s.v_xy_max_mps), v_z_max=float(s.v_z_max_mps),
-                   h_min=float(s.h_min_m), h_max=float(s.h_max_m), p_gd_max=float(s.p_gd_max_w),
+                   h_min=float(s.h_min_m), h_max=float(s.h_max_m), z_mid=(s.h_max_m + s.h_min_m) / 2.0,
+                   z_half=(s.h_max_m - s.h_min_m) / 2.0, p_gd_max=float(s.p_gd_max_w),
                    p_j_max=float(s.p_j_max_w), power_totals=(n * s.p_gd_avg_w, n * s.p_j_avg_w),
                    energy_totals=tuple((n - 1) * b for b in budgets),
                    energy_allowed=tuple((n - 1) * (b + tolerance(b, "propulsion")) for b in budgets),

@@ -176,10 +176,10 @@ class DualUAVSecureEnv(gym.Env):
         table = physics.eavesdropper_channel_table(self._c.channel, s.e_track, s.gd_xy)  # [3, N, K]
         self._e_channel = [[tuple(v) for v in per_slot] for per_slot in np.moveaxis(table, 0, -1).tolist()]
         self._pu = tuple(s.pu_xy.tolist())
-        self._z_mid, self._z_half = (s.h_max_m + s.h_min_m) / 2.0, (s.h_max_m - s.h_min_m) / 2.0
         # the observation entries that depend on the slot only: time_left, e_now and e_next
         n_slots, scale = s.n_slots, self.config.position_scale_m
-        e_obs = [(p[0] / scale, p[1] / scale, (p[2] - self._z_mid) / self._z_half) for p in self._e_list]
+        c = self._c
+        e_obs = [(p[0] / scale, p[1] / scale, (p[2] - c.z_mid) / c.z_half) for p in self._e_list]
         self._slot_obs = [((n_slots - 1 - n) / (n_slots - 1), *e_obs[n], *e_obs[min(n + 1, n_slots - 1)])
                           for n in range(n_slots)]
 
@@ -283,7 +283,7 @@ class DualUAVSecureEnv(gym.Env):
         n_slots = c.n_slots
         n = min(self._slot, n_slots - 1)
         scale = self.config.position_scale_m
-        z_mid, z_half = self._z_mid, self._z_half
+        z_mid, z_half = c.z_mid, c.z_half
         u, j = self._u, self._j
         time_left, *e_now_next = self._slot_obs[n]
         obs = [time_left, u[0] / scale, u[1] / scale, (u[2] - z_mid) / z_half, j[0] / scale, j[1] / scale,

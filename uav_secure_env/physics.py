@@ -73,11 +73,15 @@ def _los(xp, elevation, a, b):
     return 1.0 / (1.0 + a * xp.exp(-b * (elevation - a)))
 
 
+def _g2a_gains(distance_sq, c):
+    """``(h^L, h^N) = (rho0 d^-alpha_L, mu rho0 d^-alpha_N)`` from the squared distance ``d^2``."""
+    return c.rho0 * distance_sq ** (-c.alpha_los / 2.0), c.mu * c.rho0 * distance_sq ** (-c.alpha_nlos / 2.0)
+
+
 def _g2a_channel(xp, horizontal_distance, height, c):
     """``(P^L, h^L, h^N)`` of a ground-to-air link."""
     p_los = _los(xp, _elevation(xp, height, horizontal_distance), c.plos_a, c.plos_b)
-    d_sq = horizontal_distance * horizontal_distance + height * height
-    return p_los, c.rho0 * d_sq ** (-c.alpha_los / 2.0), c.mu * c.rho0 * d_sq ** (-c.alpha_nlos / 2.0)
+    return (p_los, *_g2a_gains(horizontal_distance * horizontal_distance + height * height, c))
 
 
 def _g2a_rates(xp, power, horizontal_distance, height, c):
@@ -91,10 +95,15 @@ def _g2a_rates(xp, power, horizontal_distance, height, c):
 MIN_A2A_DISTANCE_SQ = 1e-6
 
 
+def _a2a_gain(xp, distance_sq, rho0):
+    """``rho0 / d^2``, with ``d^2`` floored at :data:`MIN_A2A_DISTANCE_SQ`."""
+    return rho0 / xp.maximum(distance_sq, MIN_A2A_DISTANCE_SQ)
+
+
 def _jammer_gain_lb(xp, horizontal_distance_to_estimate, height_difference, r_e, rho0):
     """h_JE^lb: E may be up to r_E further from J than its estimate."""
     d = horizontal_distance_to_estimate + r_e
-    return rho0 / xp.maximum(d * d + height_difference * height_difference, MIN_A2A_DISTANCE_SQ)
+    return _a2a_gain(xp, d * d + height_difference * height_difference, rho0)
 
 
 def _eavesdropper_channel_ub(xp, gd_to_estimate_distance, height_e, c):
@@ -160,7 +169,7 @@ def los_probability(elevation, *, a: float, b: float):
 def ground_to_air_gains(distance, *, rho0: float, mu: float, alpha_los: float, alpha_nlos: float):
     """LoS and NLoS channel gains ``h^L = rho0 d^-alpha_L`` and ``h^N = mu rho0 d^-alpha_N``."""
     _, d = _coerce(distance)
-    return rho0 * d ** (-alpha_los), mu * rho0 * d ** (-alpha_nlos)
+    return _g2a_gains(d * d, SimpleNamespace(rho0=rho0, mu=mu, alpha_los=alpha_los, alpha_nlos=alpha_nlos))
 
 
 def expected_rate_gd_to_u(power, horizontal_distance, height, *, rho0, mu, alpha_los, alpha_nlos, plos_a, plos_b,
@@ -188,8 +197,11 @@ def rate_gd_to_u_lower_bound(power, horizontal_distance, height, *, rho0, alpha_
 
 
 def a2a_gain(distance_sq, *, rho0: float):
-    """Air-to-air LoS channel gain ``h = rho0 / d^2`` for a squared 3D distance ``d^2`` (eq. h_JE)."""
-    return rho0 / _coerce(distance_sq)[1]
+    """Air-to-air LoS channel gain ``h = rho0 / d^2`` for a squared 3D distance ``d^2`` (eq. h_JE).
+
+    ``d^2`` is floored at :data:`MIN_A2A_DISTANCE_SQ` (1 mm^2), as in the jamming gain.
+    """
+    return _a2a_gain(*_coerce(distance_sq), rho0)
 
 
 def jammer_to_eavesdropper_gain_lb(horizontal_distance_to_estimate, height_difference, *, r_e: float, rho0: float):

@@ -144,7 +144,7 @@ class DualUAVSecureVectorEnv(VectorEnv):
         n_slots = c.n_slots
         n = np.minimum(self._slot, n_slots - 1)
         scale = self.config.position_scale_m
-        z_mid, z_half = self._proto._z_mid, self._proto._z_half
+        z_mid, z_half = c.z_mid, c.z_half
         e_now = self._per_slot(self._e_track, n)
         e_next = self._per_slot(self._e_track, np.minimum(n + 1, n_slots - 1))
         obs = np.empty((lay["rmin_progress"].stop, self.num_envs))
@@ -224,19 +224,14 @@ class DualUAVSecureVectorEnv(VectorEnv):
         if resetting.any():
             self._reset_envs(resetting)
         stepping = ~resetting
-        a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip, at half the cost
         n = self._slot
-        vux, vuy, vuz = actions.decode_velocity(a[:, 0], a[:, 1], a[:, 2], c.v_xy_max, c.v_z_max)
-        vjx, vjy, vjz = actions.decode_velocity(a[:, 3], a[:, 4], a[:, 5], c.v_xy_max, c.v_z_max)
-        best = np.argmax(a[:, actions.IDX_SCHEDULE:], axis=1)  # the first maximum
-        k = np.where(best == self._k, -1, best)
+        v_u, v_j, p_gd, p_j, k = actions.decode_action(self._proto.scenario, a)
+        vux, vuy, vuz = v_u.T
+        vjx, vjy, vjz = v_j.T
         active = k >= 0
         k0 = np.maximum(k, 0)
-        p_gd = actions.cap_power(actions.decode_power(a[:, actions.IDX_P_GD], c.p_gd_max), self._spent[:, 0],
-                                 c.power_totals[0])
-        p_gd = np.where(active, p_gd, 0.0)
-        p_j = actions.cap_power(actions.decode_power(a[:, actions.IDX_P_J], c.p_j_max), self._spent[:, 1],
-                                c.power_totals[1])
+        p_gd = np.where(active, actions.cap_power(p_gd, self._spent[:, 0], c.power_totals[0]), 0.0)
+        p_j = actions.cap_power(p_j, self._spent[:, 1], c.power_totals[1])
         u, j = self._u, self._j
         slot = np.minimum(n, n_slots - 1)
         e_now = self._per_slot(self._e_track, slot)
