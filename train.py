@@ -197,7 +197,7 @@ def build_model(args: Args, scenario, run_dir: Path):
     venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma, vectorization=args.vec_env)
     algo_cls = PPO if args.algo == "ppo" else SAC
     model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=str(run_dir / "tb"),
-                     verbose=0, **cfg.sb3_kwargs())
+                     verbose=0, **cfg.sb3_kwargs(args.n_envs))
     return model, cfg
 
 

@@ -1,29 +1,36 @@
 """Hyperparameters of the PPO and SAC agents (Stable-Baselines3), one documented dataclass each.
 
-How they were found. Starting points: SB3's defaults and the RL Zoo's settings for short-horizon
+How PPO's were found. Starting points: SB3's defaults and the RL Zoo's settings for short-horizon
 continuous control, adapted to this task's 40-step episodes: gamma close to 1 (the objective is
-the undiscounted sum of per-slot secrecy SE), rollouts of whole episodes (n_steps 320 = 8 episodes
-per environment), running observation and reward normalisation (the observation entries span very
-different ranges and the penalties dwarf the per-slot SE). Then ``python scripts/tune_ppo.py``
-changed one PPO field at a time on the default scenario (seed 0, native vector env, 8 envs) and
-graded the deterministic policy against BCD every 20k steps (best feasible ASSE, % of BCD):
+the undiscounted sum of per-slot secrecy SE), rollouts of whole episodes, running observation and
+reward normalisation (the observation entries span very different ranges and the penalties dwarf
+the per-slot SE).
 
-=============  =========================  =====================
-variant        200k steps (~2.4 min)      1M steps
-=============  =========================  =====================
-baseline       50.5 (44.8 feasible)       95.5 (feasible)
-lr 1e-4        49.3 (none feasible)
-lr 1e-3        52.8 (52.8)
-log_std -1.0   55.8 (55.8)                96.0 (feasible)
-gamma 0.99     46.9 (46.0)
-net 64x64      48.1 (none feasible)
-=============  =========================  =====================
+The first shipped configuration (256x256 networks, 8 environments of 320 steps, minibatches of 320,
+log_std_init -0.5) reached 95.5 % of BCD (seed 0) and 93.9 % (seed 1) in 1M steps, 11 min here.
+One field at a time at 200k steps (seed 0) changed little: lr 1e-4 49.3 %, lr 1e-3 52.8 %,
+log_std_init -1.0 55.8 % (96.0 % at 1M), gamma 0.99 46.9 %, 64x64 networks 48.1 %, against the
+baseline's 50.5 %. Its weak point was speed: its gradient updates cost ~0.47 ms per sample on one
+CPU thread, eight times the environment's step, so a faster environment barely shortened training.
 
-No variant beat the baseline by more than the spread between seeds (seed 0: 95.5 %, seed 1:
-93.9 % at 1M), so the baseline stays; ``log_std_init = -1.0`` (less initial exploration) learns
-fastest early and is the first thing to try with a smaller budget. SAC has not been swept: on
-two CPU cores its gradient steps make it ~100 steps/s (four environments, one update per vector
-step), so one 300k-step run takes about an hour.
+The present configuration trades network size for steps: 64x64 networks cost a fifth as much per
+sample, which lets 64 environments (one batched native vector environment) and twice the steps run
+in a third of the time. Rollouts stay 2,560 steps (one episode per environment), minibatches are 640
+(``python scripts/tune_ppo.py`` at 2M steps, % of BCD, best feasible grading, 4 min per run):
+
+===============================  ========================  ===========================
+variant                          seeds                     best feasible % of BCD
+===============================  ========================  ===========================
+shipped (log_std_init -1.0)      0, 1, 2                   98.0, 96.4, 96.5
+log_std_init -0.5                0, 1, 2, 3                85.4, 97.3, 97.5, 97.5
+minibatch 1280, lr 1e-3 (1M)     0                         83.2
+===============================  ========================  ===========================
+
+With log_std_init -0.5 one seed in four settled in a worse schedule (85 %); less initial
+exploration avoided it on every seed tried. Every run reaches ~95 % of BCD by 1-1.5M steps but
+meets U's horizontal budget only later (it overspends it by a few per cent before), hence 2M steps.
+SAC has not been swept: on two CPU cores its gradient steps make it ~100 steps/s (four environments,
+one update per vector step), so one 300k-step run takes about an hour.
 """
 
 from __future__ import annotations
@@ -37,14 +44,20 @@ __all__ = ["PPOConfig", "SACConfig", "ALGORITHMS", "config_for"]
 
 @dataclass(frozen=True)
 class PPOConfig:
-    """PPO settings (``stable_baselines3.PPO`` keyword arguments plus the network shape)."""
+    """PPO settings (``stable_baselines3.PPO`` keyword arguments plus the network shape).
 
-    default_timesteps: ClassVar[int] = 1_000_000  # train.py's budget: ~11 min on 2 CPU cores
-    default_n_envs: ClassVar[int] = 8
+    ``rollout_size`` fixes the data of one update whatever the number of environments: SB3's
+    ``n_steps`` (steps per environment) is ``rollout_size // n_envs``, so ``--n-envs`` only changes
+    how the steps are collected. With the default 64 environments a rollout is one whole 40-slot
+    episode of each.
+    """
+
+    default_timesteps: ClassVar[int] = 2_000_000  # train.py's budget: ~4 min on 2 CPU cores
+    default_n_envs: ClassVar[int] = 64  # one batched native vector environment (agents.factory: native from 16)
 
     learning_rate: float = 3e-4
-    n_steps: int = 320  # per environment: 8 whole episodes of 40 slots, 2,560 steps per update with 8 envs
-    batch_size: int = 320
+    rollout_size: int = 2_560  # environment steps per update, all environments together
+    batch_size: int = 640
     n_epochs: int = 10
     gamma: float = 0.995  # ~undiscounted over 40 slots: the objective is the plain sum
     gae_lambda: float = 0.95
@@ -52,13 +65,17 @@ class PPOConfig:
     ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
-    net_arch: tuple[int, ...] = (256, 256)
-    log_std_init: float = -0.5
+    net_arch: tuple[int, ...] = (64, 64)
+    log_std_init: float = -1.0
+    fused_adam: bool = True  # torch's fused Adam kernel: the same update rule, ~8 % faster updates on CPU
 
-    def sb3_kwargs(self) -> dict[str, Any]:
+    def sb3_kwargs(self, n_envs: int) -> dict[str, Any]:
+        """Keyword arguments of ``stable_baselines3.PPO`` for training on ``n_envs`` environments."""
         d = dataclasses.asdict(self)
-        net, log_std = d.pop("net_arch"), d.pop("log_std_init")
-        return {**d, "policy_kwargs": {"net_arch": list(net), "log_std_init": log_std}}
+        net, log_std, fused = d.pop("net_arch"), d.pop("log_std_init"), d.pop("fused_adam")
+        n_steps = max(d.pop("rollout_size") // n_envs, 1)
+        return {**d, "n_steps": n_steps, "batch_size": min(self.batch_size, n_steps * n_envs),
+                "policy_kwargs": {"net_arch": list(net), "log_std_init": log_std, "optimizer_kwargs": {"fused": fused}}}
 
 
 @dataclass(frozen=True)
@@ -82,7 +99,8 @@ class SACConfig:
     gradient_steps: int = 1
     net_arch: tuple[int, ...] = (256, 256)
 
-    def sb3_kwargs(self) -> dict[str, Any]:
+    def sb3_kwargs(self, n_envs: int) -> dict[str, Any]:
+        """Keyword arguments of ``stable_baselines3.SAC`` (the same for any ``n_envs``)."""
         d = dataclasses.asdict(self)
         net = d.pop("net_arch")
         return {**d, "policy_kwargs": {"net_arch": list(net)}}

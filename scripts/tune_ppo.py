@@ -1,11 +1,12 @@
-"""A small one-at-a-time sweep of PPO settings on the default scenario, graded against BCD.
+"""A one-at-a-time sweep of PPO settings on the default scenario, over several seeds, graded against BCD.
 
-Run: ``python scripts/tune_ppo.py [--steps 200000] [--seed 0] [--variants baseline lr_1e-4 ...]``.
-Each variant changes one field of :class:`agents.config.PPOConfig`; it trains on the native
-vector environment (8 environments) and its deterministic policy is graded every ``--eval-freq``
-steps. The table gives the best ASSE as a share of BCD's (any plan, and plans that meet every
-constraint) and the wall time. A short budget ranks settings by how fast they learn, which is
-what ``train.py``'s default budget needs; it says little about their final level.
+Run: ``python scripts/tune_ppo.py [--steps 2000000] [--seeds 0 1] [--variants shipped log_std_-0.5 ...]``.
+Each variant changes fields of :class:`agents.config.PPOConfig`; it trains on ``PPOConfig.default_n_envs``
+environments (the native vector environment) and its deterministic policy is graded every
+``--eval-freq`` steps, as ``train.py`` does. The table gives, per variant and seed, the best ASSE as
+a share of BCD's (any plan, and plans that meet every constraint), the step count of that best
+feasible grading and the wall time. The spread between seeds is as large as most differences
+between variants, so compare variants over the same several seeds.
 """
 
 from __future__ import annotations
@@ -26,24 +27,24 @@ from solvers import solve
 from uav_secure_env import Scenario
 
 VARIANTS = {
-    "baseline": {},
-    "lr_1e-4": {"learning_rate": 1e-4},
+    "shipped": {},
+    "log_std_-0.5": {"log_std_init": -0.5},
     "lr_1e-3": {"learning_rate": 1e-3},
-    "epochs_5": {"n_epochs": 5},
-    "log_std_-1": {"log_std_init": -1.0},
-    "gamma_0.99": {"gamma": 0.99},
-    "net_64x64": {"net_arch": (64, 64)},
-    "ent_0.001": {"ent_coef": 0.001},
+    "batch_320": {"batch_size": 320},
+    "batch_1280": {"batch_size": 1_280},
+    "net_128x128": {"net_arch": (128, 128)},
+    # the configuration shipped before this one (session 2): 4x the update cost per sample
+    "previous": {"net_arch": (256, 256), "batch_size": 320, "log_std_init": -0.5, "fused_adam": False},
 }
 
 
 class Grade(BaseCallback):
-    """Best deterministic ASSE (and best feasible ASSE) seen every ``freq`` steps."""
+    """Best deterministic ASSE (and best feasible ASSE, with its step count) seen every ``freq`` steps."""
 
     def __init__(self, scenario: Scenario, freq: int):
         super().__init__()
         self.scenario, self.freq, self.last = scenario, freq, 0
-        self.best, self.best_feasible = float("-inf"), float("-inf")
+        self.best, self.best_feasible, self.best_feasible_at = float("-inf"), float("-inf"), None
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self.last >= self.freq:
@@ -51,15 +52,16 @@ class Grade(BaseCallback):
             agent = TrainedAgent.from_training(self.model, self.model.get_env(), self.scenario, {"algo": "ppo"})
             score = play(agent, self.scenario).score
             self.best = max(self.best, score.asse)
-            if score.feasible:
-                self.best_feasible = max(self.best_feasible, score.asse)
+            if score.feasible and score.asse > self.best_feasible:
+                self.best_feasible, self.best_feasible_at = score.asse, self.num_timesteps
         return True
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=200_000, help="environment steps per variant (default: 200000)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of every run (default: 0)")
+    parser.add_argument("--steps", type=int, default=PPOConfig.default_timesteps,
+                        help=f"environment steps per run (default: {PPOConfig.default_timesteps})")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="seeds of each variant (default: 0 1)")
     parser.add_argument("--eval-freq", type=int, default=20_000, help="steps between gradings (default: 20000)")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS),
                         help="variants to run (default: all)")
@@ -67,18 +69,23 @@ def main() -> None:
     torch.set_num_threads(1)
     scenario = Scenario.paper_default()
     bcd = solve(scenario).asse
-    print(f"BCD ASSE {bcd:.4f}; {args.steps:,} steps per variant, seed {args.seed}", flush=True)
-    print(f"{'variant':<12} {'best % of BCD':>14} {'best feasible %':>16} {'minutes':>8}", flush=True)
+    n_envs = PPOConfig.default_n_envs
+    print(f"BCD ASSE {bcd:.4f}; {args.steps:,} steps per run on {n_envs} environments", flush=True)
+    print(f"{'variant':<13} {'seed':>4} {'best % of BCD':>14} {'best feasible %':>16} {'at step':>10} "
+          f"{'minutes':>8}", flush=True)
     for name in args.variants:
         cfg = dataclasses.replace(PPOConfig(), **VARIANTS[name])
-        venv = make_vec_env(scenario, PPOConfig.default_n_envs, args.seed, gamma=cfg.gamma)
-        model = PPO("MlpPolicy", venv, seed=args.seed, device="cpu", verbose=0, **cfg.sb3_kwargs())
-        grade = Grade(scenario, args.eval_freq)
-        start = time.perf_counter()
-        model.learn(total_timesteps=args.steps, callback=grade)
-        feasible = f"{100 * grade.best_feasible / bcd:.1f}" if grade.best_feasible > float("-inf") else "none"
-        print(f"{name:<12} {100 * grade.best / bcd:>14.1f} {feasible:>16} {(time.perf_counter() - start) / 60:>8.1f}",
-              flush=True)
+        for seed in args.seeds:
+            venv = make_vec_env(scenario, n_envs, seed, gamma=cfg.gamma)
+            model = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **cfg.sb3_kwargs(n_envs))
+            grade = Grade(scenario, args.eval_freq)
+            start = time.perf_counter()
+            model.learn(total_timesteps=args.steps, callback=grade)
+            found = grade.best_feasible > float("-inf")
+            feasible = f"{100 * grade.best_feasible / bcd:.1f}" if found else "none"
+            at = f"{grade.best_feasible_at:,}" if found else "-"
+            print(f"{name:<13} {seed:>4} {100 * grade.best / bcd:>14.1f} {feasible:>16} {at:>10} "
+                  f"{(time.perf_counter() - start) / 60:>8.1f}", flush=True)
 
 
 if __name__ == "__main__":

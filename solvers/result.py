@@ -20,7 +20,7 @@ from .bcd import BCDSolver, SolverError, SolverSettings
 __all__ = ["SolveResult", "solve", "cache_key", "default_cache_dir", "SOLVER_REVISION"]
 
 #: Bumped whenever a change to the algorithm can change its answer, so that old cache entries are not reused.
-SOLVER_REVISION = 4
+SOLVER_REVISION = 5
 
 
 def default_cache_dir() -> Path:

@@ -14,7 +14,15 @@ try:
 except ImportError:  # torch is a runtime dependency; tolerate a partial dev install
     pass
 
-from uav_secure_env import Scenario
+from hypothesis import settings  # noqa: E402
+
+from uav_secure_env import Scenario  # noqa: E402
+
+# Property tests draw the same examples on every run ("ci", the default), so a run of the suite is
+# reproducible; `pytest --hypothesis-profile=explore` (or HYPOTHESIS_PROFILE=explore) searches new ones.
+settings.register_profile("ci", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 @pytest.fixture(scope="session")

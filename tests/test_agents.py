@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from agents import TrainedAgent, make_vec_env, play, save_agent
+from agents.config import PPOConfig
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +79,19 @@ def test_resume_continues_the_step_count(run):
                        "--total-timesteps", str(before + 4000), "--eval-freq", "100000", "--seed", "3"])
     assert code == 0
     after = json.loads((out / "final" / "settings.json").read_text())["num_timesteps"]
-    assert before < after <= before + 4000 + 4 * 320
+    assert before < after < before + 4000 + PPOConfig().rollout_size  # PPO stops at the end of a rollout
+
+
+@pytest.mark.parametrize("n_envs", [1, 3, 8, 64, 100, 5000])
+def test_ppo_updates_on_the_same_rollout_size_for_any_number_of_envs(n_envs):
+    cfg = PPOConfig()
+    kw = cfg.sb3_kwargs(n_envs)
+    rollout = kw["n_steps"] * n_envs
+    assert kw["n_steps"] >= 1 and cfg.rollout_size - n_envs < rollout <= max(cfg.rollout_size, n_envs)
+    assert kw["batch_size"] == min(cfg.batch_size, rollout)
+    assert "rollout_size" not in kw and kw["policy_kwargs"] == {"net_arch": [64, 64], "log_std_init": -1.0,
+                                                                 "optimizer_kwargs": {"fused": True}}
+    assert PPOConfig().sb3_kwargs(64)["n_steps"] == 40  # the default: one 40-slot episode per environment
 
 
 def test_bad_flags_are_one_line_errors(tmp_path):
@@ -126,8 +139,12 @@ def test_evaluate_report_has_every_section(run, tmp_path):
     assert res.returncode == 2 and "not a folder" in res.stderr
 
 
-def test_shipped_ppo_agent_reaches_90_percent_of_bcd(scenario):
-    """models/ppo, trained by `python train.py` (defaults, seed 0), graded deterministically."""
+def test_shipped_ppo_agent_replays_its_evaluation_above_95_percent_of_bcd(scenario):
+    """models/ppo, trained by `python train.py` (defaults, seed 0), graded deterministically.
+
+    It reaches 98.0 % of BCD (see README); this checks that the shipped folder reproduces the
+    evaluation that chose it as best/, meets every constraint and keeps 95 % of BCD.
+    """
     from pathlib import Path
 
     from solvers import solve
@@ -137,14 +154,15 @@ def test_shipped_ppo_agent_reaches_90_percent_of_bcd(scenario):
     episode = play(agent, scenario)
     bcd = solve(scenario)
     assert episode.score.feasible, episode.score.violations
-    assert episode.score.asse >= 0.9 * bcd.asse
+    assert episode.episode_return == pytest.approx(agent.settings["best_eval"]["return"], rel=1e-9)
+    assert episode.score.asse >= 0.95 * bcd.asse
     assert episode.episode_return == pytest.approx(episode.score.asse, rel=1e-9)  # no penalty paid
 
 
 def test_shipped_sac_agent_replays_its_recorded_evaluation(scenario):
     """models/sac, the best/ of `python train.py --algo sac` (resumed to 600k steps), graded deterministically.
 
-    It reaches 85.1 % of BCD, below PPO's 95.5 % (see README); this checks that the shipped folder
+    It reaches 85.1 % of BCD, below PPO's 98.0 % (see README); this checks that the shipped folder
     reproduces the evaluation that chose it as best/, meets every constraint and keeps 80 % of BCD.
     """
     from pathlib import Path
@@ -162,8 +180,8 @@ def test_shipped_sac_agent_replays_its_recorded_evaluation(scenario):
 def test_killed_training_resumes_to_the_same_final_step_count(small, tmp_path):
     """SIGINT and SIGTERM mid-run: a loadable checkpoint, then --resume alone reaches the requested total.
 
-    Both runs go in parallel to keep the test short; PPO with one environment updates every 320
-    steps, so 1,920 steps are six updates and the signal arrives after the first checkpoint.
+    Both runs go in parallel to keep the test short; PPO updates every ``rollout_size`` (2,560) steps,
+    so the total is five updates and the signal arrives after the first checkpoint.
     """
     import signal
     import subprocess
@@ -174,12 +192,14 @@ def test_killed_training_resumes_to_the_same_final_step_count(small, tmp_path):
     root = Path(__file__).resolve().parents[1]
     scen = tmp_path / "small.json"
     small.save(scen)
-    total = 1920
+    rollout = PPOConfig().rollout_size  # PPO's steps per update: checkpoints fall on its multiples
+    total = 5 * rollout
     runs = {}
     for sig in (signal.SIGINT, signal.SIGTERM):
         out = tmp_path / sig.name
-        cmd = [sys.executable, "train.py", "--scenario", str(scen), "--out", str(out), "--n-envs", "1",
-               "--total-timesteps", str(total), "--checkpoint-freq", "320", "--eval-freq", "1000000", "--seed", "4"]
+        cmd = [sys.executable, "train.py", "--scenario", str(scen), "--out", str(out), "--n-envs", "8",
+               "--total-timesteps", str(total), "--checkpoint-freq", str(rollout), "--eval-freq", "1000000",
+               "--seed", "4"]
         runs[sig] = (out, subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                            text=True))
     deadline = time.monotonic() + 180
@@ -199,7 +219,7 @@ def test_killed_training_resumes_to_the_same_final_step_count(small, tmp_path):
         latest = out / "checkpoints" / "latest"
         agent = TrainedAgent.load(latest)
         steps = json.loads((latest / "settings.json").read_text())["num_timesteps"]
-        assert 0 < steps < total and steps % 320 == 0 and agent.model.num_timesteps == steps
+        assert 0 < steps < total and steps % rollout == 0 and agent.model.num_timesteps == steps
         assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["latest"]  # no partial save left
     resumed = {sig: subprocess.Popen([sys.executable, "train.py", "--resume", str(out / "checkpoints" / "latest")],
                                      cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

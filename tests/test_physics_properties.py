@@ -156,9 +156,16 @@ def test_interference_increases_with_power_and_falls_with_distance(ch, pj1, pj2,
     total = lambda pj, pg, dist: both_paths(physics.interference_at_pu, pj, dist, z, pg, gain, **kw)  # noqa: E731
     base = total(lo_j, lo_g, near)
     assert total(hi_j, lo_g, near) >= base and total(lo_j, hi_g, near) >= base >= 0.0
-    if hi_j > lo_j:
-        assert total(hi_j, lo_g, near) > base  # strictly: every gain is positive
-    if hi_g > lo_g:
+    jam, gd = (lambda pj: total(pj, 0.0, near)), (lambda pg: total(0.0, pg, near))  # noqa: E731
+    if hi_j > lo_j * (1 + 1e-12):
+        assert jam(hi_j) > jam(lo_j)  # strictly: every gain is positive
+    if hi_g > lo_g * (1 + 1e-12):
+        assert gd(hi_g) > gd(lo_g)
+    # in the sum, strictly wherever the increase is above the total's floating-point resolution (a
+    # one-ulp change of the GD's power under full jamming is absorbed: 1e-6 W and 1e-6 W + 1 ulp)
+    if jam(hi_j) - jam(lo_j) > 1e-12 * base:
+        assert total(hi_j, lo_g, near) > base
+    if gd(hi_g) - gd(lo_g) > 1e-12 * base:
         assert total(lo_j, hi_g, near) > base
     assert total(hi_j, hi_g, far) <= total(hi_j, hi_g, near) * (1 + 1e-12)
     assert math.isclose(total(2 * hi_j, 2 * hi_g, near), 2 * total(hi_j, hi_g, near), rel_tol=1e-12)  # linear

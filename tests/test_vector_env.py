@@ -43,10 +43,19 @@ def test_make_vec_returns_the_native_env_with_autoreset_declared():
     assert envs.observation_space.dtype == np.float32 and envs.action_space.dtype == np.float32
 
 
-@pytest.mark.parametrize("randomized", [False, True])
-def test_same_observations_rewards_and_infos_as_single_envs(small, randomized):
-    """B = 4 environments, three episodes each (so NEXT_STEP autoresets happen), wide random actions."""
+@pytest.mark.parametrize("variant", ["plain", "randomized", "distinct_uavs"])
+def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
+    """B = 4 environments, three episodes each (so NEXT_STEP autoresets happen), wide random actions.
+
+    ``distinct_uavs`` gives J other rotor constants and weight than U: the vector environment moves
+    both UAVs of all environments as one batch, each row with its own UAV's constants.
+    """
+    randomized = variant == "randomized"
     kwargs = {"randomizer": ScenarioRandomizer(area_half_m=150.0)} if randomized else {}
+    if variant == "distinct_uavs":
+        small = small.replace(j_blade_power_w=60.0, j_tip_speed_mps=100.0, j_disc_area_m2=0.4, j_weight_n=25.0,
+                              j_fuselage_drag_ratio=0.5)
+        assert small.rotor("u") != small.rotor("j") and small.weight("u") != small.weight("j")
     b = 4
     native = gym.make_vec("DualUAVSecure-v0", num_envs=b, vectorization_mode="vector_entry_point", scenario=small,
                           **kwargs)

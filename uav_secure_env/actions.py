@@ -67,8 +67,10 @@ def decode_action(scenario, action: np.ndarray):
     """
     a = np.minimum(np.maximum(np.asarray(action, dtype=float), -1.0), 1.0)  # np.clip, at half the cost
     s = scenario
-    v_u = np.stack(decode_velocity(a[..., 0], a[..., 1], a[..., 2], s.v_xy_max_mps, s.v_z_max_mps), axis=-1)
-    v_j = np.stack(decode_velocity(a[..., 3], a[..., 4], a[..., 5], s.v_xy_max_mps, s.v_z_max_mps), axis=-1)
+    # both UAVs at once: entries (0, 1, 2) and (3, 4, 5) as [..., 2] arrays, stacked to [..., 2, 3]
+    v = np.stack(decode_velocity(a[..., 0:6:3], a[..., 1:6:3], a[..., 2:6:3], s.v_xy_max_mps, s.v_z_max_mps),
+                 axis=-1)
+    v_u, v_j = v[..., 0, :], v[..., 1, :]
     p_gd = decode_power(a[..., IDX_P_GD], s.p_gd_max_w)
     p_j = decode_power(a[..., IDX_P_J], s.p_j_max_w)
     k = np.argmax(a[..., IDX_SCHEDULE:], axis=-1)

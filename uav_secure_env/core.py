@@ -17,7 +17,7 @@ from .plan import tolerance
 from .scenario import Scenario
 from .xp import namespace
 
-__all__ = ["StepConstants", "move", "penalty_it", "penalty_distance", "energy_overrun_growth", "rmin_shortfall"]
+__all__ = ["StepConstants", "move", "move_towards", "penalty_it", "penalty_distance", "energy_overrun_growth", "rmin_shortfall"]
 
 
 @dataclass(frozen=True)
@@ -88,19 +88,30 @@ def _rotor_tuple(rotor: dict) -> tuple[float, ...]:
 
 
 def move(c: StepConstants, uav: str, x, y, z, vx, vy, vz, intervals_left):
-    """The move to the next slot at velocity ``(vx, vy, vz)``, and its propulsion powers.
+    """The move of ``uav`` ('u' or 'j') to the next slot at velocity ``(vx, vy, vz)``, and its propulsion powers.
 
     The speed limits are already in the velocity (:func:`~uav_secure_env.actions.decode_velocity`);
     the projections keep the endpoint reachable in ``intervals_left`` further intervals and the
     altitude in band (p01n-p01p). Returns ``(x', y', z', P_hor, P_ver)``: the horizontal power at the
     realised speed (speedxy) and the vertical power at the realised climb rate (speedz).
     """
+    if uav == "u":
+        return move_towards(c, c.u_end, c.rotor_u, c.weight_u, x, y, z, vx, vy, vz, intervals_left)
+    return move_towards(c, c.j_end, c.rotor_j, c.weight_j, x, y, z, vx, vy, vz, intervals_left)
+
+
+def move_towards(c: StepConstants, target, rotor, weight, x, y, z, vx, vy, vz, intervals_left):
+    """:func:`move` with the UAV's constants given: its final position ``target`` (a triple), its rotor
+    constants (in ``StepConstants.rotor_u``'s order) and its weight.
+
+    The constants may be floats or arrays of the state's shape: the vector environment moves U and J
+    of all its environments as one batch of 2B UAVs.
+    """
     xp = namespace(x)
     dt = c.slot_s
-    tx, ty, tz = c.u_end if uav == "u" else c.j_end
+    tx, ty, tz = target
     nx, ny = actions.project_horizontal_xy(x, y, x + vx * dt, y + vy * dt, tx, ty, c.v_xy_max * dt, intervals_left)
     nz = actions.project_vertical(z + vz * dt, tz, c.v_z_max * dt, intervals_left, c.h_min, c.h_max)
-    rotor, weight = (c.rotor_u, c.weight_u) if uav == "u" else (c.rotor_j, c.weight_j)
     # the formulas of propulsion_power_horizontal / _vertical, without their input coercion
     dx, dy = nx - x, ny - y
     p_hor = physics._propulsion_horizontal(xp, xp.sqrt(dx * dx + dy * dy) / dt, *rotor)

@@ -108,6 +108,12 @@ class DualUAVSecureVectorEnv(VectorEnv):
         self._gd_sse = np.zeros((b, self._k))
         self._autoreset = np.zeros(b, dtype=bool)
         self._rows = np.arange(b)
+        # U and J of all environments move as one batch of 2B UAVs (rows 0..B-1: U, B..2B-1: J)
+        c = self._c
+        uj = lambda u_value, j_value: np.repeat(np.array([u_value, j_value], dtype=float), b)  # noqa: E731
+        self._uj_target = tuple(uj(tu, tj) for tu, tj in zip(c.u_end, c.j_end))
+        self._uj_rotor = tuple(uj(ru, rj) for ru, rj in zip(c.rotor_u, c.rotor_j))
+        self._uj_weight = uj(c.weight_u, c.weight_j)
         self._allowed, self._totals, self._norms = (np.array(v) for v in (self._c.energy_allowed,
                                                                           self._c.energy_totals, self._c.energy_norm))
         self._needs_reset = True
@@ -226,8 +232,6 @@ class DualUAVSecureVectorEnv(VectorEnv):
         stepping = ~resetting
         n = self._slot
         v_u, v_j, p_gd, p_j, k = actions.decode_action(self._proto.scenario, a)
-        vux, vuy, vuz = v_u.T
-        vjx, vjy, vjz = v_j.T
         active = k >= 0
         k0 = np.maximum(k, 0)
         p_gd = np.where(active, actions.cap_power(p_gd, self._spent[:, 0], c.power_totals[0]), 0.0)
@@ -253,14 +257,17 @@ class DualUAVSecureVectorEnv(VectorEnv):
         self._gd_sse[self._rows, k0] += np.where(stepping & active, sse, 0.0)  # one GD per row: no repeats
         left = n_slots - 2 - n
         moving = stepping & (left >= 0)
-        powers = np.zeros((self.num_envs, 4))
-        all_moving = bool(moving.all())  # the usual case: every environment in the same slot, none at the end
-        for col, (uav, pos, (vx, vy, vz)) in enumerate((("u", u, (vux, vuy, vuz)), ("j", j, (vjx, vjy, vjz)))):
-            x, y, z, p_hor, p_ver = core.move(c, uav, pos[:, 0], pos[:, 1], pos[:, 2], vx, vy, vz, left)
-            for axis, value in enumerate((x, y, z)):
-                pos[:, axis] = value if all_moving else np.where(moving, value, pos[:, axis])
-            powers[:, 2 * col] = p_hor if all_moving else np.where(moving, p_hor, 0.0)
-            powers[:, 2 * col + 1] = p_ver if all_moving else np.where(moving, p_ver, 0.0)
+        b = self.num_envs
+        pos, vel = np.concatenate((u, j)), np.concatenate((v_u, v_j))  # [2B, 3]: U rows, then J rows
+        *moved, p_hor, p_ver = core.move_towards(c, self._uj_target, self._uj_rotor, self._uj_weight, pos[:, 0],
+                                                 pos[:, 1], pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2],
+                                                 np.concatenate((left, left)))
+        moved = np.stack(moved, axis=1)
+        powers = np.stack((p_hor[:b], p_ver[:b], p_hor[b:], p_ver[b:]), axis=1)  # U hor, U ver, J hor, J ver
+        if not moving.all():  # some environments are resetting or in their last slot: they stay put
+            moved = np.where(np.concatenate((moving, moving))[:, None], moved, pos)
+            powers = np.where(moving[:, None], powers, 0.0)
+        u[:], j[:] = moved[:b], moved[b:]
         before = self._energy.copy()
         self._energy += powers
         growth = core.energy_overrun_growth(before, self._energy, self._allowed, self._totals, self._norms)
