@@ -47,11 +47,11 @@ class Args:
     algo: str = "ppo"
     """algorithm: ppo or sac"""
     total_timesteps: int | None = None
-    """environment steps to train for, all environments together (default: 1,000,000 for PPO, 300,000 for SAC)"""
+    """environment steps to train for, all environments together (default: 2,000,000 for PPO, 300,000 for SAC)"""
     seed: int = 0
     """seed of the environments (seed + rank), the networks and the evaluation"""
     n_envs: int | None = None
-    """parallel environments (default: 8 for PPO, 4 for SAC)"""
+    """parallel environments (default: 64 for PPO, 4 for SAC)"""
     vec_env: str = "auto"
     """native (one batched DualUAVSecureVectorEnv), dummy (SB3's DummyVecEnv) or auto (native from 16 envs on);
     the same episodes, bit for bit"""
@@ -206,7 +206,7 @@ def report(run_dir: Path, scenario, bcd, agents: dict[str, TrainedAgent], args: 
     rows = {"bcd": play(BCDPolicy(bcd), scenario)}
     rows.update({name: play(agent, scenario) for name, agent in agents.items()})
     lines = [f"# {args.algo.upper()} against BCD", "",
-             f"Scenario: {args.scenario or 'paper default'}; seed {args.seed}; {train_s / 60:.1f} min of training.", "",
+             f"Scenario: {args.scenario or 'paper default'}; seed {args.seed}; {_duration(train_s)} of training.", "",
              "| policy | ASSE (bps/Hz) | % of BCD | exact-SE ASSE | % of BCD (exact) | feasible | violations |",
              "|---|---|---|---|---|---|---|"]
     summary = {}
@@ -225,6 +225,11 @@ def report(run_dir: Path, scenario, bcd, agents: dict[str, TrainedAgent], args: 
     atomic_write_text(run_dir / "summary.json", json.dumps({"args": dataclasses.asdict(args), "train_s": train_s,
                                                             "policies": summary}, indent=2) + "\n")
     return text
+
+
+def _duration(seconds: float) -> str:
+    """``"42 s"`` below a minute, else ``"4.0 min"``."""
+    return f"{seconds:.0f} s" if seconds < 60 else f"{seconds / 60:.1f} min"
 
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -293,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     evaluator.evaluate()  # a last point on the learning curve (and best/ if it is the best)
     agents = {"final": TrainedAgent.load(run_dir / "final"), "best": TrainedAgent.load(run_dir / "best")}
     print(report(run_dir, scenario, bcd, agents, args, train_s))
-    print(f"wrote {run_dir / 'report.md'}; {model.num_timesteps:,} steps in {train_s / 60:.1f} min "
+    print(f"wrote {run_dir / 'report.md'}; {model.num_timesteps:,} steps in {_duration(train_s)} "
           f"({model.num_timesteps / max(train_s, 1e-9):,.0f} steps/s)")
     return 0
 

@@ -13,10 +13,10 @@ Configurations:
 
 * ``shipped``: ``agents.config.PPOConfig`` as ``train.py`` uses it (64x64 networks, 64 environments of
   one episode each per update, minibatches of 640); default rows at 64 (its default) and 256 envs;
-* ``previous``: the configuration shipped before it (256x256 networks, 320 steps per environment,
-  minibatches of 320, plain Adam); default rows at 8 (its default) and 64 envs. Its gradient updates
-  cost ~0.47 ms per sample on one CPU thread, ~8x the environment's step, which caps what any
-  environment speed-up can give the whole training.
+* ``previous``: the configuration shipped before it (256x256 networks, minibatches of 320,
+  log_std_init -0.5, plain Adam; the same 2,560-step rollouts); default rows at 8 (its default) and
+  64 envs. Its gradient updates cost ~0.47 ms per sample on one CPU thread, ~8x the environment's
+  step, which caps what any environment speed-up can give the whole training.
 
 ``--envs`` replaces the default rows of every configuration.
 """
