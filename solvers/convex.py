@@ -42,8 +42,9 @@ class SolveReport:
 #: only the fallback, asked for more accuracy than its default 1e-4 but capped at 4000 iterations: on the
 #: trajectory subproblems it seldom reaches 1e-7 and 20 000 iterations took 10-20 s at N = 40.
 #: Clarabel refines each KKT solve until its residual is 1e-10 (its default, 1e-13, is four orders
-#: below what a 1e-6 gap needs): that cut P2.3b's and P2.4b's re-solves by a quarter (0.047 -> 0.035 s for
-#: P2.4b, 38 -> 37 iterations) and moved the default solve's ASSE by 5e-6 bps/Hz.
+#: below what a 1e-6 gap needs): that cut P2.3b's and P2.4b's re-solves by a quarter (0.047 -> 0.035 s
+#: for P2.4b, 38 -> 37 iterations) and moved the ASSE of 12 full solves (4 schemes x 3 scenarios) by
+#: at most 1.3e-4 bps/Hz.
 SOLVER_OPTIONS = {"CLARABEL": {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "accept_unknown": True,
                                "iterative_refinement_reltol": 1e-10, "iterative_refinement_abstol": 1e-10},
                   "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 4000}}

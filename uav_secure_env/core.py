@@ -17,7 +17,8 @@ from .plan import tolerance
 from .scenario import Scenario
 from .xp import namespace
 
-__all__ = ["StepConstants", "move", "move_towards", "penalty_it", "penalty_distance", "energy_overrun_growth", "rmin_shortfall"]
+__all__ = ["StepConstants", "move", "move_towards", "penalty_it", "penalty_distance", "energy_overrun_growth",
+           "rmin_shortfall"]
 
 
 @dataclass(frozen=True)
