@@ -32,7 +32,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from agents.agent import (SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, TrainedAgent, load_model,
                           load_vec_normalize, read_agent_folder, save_agent)
 from agents.callbacks import BCDEvalCallback
-from agents.config import config_for
+from agents.config import ALGORITHMS, config_for
 from agents.evaluation import play
 from agents.factory import VECTORIZATIONS, make_vec_env
 from solvers import BCDPolicy, solve
@@ -47,11 +47,11 @@ class Args:
     algo: str = "ppo"
     """algorithm: ppo or sac"""
     total_timesteps: int | None = None
-    """environment steps to train for, all environments together (default: 2,000,000 for PPO, 300,000 for SAC)"""
+    """environment steps to train for, all environments together"""
     seed: int = 0
     """seed of the environments (seed + rank), the networks and the evaluation"""
     n_envs: int | None = None
-    """parallel environments (default: 64 for PPO, 4 for SAC)"""
+    """parallel environments"""
     vec_env: str = "auto"
     """native (one batched DualUAVSecureVectorEnv), dummy (SB3's DummyVecEnv) or auto (native from 16 envs on);
     the same episodes, bit for bit"""
@@ -76,6 +76,10 @@ class Args:
 _INHERITED = ("algo", "total_timesteps", "seed", "n_envs", "vec_env", "out", "eval_freq", "checkpoint_freq", "torch_threads")
 
 
+#: flags whose default depends on --algo: the attribute of the algorithm's configuration class
+_PER_ALGO_DEFAULTS = {"total_timesteps": "default_timesteps", "n_envs": "default_n_envs"}
+
+
 def parse_args(argv: list[str] | None = None) -> Args:
     parser = ArgumentParser(prog="python train.py", description=__doc__,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -87,6 +91,10 @@ def parse_args(argv: list[str] | None = None) -> Args:
         else:
             kind = int if f.type in ("int", int, "int | None") else str
             suffix = "" if f.default is None else f" (default: {f.default})"
+            if f.name in _PER_ALGO_DEFAULTS:  # from the configurations, per algorithm
+                attr = _PER_ALGO_DEFAULTS[f.name]
+                suffix = " (default: " + ", ".join(f"{getattr(cls, attr):,} for {name.upper()}"
+                                                   for name, cls in ALGORITHMS.items()) + ")"
             # None marks "not given": the default (or, with --resume, the checkpoint's value) is filled in below
             parser.add_argument(flag, type=kind, default=None, help=docs[f.name] + suffix)
     given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}

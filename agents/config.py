@@ -39,7 +39,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-__all__ = ["PPOConfig", "SACConfig", "ALGORITHMS", "config_for"]
+__all__ = ["PPOConfig", "SACConfig", "PREVIOUS_PPO_CHANGES", "ALGORITHMS", "config_for"]
 
 
 @dataclass(frozen=True)
@@ -105,6 +105,10 @@ class SACConfig:
         net = d.pop("net_arch")
         return {**d, "policy_kwargs": {"net_arch": list(net)}}
 
+
+#: The changes from :class:`PPOConfig` to the configuration shipped before it (see the module docstring),
+#: kept for comparisons: ``dataclasses.replace(PPOConfig(), **PREVIOUS_PPO_CHANGES)``.
+PREVIOUS_PPO_CHANGES = {"net_arch": (256, 256), "batch_size": 320, "log_std_init": -0.5, "fused_adam": False}
 
 ALGORITHMS = {"ppo": PPOConfig, "sac": SACConfig}
 

@@ -31,7 +31,7 @@ import time
 import torch
 from stable_baselines3 import PPO
 
-from agents.config import PPOConfig
+from agents.config import PREVIOUS_PPO_CHANGES, PPOConfig
 from agents.factory import make_vec_env
 from uav_secure_env import Scenario
 from machine import describe
@@ -39,8 +39,7 @@ from machine import describe
 #: name -> (configuration, default numbers of environments)
 CONFIGS = {
     "shipped": (PPOConfig(), (PPOConfig.default_n_envs, 256)),
-    "previous": (dataclasses.replace(PPOConfig(), batch_size=320, net_arch=(256, 256), log_std_init=-0.5,
-                                     fused_adam=False), (8, 64)),
+    "previous": (dataclasses.replace(PPOConfig(), **PREVIOUS_PPO_CHANGES), (8, 64)),
 }
 
 

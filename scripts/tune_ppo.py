@@ -20,7 +20,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.agent import TrainedAgent
-from agents.config import PPOConfig
+from agents.config import PREVIOUS_PPO_CHANGES, PPOConfig
 from agents.evaluation import play
 from agents.factory import make_vec_env
 from solvers import solve
@@ -33,8 +33,7 @@ VARIANTS = {
     "batch_320": {"batch_size": 320},
     "batch_1280": {"batch_size": 1_280},
     "net_128x128": {"net_arch": (128, 128)},
-    # the configuration shipped before this one (session 2): 4x the update cost per sample
-    "previous": {"net_arch": (256, 256), "batch_size": 320, "log_std_init": -0.5, "fused_adam": False},
+    "previous": PREVIOUS_PPO_CHANGES,  # the configuration shipped before: 5x the update cost per sample
 }
 
 
