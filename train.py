@@ -73,7 +73,8 @@ class Args:
 
 #: settings a resumed run takes from its checkpoint unless the flag is given (``scenario`` comes from its
 #: scenario.json), so that ``--resume`` alone continues the same run to the same final step count
-_INHERITED = ("algo", "total_timesteps", "seed", "n_envs", "vec_env", "out", "eval_freq", "checkpoint_freq", "torch_threads")
+_INHERITED = ("algo", "total_timesteps", "seed", "n_envs", "vec_env", "out", "eval_freq", "checkpoint_freq",
+              "torch_threads")
 
 
 #: flags whose default depends on --algo: the attribute of the algorithm's configuration class

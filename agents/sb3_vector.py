@@ -56,7 +56,8 @@ class SB3VectorEnv(VecEnv):
         dones = terminated | truncated
         self._returns += rewards
         self._lengths += 1
-        infos: list[dict[str, Any]] = [{"TimeLimit.truncated": bool(t and not d)} for t, d in zip(truncated, terminated)]
+        infos: list[dict[str, Any]] = [{"TimeLimit.truncated": bool(t and not d)}
+                                       for t, d in zip(truncated, terminated)]
         if dones.any():
             elapsed = round(time.time() - self._start, 6)
             for i in np.flatnonzero(dones):

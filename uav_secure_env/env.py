@@ -374,5 +374,6 @@ def validated_action(action, shape: tuple[int, ...]) -> list[float]:
     values = a.tolist()
     total = sum(values)
     if total - total != 0.0 and not all(map(math.isfinite, values)):  # the sum is finite when every entry is
-        raise ValueError(f"action: must be finite, got NaN or inf at index {[i for i, v in enumerate(values) if not math.isfinite(v)]}")
+        bad = [i for i, v in enumerate(values) if not math.isfinite(v)]
+        raise ValueError(f"action: must be finite, got NaN or inf at index {bad}")
     return [v if -1.0 <= v <= 1.0 else (1.0 if v > 1.0 else -1.0) for v in values]
