@@ -14,9 +14,9 @@ try:
 except ImportError:  # torch is a runtime dependency; tolerate a partial dev install
     pass
 
-from hypothesis import settings  # noqa: E402
+from hypothesis import settings
 
-from uav_secure_env import Scenario  # noqa: E402
+from uav_secure_env import Scenario
 
 # Property tests draw the same examples on every run ("ci", the default), so a run of the suite is
 # reproducible; `pytest --hypothesis-profile=explore` (or HYPOTHESIS_PROFILE=explore) searches new ones.
