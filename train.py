@@ -54,7 +54,7 @@ class Args:
     """parallel environments"""
     vec_env: str = "auto"
     """native (one batched DualUAVSecureVectorEnv), dummy (SB3's DummyVecEnv) or auto (native from 16 envs on);
-    the same episodes, bit for bit"""
+    the same episodes to float rounding"""
     scenario: str | None = None
     """scenario JSON (default: the paper's Table III)"""
     out: str | None = None

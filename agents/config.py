@@ -16,7 +16,8 @@ CPU thread, eight times the environment's step, so a faster environment barely s
 The present configuration trades network size for steps: 64x64 networks cost a fifth as much per
 sample, which lets 64 environments (one batched native vector environment) and twice the steps run
 in a third of the time. Rollouts stay 2,560 steps (one episode per environment), minibatches are 640
-(``python scripts/tune_ppo.py`` at 2M steps, % of BCD, best feasible grading, 4 min per run):
+(``python scripts/tune_ppo.py`` at 2M steps, % of BCD, best feasible grading, 4 min per run on the
+AMD EPYC of sessions 1-3):
 
 ===============================  ========================  ===========================
 variant                          seeds                     best feasible % of BCD
@@ -27,8 +28,12 @@ minibatch 1280, lr 1e-3 (1M)     0                         83.2
 ===============================  ========================  ===========================
 
 With log_std_init -0.5 one seed in four settled in a worse schedule (85 %); less initial
-exploration avoided it on every seed tried. Every run reaches ~95 % of BCD by 1-1.5M steps but
-meets U's horizontal budget only later (it overspends it by a few per cent before), hence 2M steps.
+exploration avoided it on the seeds tried there. On an Intel Xeon, eight seeds of the shipped
+configuration gave 74.1-98.0 % (mean 92.4 %; ``models/ppo/seed_table.md``): one settled at 86.7 %,
+one kept overspending U's budget and kept an early feasible 74.1 %. The spread over seeds is wider
+than these first runs showed; compare variants over many seeds, on one machine. Most runs reach
+~95 % of BCD by 1-1.5M steps but meet U's horizontal budget only later (they overspend it by a few
+per cent before), hence 2M steps.
 SAC has not been swept: on two CPU cores its gradient steps make it ~100 steps/s (four environments,
 one update per vector step), so one 300k-step run takes about an hour.
 """

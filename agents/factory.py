@@ -15,7 +15,7 @@ __all__ = ["make_env", "make_vec_env", "VECTORIZATIONS"]
 
 #: "native": one batched DualUAVSecureVectorEnv (uav_secure_env.vector_env) behind SB3VectorEnv;
 #: "dummy": SB3's DummyVecEnv of single Monitor-wrapped environments; "auto": native from
-#: NATIVE_FROM_N_ENVS environments on, dummy below. Same episodes, same seeds, bit for bit.
+#: NATIVE_FROM_N_ENVS environments on, dummy below. Same episodes (to float rounding), same seeds.
 VECTORIZATIONS = ("auto", "native", "dummy")
 
 #: Where the native vector env overtakes DummyVecEnv (benchmarks/env_steps.py and train_throughput.py):
