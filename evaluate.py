@@ -1,14 +1,17 @@
 """Evaluate policies on scenarios, or score one plan.
 
-    python evaluate.py [POLICY ...] [--scenario S.json ...] [--out DIR] [--seed N]
+    python evaluate.py [POLICY ...] [--scenario S.json ...] [--suite NAME|DIR] [--out DIR] [--seed N]
     python evaluate.py score --plan P.json [--scenario S.json]
 
 A POLICY is a saved agent folder (from ``train.py``) or one of ``bcd``, ``fuoj``, ``ujnp``,
 ``uj2d`` (the solver's schemes), ``heuristic`` (the straight-line baseline) and ``random``. With no
-POLICY it evaluates the shipped agents under ``models/`` (if any) and ``bcd``. The report folder
-(default ``runs/eval``) gets ``metrics.json`` (per scenario and policy: ``asse``, ``asse_exact``,
-``ratio_to_bcd``, violations, energy, decision time), ``report.md``, PNG figures and every played
-episode as a plan JSON.
+POLICY it evaluates the shipped agents under ``models/`` (if any) and ``bcd``. ``--suite`` adds every
+scenario of a suite (``paper``, ``test``, ``val`` or a folder of scenario JSONs; see
+``uav_secure_env.suites``): BCD's plans come from the suite's shipped results, not from new solves. The
+report folder (default ``runs/eval``) gets ``metrics.json`` (per scenario and policy: ``asse``,
+``asse_exact``, ``ratio_to_bcd``, violations, energy, decision time), ``summary.json`` (per policy over
+the scenarios), ``report.md``, PNG figures and every played episode as a plan JSON. A scenario that BCD
+cannot solve is reported in its rows and never ends the report.
 
 ``score`` prints score_plan's JSON for a plan: the ASSE under "asse" (the paper's objective,
 p01a), "asse_exact" (full PLoS expected SE), each GD's average SSE, every constraint of P1 with
@@ -42,7 +45,10 @@ def report_main(argv: list[str]) -> int:
     parser.add_argument("policies", nargs="*", metavar="POLICY", help="agent folder or a named policy")
     parser.add_argument("--scenario", action="append", default=None,
                         help="scenario JSON; repeat for several (default: the paper's Table III)")
+    parser.add_argument("--suite", help="a suite name (paper, test, val) or a folder of scenario JSONs")
     parser.add_argument("--out", default="runs/eval", help="report folder (default: runs/eval)")
+    parser.add_argument("--figures", choices=("auto", "all", "none"), default="auto",
+                        help="per-scenario figures: all, none, or auto (all up to 8 scenarios; default)")
     parser.add_argument("--seed", type=int, default=0, help="reset seed of every episode (default: 0)")
     args = parser.parse_args(argv)
     from agents.agent import is_partial_folder
@@ -60,14 +66,37 @@ def report_main(argv: list[str]) -> int:
     if len(set(tags)) != len(tags):
         raise ValueError(f"--scenario: the report names each scenario by its file name, so they must differ; got "
                          f"{args.scenario}")
-    scenarios = {"default": load_scenario(None)} if not args.scenario else {
-        Path(p).stem: load_scenario(p) for p in args.scenario}
-    metrics = write_report(args.out, scenarios, specs, seed=args.seed)
-    for tag, data in metrics.items():
-        print(f"scenario {tag} (BCD ASSE {data['bcd_asse']:.4f} bps/Hz)")
-        for name, m in data["policies"].items():
-            pct = "  n/a" if m["ratio_to_bcd"] is None else f"{100 * m['ratio_to_bcd']:5.1f}"
-            print(f"  {name:<16} ASSE {m['asse']:.4f}  {pct} % of BCD  feasible {m['feasible']}")
+    scenarios = {Path(p).stem: load_scenario(p) for p in args.scenario or []}
+    if args.suite is not None:
+        from uav_secure_env.suites import load_suite
+
+        suite = load_suite(args.suite)
+        clash = sorted(set(scenarios) & set(suite.scenarios))
+        if clash:
+            raise ValueError(f"--scenario: {clash} also name scenarios of suite {suite.name}; rename the files")
+        scenarios.update(suite.scenarios)
+    if not scenarios:
+        scenarios = {"default": load_scenario(None)}
+    figures = args.figures == "all" or (args.figures == "auto" and len(scenarios) <= 8)
+    metrics = write_report(args.out, scenarios, specs, seed=args.seed, figures=figures)
+    if len(metrics) <= 8:
+        for tag, data in metrics.items():
+            bcd = "failed" if data["bcd_asse"] is None else f"{data['bcd_asse']:.4f} bps/Hz"
+            print(f"scenario {tag} (BCD ASSE {bcd})")
+            for name, m in data["policies"].items():
+                if m["status"] != "ok":
+                    print(f"  {name:<16} failed: {m['message']}")
+                    continue
+                pct = "  n/a" if m["ratio_to_bcd"] is None else f"{100 * m['ratio_to_bcd']:5.1f}"
+                print(f"  {name:<16} ASSE {m['asse']:.4f}  {pct} % of BCD  feasible {m['feasible']}")
+    from agents.report import summarize_policies
+
+    print(f"over {len(metrics)} scenario(s):")
+    for name, m in summarize_policies(metrics).items():
+        mean = "n/a" if m["mean_ratio"] is None else f"{100 * m['mean_ratio']:.1f} %"
+        worst = "" if m["worst"] is None else f", worst {100 * m['worst']['ratio']:.1f} % ({m['worst']['scenario']})"
+        print(f"  {name:<16} feasible {m['feasible']}/{m['scenarios']}, failed {m['failed']}, mean {mean} of BCD"
+              f"{worst}")
     print(f"wrote {Path(args.out) / 'report.md'} and {Path(args.out) / 'metrics.json'}")
     return 0
 

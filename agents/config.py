@@ -29,8 +29,9 @@ minibatch 1280, lr 1e-3 (1M)     0                         83.2
 
 With log_std_init -0.5 one seed in four settled in a worse schedule (85 %); less initial
 exploration avoided it on the seeds tried there. On an Intel Xeon, eight seeds of the shipped
-configuration gave 74.1-98.0 % (mean 92.4 %; ``models/ppo/seed_table.md``): one settled at 86.7 %,
-one kept overspending U's budget and kept an early feasible 74.1 %. The spread over seeds is wider
+configuration gave 74.1-98.0 % (mean 92.4 %) of that BCD, 73.0-96.4 % of the multi-start BCD's
+6.3455 (``models/ppo/seed_table.md``): one settled 10 points lower, one kept overspending U's budget
+and kept an early feasible evaluation. The spread over seeds is wider
 than these first runs showed; compare variants over many seeds, on one machine. Most runs reach
 ~95 % of BCD by 1-1.5M steps but meet U's horizontal budget only later (they overspend it by a few
 per cent before), hence 2M steps.

@@ -1,12 +1,17 @@
 """Evaluation reports: every policy on every scenario, graded by score_plan, as JSON, Markdown and PNG.
 
 ``write_report(out, scenarios, policies)`` plays each policy for one deterministic episode per
-scenario and writes, under ``out``: ``metrics.json``; ``report.md`` (one table per scenario:
+scenario and writes, under ``out``: ``metrics.json``; ``report.md`` (a summary over the scenarios
+per policy: scenarios played, feasible plans, mean and worst ratio to BCD over the feasible ones;
+then one table per scenario:
 ASSE by the paper's metric and by the exact expected SE, percent of BCD, each GD's average SSE
 against R_min, the worst violation of every constraint, energy used against each budget, decision
 time); ``plans/<scenario>/<policy>.json`` (the Plan schema, re-scorable with ``evaluate.py score``);
 and figures per scenario (top and 3D views, altitude, per-slot powers, per-slot SSE) plus learning
 curves of agent folders that have one.
+
+A policy that cannot be built for a scenario (BCD refusing it, say) is a row with its message, and
+the other policies of that scenario are reported without a ratio to BCD; it never ends the report.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from .agent import TrainedAgent, is_partial_folder
 from .callbacks import LEARNING_CURVE_FILE
 from .evaluation import Episode, play
 
-__all__ = ["PolicySpec", "resolve_policy", "write_report", "SOLVER_POLICIES", "NAMED_POLICIES"]
+__all__ = ["PolicySpec", "resolve_policy", "write_report", "summarize_policies", "SOLVER_POLICIES", "NAMED_POLICIES"]
 
 SOLVER_POLICIES = ("bcd", "fuoj", "ujnp", "uj2d")
 NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "random")
@@ -65,7 +70,7 @@ def resolve_policy(text: str) -> PolicySpec:
         def build(scenario: Scenario, scheme=_SCHEME[text]):
             from solvers import BCDPolicy, SolverSettings, solve
 
-            result = solve(scenario, SolverSettings(scheme=scheme))
+            result = solve(scenario, SolverSettings(scheme=scheme))  # a suite's scenario: its shipped result
             return BCDPolicy(result), float(result.timings["total_s"])
 
         return PolicySpec(text, build)
@@ -100,12 +105,13 @@ def _ratio(value: float, reference: float) -> float | None:
     return value / reference if reference > 0 else None
 
 
-def _metrics(scenario: Scenario, ep: Episode, planning_s: float, bcd: Episode) -> dict[str, Any]:
+def _metrics(scenario: Scenario, ep: Episode, planning_s: float, bcd: Episode | None) -> dict[str, Any]:
     s = ep.score
     worst = {name: max(0.0, -c.slack) for name, c in s.constraints.items()}
-    return {"asse": s.asse, "asse_exact": s.asse_exact, "return": ep.episode_return, "feasible": s.feasible,
-            "ratio_to_bcd": _ratio(s.asse, bcd.score.asse),
-            "ratio_to_bcd_exact": _ratio(s.asse_exact, bcd.score.asse_exact),
+    return {"status": "ok", "asse": s.asse, "asse_exact": s.asse_exact, "return": ep.episode_return,
+            "feasible": s.feasible,
+            "ratio_to_bcd": None if bcd is None else _ratio(s.asse, bcd.score.asse),
+            "ratio_to_bcd_exact": None if bcd is None else _ratio(s.asse_exact, bcd.score.asse_exact),
             "gd_sse": s.gd_sse.tolist(), "r_min": scenario.r_min_bps_hz, "violations": s.violations,
             "worst_violation": worst, "energy": _energy(scenario, s),
             "decision_s": planning_s + ep.decision_s, "planning_s": planning_s, "predict_s": ep.decision_s}
@@ -117,6 +123,9 @@ def _table(scenario_name: str, rows: dict[str, dict[str, Any]]) -> str:
              "worst violations | energy used / budget (W): U hor, U ver, J hor, J ver | decision time (s) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in rows.items():
+        if m["status"] != "ok":
+            lines.append(f"| {name} | failed: {m['message']} |" + " |" * 8)
+            continue
         pct, pct_x = (("n/a" if r is None else f"{100 * r:.1f}") for r in (m["ratio_to_bcd"], m["ratio_to_bcd_exact"]))
         gds = ", ".join(f"{v:.2f}" for v in m["gd_sse"]) + f" ({m['r_min']})"
         viol = ", ".join(f"{k} {v:.3g}" for k, v in m["violations"].items()) or "none"
@@ -236,9 +245,51 @@ def _slug(text: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in text)
 
 
+def _failed(message: str) -> dict[str, Any]:
+    return {"status": "failed", "message": message, "feasible": False, "ratio_to_bcd": None,
+            "ratio_to_bcd_exact": None}
+
+
+def summarize_policies(metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per policy over the scenarios: played, failed, feasible, and the ratio to BCD of the feasible plans.
+
+    A ratio is only given to a feasible plan on a scenario BCD solved: ``mean_ratio`` and ``worst`` (the
+    lowest ratio, with its scenario) are over those; the infeasible ones are counted apart.
+    """
+    names = list(dict.fromkeys(name for data in metrics.values() for name in data["policies"]))
+    out = {}
+    for name in names:
+        rows = {tag: data["policies"][name] for tag, data in metrics.items() if name in data["policies"]}
+        graded = {tag: m["ratio_to_bcd"] for tag, m in rows.items() if m["feasible"] and m["ratio_to_bcd"] is not None}
+        worst = min(graded, key=graded.get) if graded else None
+        out[name] = {"scenarios": len(rows), "failed": sum(m["status"] != "ok" for m in rows.values()),
+                     "feasible": sum(bool(m["feasible"]) for m in rows.values()), "graded": len(graded),
+                     "mean_ratio": float(np.mean(list(graded.values()))) if graded else None,
+                     "worst": None if worst is None else {"scenario": worst, "ratio": graded[worst]}}
+    return out
+
+
+def _summary_table(summary: dict[str, dict[str, Any]]) -> str:
+    lines = ["## Summary over the scenarios", "",
+             "Ratios to BCD are over the feasible plans on scenarios BCD solved (a grade is only given to a "
+             "feasible plan).", "",
+             "| policy | scenarios | feasible | failed | mean % of BCD | worst % of BCD (scenario) |",
+             "|---|---|---|---|---|---|"]
+    for name, m in summary.items():
+        mean = "n/a" if m["mean_ratio"] is None else f"{100 * m['mean_ratio']:.1f}"
+        worst = "n/a" if m["worst"] is None else f"{100 * m['worst']['ratio']:.1f} ({m['worst']['scenario']})"
+        lines.append(f"| {name} | {m['scenarios']} | {m['feasible']} | {m['failed']} | {mean} | {worst} |")
+    return "\n".join(lines)
+
+
 def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: list[PolicySpec],
-                 seed: int = 0) -> dict[str, Any]:
-    """Evaluate every policy on every scenario and write the report folder; returns the metrics."""
+                 seed: int = 0, figures: bool = True) -> dict[str, Any]:
+    """Evaluate every policy on every scenario and write the report folder; returns the metrics.
+
+    ``figures=False`` skips the per-scenario figures (for suites of many scenarios).
+    """
+    from solvers.bcd import SolverError
+
     for spec in specs:  # before any work: an agent plays only scenarios with the K it was trained for
         for tag, scenario in scenarios.items():
             if spec.n_gds is not None and spec.n_gds != scenario.n_gds:
@@ -247,32 +298,49 @@ def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     metrics: dict[str, Any] = {}
-    sections, figures = [], []
+    sections, pictures = [], []
     for tag, scenario in scenarios.items():
         episodes: dict[str, Episode] = {}
         planning: dict[str, float] = {}
+        failures: dict[str, str] = {}
         for spec in specs:
             start = time.perf_counter()
-            policy, planning_s = spec.build(scenario)
+            try:
+                policy, planning_s = spec.build(scenario)
+            except SolverError as exc:  # this scenario's row says so; the report goes on
+                failures[spec.name] = str(exc)
+                continue
             planning[spec.name] = planning_s if planning_s else time.perf_counter() - start
             episodes[spec.name] = play(policy, scenario, seed=seed)
-        bcd_ep = episodes["bcd"] if "bcd" in episodes else play(resolve_policy("bcd").build(scenario)[0], scenario,
-                                                                  seed=seed)
-        rows = {name: _metrics(scenario, ep, planning[name], bcd_ep) for name, ep in episodes.items()}
-        metrics[tag] = {"bcd_asse": bcd_ep.score.asse, "policies": rows}
+        bcd_ep = episodes.get("bcd")
+        if bcd_ep is None and "bcd" not in failures:
+            try:
+                bcd_ep = play(resolve_policy("bcd").build(scenario)[0], scenario, seed=seed)
+            except SolverError as exc:
+                failures.setdefault("bcd (reference)", str(exc))
+        rows = {}
+        for spec in specs:
+            rows[spec.name] = (_failed(failures[spec.name]) if spec.name in failures
+                               else _metrics(scenario, episodes[spec.name], planning[spec.name], bcd_ep))
+        metrics[tag] = {"bcd_asse": None if bcd_ep is None else bcd_ep.score.asse, "policies": rows,
+                        **({"bcd_failed": failures.get("bcd", failures.get("bcd (reference)"))} if bcd_ep is None
+                           else {})}
         for name, ep in episodes.items():
             ep.plan.save(out / "plans" / _slug(tag) / f"{_slug(name)}.json")
-        figures += _figures(out, _slug(tag), scenario, episodes)
+        if figures and episodes:
+            pictures += _figures(out, _slug(tag), scenario, episodes)
         sections.append(_table(tag, rows))
     for spec in specs:
         name = _learning_curve(out, spec)
         if name:
-            figures.append(name)
+            pictures.append(name)
+    summary = summarize_policies(metrics)
     text = "\n".join(["# Evaluation report", "",
                       "One deterministic episode per policy and scenario, graded by `score_plan`; plans are in "
-                      "`plans/` (re-score with `python evaluate.py score --plan ...`).", ""]
-                     + [s + "\n" for s in sections] + ["## Figures", ""] + [f"![{f}]({f})" for f in figures])
+                      "`plans/` (re-score with `python evaluate.py score --plan ...`).", "",
+                      _summary_table(summary), ""]
+                     + [s + "\n" for s in sections] + ["## Figures", ""] + [f"![{f}]({f})" for f in pictures])
     atomic_write_text(out / "report.md", text + "\n")
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return metrics
-

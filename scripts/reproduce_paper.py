@@ -27,7 +27,7 @@ Writes into ``--out`` (default ``runs/paper``):
   feasible, iterations, solve time), then every solve of the run, impossible scenarios included;
 * ``results.json``: every number plotted (figure by figure) and every solve's summary.
 
-The independent solves run in parallel (``--jobs``, worker processes) and go through
+The independent solves run in parallel (``--jobs``, worker processes of ``solvers.sweep``) and go through
 ``solvers.solve``'s result cache, so a rerun only draws; ``--no-cache`` solves everything again.
 The full run takes about 100 solves of up to 40 iterations (15 minutes or more on two cores);
 ``--quick`` keeps the default scenario and one variant per sweep with two iterations per solve
@@ -46,9 +46,7 @@ import os
 import sys
 import textwrap
 import time
-import traceback
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -61,15 +59,8 @@ import numpy as np
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
-from solvers import (
-    SCHEMES,
-    SolverError,
-    SolveResult,
-    SolverSettings,
-    cache_key,
-    default_cache_dir,
-    solve,
-)
+from solvers import SCHEMES, SolveResult, SolverSettings, cache_key, default_cache_dir
+from solvers.sweep import Outcome, solve_many
 from uav_secure_env import Scenario, ScenarioError, score_plan
 from uav_secure_env.rendering import draw_scene
 from uav_secure_env.scenario import atomic_write_text
@@ -282,7 +273,7 @@ class Runner:
               flush=True)
         done = 0
 
-        def finish(key: str, outcome: dict[str, Any]) -> None:
+        def finish(key: str, outcome: Outcome) -> None:
             nonlocal done
             done += 1
             group = todo[key]
@@ -300,55 +291,7 @@ class Runner:
                 info = group[0].describe()
             print(f"[{done}/{n}] {names}: {info}", flush=True)
 
-        if jobs <= 1 or n <= 1:
-            for key, scenario, settings in tasks:
-                finish(key, solve_job(scenario, settings, use_cache, str(cache_dir)))
-            return
-        for name in _THREAD_VARS:  # inherited by the spawned workers before numpy loads there
-            os.environ[name] = "1"
-        import multiprocessing
-
-        pool = ProcessPoolExecutor(max_workers=min(jobs, n), mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_init_worker)
-        try:
-            futures = {pool.submit(solve_job, scenario, settings, use_cache, str(cache_dir)): key
-                       for key, scenario, settings in tasks}
-            for future in as_completed(futures):
-                try:
-                    outcome = future.result()
-                except Exception as exc:  # noqa: BLE001 -- a worker that died (e.g. killed for memory)
-                    outcome = {"status": "error", "message": f"worker failed: {type(exc).__name__}: {exc}"}
-                finish(futures[future], outcome)
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
-
-
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def _init_worker() -> None:
-    """Worker initializer: one BLAS/OpenMP thread per process (the workers use numpy and cvxpy, never torch)."""
-    for name in _THREAD_VARS:
-        os.environ[name] = "1"
-
-
-def solve_job(scenario: Scenario, settings: SolverSettings, use_cache: bool, cache_dir: str) -> dict[str, Any]:
-    """One solve (run in a worker process): the result as a dict, or why there is none."""
-    path = Path(cache_dir) / f"{cache_key(scenario, settings)}.json"
-    had_entry = use_cache and path.exists()
-    start = time.perf_counter()
-    try:
-        result = solve(scenario, settings, use_cache=use_cache, cache_dir=cache_dir)
-    except SolverError as exc:
-        return {"status": "solver_error", "message": str(exc), "wall_s": time.perf_counter() - start}
-    except Exception as exc:  # noqa: BLE001 -- reported in the table instead of ending the whole reproduction
-        tb = traceback.format_exc(limit=3)
-        return {"status": "error", "message": f"{type(exc).__name__}: {exc}", "traceback": tb,
-                "wall_s": time.perf_counter() - start}
-    wall = time.perf_counter() - start
-    # solve() does not say whether the cache answered; an existing entry and a fast return do.
-    cached = bool(had_entry and wall < 0.5 * float(result.timings.get("total_s", 0.0)))
-    return {"status": "ok", "result": result.to_dict(), "wall_s": wall, "cached": cached}
+        solve_many(tasks, jobs=jobs, use_cache=use_cache, cache_dir=cache_dir, on_done=finish)
 
 
 # ---------------------------------------------------------------------------------------------- figures

@@ -7,7 +7,10 @@ e.g. ``-- --algo sac``); a seed whose run folder already holds a ``summary.json`
 retrained (``--force`` retrains). The table (``OUT/seed_table.md`` and ``.json``) gives per seed the
 ASSE of ``best/`` (the best evaluation that met every constraint) as a share of BCD's, whether it is
 feasible, the final agent's share and the training time, then the mean, min, max and the
-interquartile mean with its bootstrap 95 % interval over seeds (:mod:`agents.stats`).
+interquartile mean with its bootstrap 95 % interval over seeds (:mod:`agents.stats`). The shares are
+against the present solver's BCD result on the run's scenario (the shipped one where a suite has
+it), so a table of earlier runs is re-graded when the solver improves; the agents' ASSE does not
+change.
 
 The same seed on the same machine and library build reproduces a run bit for bit; on another CPU
 torch and BLAS round differently in the last digits and PPO amplifies that into another policy,
@@ -32,6 +35,14 @@ from benchmarks.machine import describe  # noqa: E402
 from uav_secure_env.scenario import atomic_write_text  # noqa: E402
 
 
+def bcd_asse(scenario_path: str | None) -> float:
+    """The present solver's ASSE on the runs' scenario (a suite's shipped result, the cache, or a solve)."""
+    from solvers import solve
+    from uav_secure_env.cli import load_scenario
+
+    return solve(load_scenario(scenario_path)).asse
+
+
 def train(seed: int, out: Path, extra: list[str], force: bool) -> dict:
     algo = extra[extra.index("--algo") + 1] if "--algo" in extra[:-1] else "ppo"
     run = out / f"{algo}-seed{seed}"
@@ -42,10 +53,10 @@ def train(seed: int, out: Path, extra: list[str], force: bool) -> dict:
                            stdout=log, stderr=subprocess.STDOUT, check=True)
     data = json.loads(summary.read_text())
     best, final = data["policies"]["best"], data["policies"]["final"]
-    return {"seed": seed, "best_ratio": best["ratio_to_bcd"], "best_feasible": best["feasible"],
-            "best_violations": best["violations"], "final_ratio": final["ratio_to_bcd"],
-            "final_feasible": final["feasible"], "bcd_asse": data["policies"]["bcd"]["asse"],
-            "best_asse": best["asse"], "train_min": data["train_s"] / 60}
+    return {"seed": seed, "best_asse": best["asse"], "best_feasible": best["feasible"],
+            "best_violations": best["violations"], "final_asse": final["asse"], "final_feasible": final["feasible"],
+            "scenario": data["args"]["scenario"], "bcd_asse_at_training": data["policies"]["bcd"]["asse"],
+            "train_min": data["train_s"] / 60}
 
 
 def main() -> None:
@@ -65,9 +76,17 @@ def main() -> None:
     machine = describe(torch, stable_baselines3)
     with ThreadPoolExecutor(max(1, args.jobs)) as pool:
         rows = list(pool.map(lambda s: train(s, out, extra, args.force), args.seeds))
+    scenarios = {r["scenario"] for r in rows}
+    if len(scenarios) != 1:
+        raise SystemExit(f"error: the runs were trained on different scenarios ({sorted(map(str, scenarios))})")
+    bcd = bcd_asse(rows[0]["scenario"])
+    for r in rows:
+        r["bcd_asse"] = bcd
+        r["best_ratio"], r["final_ratio"] = (r["best_asse"] / bcd, r["final_asse"] / bcd) if bcd > 0 else (None, None)
     pct = lambda r: "n/a" if r is None else f"{100 * r:.1f}"  # noqa: E731
     command = " ".join(["python train.py", *extra])
     lines = [f"# `{command}` over seeds {', '.join(map(str, args.seeds))}", "", machine, "",
+             f"Graded against BCD's {bcd:.4f} bps/Hz (the present solver).", "",
              "| seed | best/ % of BCD | best/ feasible | final % of BCD | final feasible | training (min) |",
              "|---|---|---|---|---|---|"]
     for r in rows:

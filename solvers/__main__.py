@@ -1,34 +1,165 @@
-"""``python -m solvers solve``: run Algorithm 1 (or a benchmark scheme) on a scenario and write the result JSON."""
+"""``python -m solvers``: run Algorithm 1 (or a benchmark scheme) on one scenario or on every scenario of a suite.
+
+``solve [--scenario S.json] --out R.json``: one scenario (default: the paper's Table III); writes the
+result JSON; exit code 0 when its plan is feasible, 1 otherwise.
+
+``suite NAME|DIR --out DIR [--jobs N] [--ray [ADDRESS]]``: every scenario of a shipped suite or of a
+folder (see ``uav_secure_env.suites.load_suite``), serially, on N worker processes or as Ray tasks
+(a local Ray instance, or the cluster at ADDRESS; put ``--ray`` after NAME|DIR). Writes
+``DIR/<id>.json`` per scenario (the result JSON, or for a scenario that could not be solved a record
+of status, message, scenario and settings) as each one finishes, then ``DIR/index.json`` (the suite,
+backend, jobs, settings, total wall time and per id: status, asse, asse_exact, feasible, iterations,
+wall_s, cached, message). A failed scenario never stops the others; exit code 0 when every scenario
+was solved to a feasible plan, 1 otherwise. Bad arguments or input: one ``error: ...`` line, exit code 2.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
-from uav_secure_env.cli import load_scenario, run_cli
+from uav_secure_env.cli import ArgumentParser, load_scenario, run_cli
+from uav_secure_env.scenario import atomic_write_text
+from uav_secure_env.suites import Suite, load_suite
 
 from .bcd import SolverSettings
 from .initial import SCHEMES
-from .result import solve
+from .result import SolveResult, cache_key, default_cache_dir, solve
+from .sweep import Outcome, backend_name, solve_many
+
+#: The file of ``suite``'s output folder that is not a scenario's.
+INDEX = "index.json"
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(prog="python -m solvers", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("solve", help="solve one scenario and write the result JSON")
-    p.add_argument("--scenario", help="scenario JSON (default: the paper's Table III)")
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _add_settings(p: argparse.ArgumentParser) -> None:
+    """The solver-settings flags that ``solve`` and ``suite`` share."""
     p.add_argument("--scheme", choices=SCHEMES, default="proposed", help="proposed (default), fuoj, ujnp or uj2d")
-    p.add_argument("--out", required=True, help="result JSON to write (plan under 'plan', ASSE under 'asse')")
-    p.add_argument("--max-iterations", type=int, default=SolverSettings.max_iterations, help="outer iterations")
-    p.add_argument("--epsilon", type=float, default=SolverSettings.epsilon, help="relative-gain stopping threshold")
-    p.add_argument("--no-cache", action="store_true", help="solve even if a cached result exists")
-    args = parser.parse_args()
-    settings = SolverSettings(scheme=args.scheme, max_iterations=args.max_iterations, epsilon=args.epsilon)
-    result = solve(load_scenario(args.scenario), settings, use_cache=not args.no_cache)
+    p.add_argument("--max-iterations", type=_positive_int, default=SolverSettings.max_iterations, metavar="M",
+                   help=f"outer iterations (default: {SolverSettings.max_iterations})")
+    p.add_argument("--epsilon", type=float, default=SolverSettings.epsilon,
+                   help=f"relative-gain stopping threshold (default: {SolverSettings.epsilon:g})")
+    p.add_argument("--no-cache", action="store_true", help="solve even if a cached result exists, and cache nothing")
+
+
+def _settings(args: argparse.Namespace) -> SolverSettings:
+    return SolverSettings(scheme=args.scheme, max_iterations=args.max_iterations, epsilon=args.epsilon)
+
+
+def solve_main(args: argparse.Namespace) -> int:
+    """``solve``: one scenario, one result JSON."""
+    result = solve(load_scenario(args.scenario), _settings(args), use_cache=not args.no_cache)
     result.save(args.out)
     t = result.timings
     print(f"{args.scheme}: ASSE {result.asse:.4f} bps/Hz (exact expected SE {result.asse_exact:.4f}), "
           f"feasible {result.feasible}, {result.iterations} iterations, {t['total_s']:.1f} s -> {args.out}")
     return 0 if result.feasible else 1
+
+
+def _check_output(suite: Suite, out: Path) -> None:
+    """Refuse an output folder that is the suite's own, and scenario ids that are no plain file name there."""
+    if out.resolve() == suite.folder.resolve():
+        raise ValueError(f"--out: {out} is the suite's own folder; the results would mix with its scenarios")
+    if not suite.entries:
+        raise ValueError(f"suite {suite.name}: it has no scenarios")
+    for entry in suite.entries:
+        if f"{entry.id}.json" == INDEX or entry.id in ("", ".", "..") or Path(entry.id).name != entry.id:
+            raise ValueError(f"suite {suite.name}: scenario id {entry.id!r} cannot name a result file in --out")
+
+
+def index_row(outcome: Outcome) -> dict[str, Any]:
+    """One scenario's row of ``index.json``; the result fields are None for a scenario that was not solved."""
+    result = outcome.get("result") or {}
+    return {"status": outcome["status"], "asse": result.get("asse"), "asse_exact": result.get("asse_exact"),
+            "feasible": result.get("feasible"), "iterations": result.get("iterations"),
+            "wall_s": outcome.get("wall_s"), "cached": outcome.get("cached", False),
+            "message": outcome.get("message") or None}
+
+
+def _describe(outcome: Outcome) -> str:
+    if outcome["status"] != "ok":
+        return f"{outcome['status']}: {outcome['message']}"
+    r = outcome["result"]
+    took = "cached" if outcome["cached"] else f"{outcome['wall_s']:.1f} s"
+    return (f"ASSE {r['asse']:.4f} bps/Hz, {'feasible' if r['feasible'] else 'INFEASIBLE'}, "
+            f"{r['iterations']} iterations, {took}")
+
+
+def suite_main(args: argparse.Namespace) -> int:
+    """``suite``: solve every scenario of a suite, write one JSON each and the index (see the module docstring)."""
+    suite = load_suite(args.suite)
+    out = Path(args.out)
+    _check_output(suite, out)
+    out.mkdir(parents=True, exist_ok=True)
+    settings = _settings(args)
+    entries = {e.id: e for e in suite.entries}
+    use_ray, address = args.ray is not None, args.ray or None
+    backend = backend_name(args.jobs, use_ray, len(entries))
+    cache = None if args.no_cache else str(default_cache_dir())
+    print(f"suite {suite.name} (version {suite.version}): {len(entries)} scenario(s), {args.scheme}, backend "
+          f"{backend}{f' at {address}' if address else ''}, {args.jobs} job(s), cache {cache or 'off'}", flush=True)
+    done = 0
+
+    def write(sid: str, outcome: Outcome) -> None:
+        nonlocal done
+        done += 1
+        path = out / f"{sid}.json"
+        if outcome["status"] == "ok":
+            SolveResult.from_dict(outcome["result"]).save(path)
+        else:
+            record = {"id": sid, "status": outcome["status"], "message": outcome["message"],
+                      "scenario": entries[sid].scenario.to_dict(), "settings": settings.to_dict(),
+                      "cache_key": cache_key(entries[sid].scenario, settings)}
+            atomic_write_text(path, json.dumps(record, indent=1, allow_nan=False) + "\n")
+        print(f"[{done}/{len(entries)}] {sid}: {_describe(outcome)}", flush=True)
+
+    start = time.perf_counter()
+    outcomes = solve_many([(sid, e.scenario, settings) for sid, e in entries.items()], jobs=args.jobs,
+                          use_ray=use_ray, ray_address=address, use_cache=not args.no_cache, on_done=write)
+    wall = time.perf_counter() - start
+    rows = {sid: index_row(outcome) for sid, outcome in outcomes.items()}
+    index = {"suite": suite.name, "version": suite.version, "backend": backend, "ray_address": address,
+             "jobs": args.jobs, "settings": settings.to_dict(), "cache": cache, "wall_s": wall, "scenarios": rows}
+    atomic_write_text(out / INDEX, json.dumps(index, indent=1, allow_nan=False) + "\n")
+    bad = {sid: "infeasible" if row["status"] == "ok" else row["status"]
+           for sid, row in rows.items() if not (row["status"] == "ok" and row["feasible"])}
+    why = "; not: " + ", ".join(f"{sid} ({what})" for sid, what in bad.items()) if bad else ""
+    print(f"suite {suite.name}: {len(rows) - len(bad)}/{len(rows)} scenario(s) solved feasibly{why}; {wall:.1f} s "
+          f"-> {out / INDEX}", flush=True)
+    return 1 if bad else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = ArgumentParser(prog="python -m solvers", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("solve", help="solve one scenario and write the result JSON")
+    p.add_argument("--scenario", help="scenario JSON (default: the paper's Table III)")
+    p.add_argument("--out", required=True, help="result JSON to write (plan under 'plan', ASSE under 'asse')")
+    _add_settings(p)
+    p.set_defaults(run=solve_main)
+    p = sub.add_parser("suite", help="solve every scenario of a suite; write one result JSON each and index.json")
+    p.add_argument("suite", metavar="NAME|DIR",
+                   help="a shipped suite's name, or a folder (suite.json or scenario JSONs)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (not the suite's own)")
+    p.add_argument("--jobs", type=_positive_int, default=1, metavar="N",
+                   help="worker processes (default: 1, in this process); with --ray: a local Ray instance's CPUs")
+    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run the solves as Ray tasks: on a local Ray instance, or on the cluster at ADDRESS")
+    _add_settings(p)
+    p.set_defaults(run=suite_main)
+    args = parser.parse_args(argv)
+    return args.run(args)
 
 
 if __name__ == "__main__":

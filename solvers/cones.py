@@ -87,14 +87,14 @@ class ConeSet:
                 **{f"soc{d + 1}": sum(t.size for t, _ in items) for d, items in self._soc.items()}}
 
 
-def eavesdropper_and_secrecy(cones: ConeSet, p, y, l_y, e_l, e_n, sse, rate_u, n: int, r_min: float,
-                             margin: float) -> list[cp.Constraint]:
+def eavesdropper_and_secrecy(cones: ConeSet, p, y, l_y, e_l, e_n, sse, eta, rate_u, n: int) -> list[cp.Constraint]:
     """The part of P2.3b and P2.4b after the jamming ratio ``y``: E's rate (yySCA), the SSE and R_min.
 
     ``l_y <= ln(1 + y0 y)`` is shared by both logistic terms; ``e_h >= logistic(z_h)`` is stated as
     ``exp(-e_h) + exp(z_h - e_h) <= 1``; the SSE is the legitimate rate's bound minus E's
-    (secure2lb), and the schedule's average SSE meets R_min with a small margin (p01r). Returns the
-    non-cone constraints; the cones go into ``cones``.
+    (secure2lb); ``eta_k`` is at most each GD's average SSE over its slots and at most ``cap_k``, and
+    meets the requirement ``r_req_k`` (p01r: R_min with a small margin, or less in phase 1, see
+    :mod:`solvers.phase1`). Returns the non-cone constraints; the cones go into ``cones``.
     """
     cones.log_ge(1 + cp.multiply(p["y0"], y), l_y)
     cons = [y >= 0, y <= p["y_cap"]]
@@ -104,5 +104,5 @@ def eavesdropper_and_secrecy(cones: ConeSet, p, y, l_y, e_l, e_n, sse, rate_u, n
         cones.exp_le(ln_b - l_y - e_h, v[1])
         cons += [v[0] + v[1] <= 1]
     cons += [sse <= (rate_u - cp.multiply(p["w_l"], e_l) - cp.multiply(p["w_n"], e_n)) / LN2,
-             p["assign"] @ sse / n >= r_min * (1 + 10 * margin)]  # p01r
+             eta <= p["assign"] @ sse / n, eta <= p["cap"], eta >= p["r_req"]]  # p01r
     return cons

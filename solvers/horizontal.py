@@ -40,6 +40,7 @@ from uav_secure_env.scenario import Scenario
 from . import bounds
 from .cones import ConeSet, eavesdropper_and_secrecy
 from .params import ParameterPack
+from .phase1 import Targets
 from .sca_point import DEG, LENGTH_SCALE_M, SHARED_KEYS, trajectory_point
 
 __all__ = ["HorizontalSubproblem", "POWER_SCALE_W"]
@@ -54,8 +55,9 @@ class HorizontalSubproblem:
     Args:
         scenario: the scenario.
         fix_u: keep U's horizontal trajectory at its current value (the FUOJ benchmark).
-        margin: relative safety margin on the speed, budget, IT and R_min constraints, so that
-            solver round-off does not leave the new plan a hair outside the feasible set.
+        margin: relative safety margin on the speed, budget and IT constraints, so that
+            solver round-off does not leave the new plan a hair outside the feasible set (R_min's is in
+            :class:`~solvers.phase1.Targets`).
     """
 
     def __init__(self, scenario: Scenario, fix_u: bool = False, margin: float = 1e-7):
@@ -76,7 +78,8 @@ class HorizontalSubproblem:
                "it_root_l", "it_root_n", "it_gd", "e_cap_l", "e_cap_n") + tuple(
             f"D_{a_}{b_}_rhs" for a_, b_ in _PAIRS)
         mat = ("w", "b_u0", "k4l_g", "k4n_g", "q_u0", "q_j0") + tuple(f"D_{a_}{b_}_grad" for a_, b_ in _PAIRS)
-        shapes = {**{key: n for key in vec}, **{key: (n, 2) for key in mat}, "assign": (k, n), "radius": ()}
+        shapes = {**{key: n for key in vec}, **{key: (n, 2) for key in mat}, "assign": (k, n), "radius": (),
+                  "weight": k, "cap": k, "r_req": k}  # w_k, cap_k and p01r's r_req_k (solvers.phase1)
         for uav in ("u", "j"):
             shapes.update({f"lambda0_{uav}": n - 1, f"lambda_const_{uav}": n - 1, f"v0_{uav}": (n - 1, 2)})
         self.p = ParameterPack(shapes, "P2.3b_point")
@@ -103,7 +106,8 @@ class HorizontalSubproblem:
         d_je, l_y = V("d_JE"), V("ln_1p_y")
         cones.norm_le([self.q_j[:, 0] - e_hat[:, 0], self.q_j[:, 1] - e_hat[:, 1]], d_je)
         cones.square_le(d_je + s.r_e_m / L, p["yy_a"] - cp.multiply(p["yy_b"], y) - p["dz_je2"])
-        cons += eavesdropper_and_secrecy(cones, p, y, l_y, e_l, e_n, sse, rate_u, n, s.r_min_bps_hz, margin)
+        eta = cp.Variable(k, name="eta")  # each GD's average surrogate SSE, counted up to cap_k
+        cons += eavesdropper_and_secrecy(cones, p, y, l_y, e_l, e_n, sse, eta, rate_u, n)
         # IT at P (ITnew1) with (A)-(E) made convex. u_h is the share of Gamma taken by J's LoS / NLoS
         # interference and p_N is divided by its value at the SCA point, so that every variable is O(1).
         # The share u_h >= c_h / (p_h t_h) (c_h = it_root_h^3, p_h and t_h the affine lower bounds (A, C, E))
@@ -171,14 +175,15 @@ class HorizontalSubproblem:
             cons += [self.q_u - q_u0 <= radius, q_u0 - self.q_u <= radius]
         cons += cones.constraints()
         self.cone_counts = cones.counts
-        self.problem = cp.Problem(cp.Maximize(cp.sum(sse) / n), cons)
+        self.problem = cp.Problem(cp.Maximize(p["weight"] @ eta), cons)
         if not self.problem.is_dpp():
             bad = [str(c)[:90] for c in cons if not c.is_dpp()]
             raise AssertionError(f"P2.3b must be DPP: {bad}")
 
     # ------------------------------------------------------------------ SCA point
-    def set_point(self, plan: Plan, trust_radius_m: float = 100.0) -> None:
-        """Expand every bound at ``plan``; moves are limited to ``trust_radius_m`` per coordinate.
+    def set_point(self, plan: Plan, trust_radius_m: float = 100.0, targets: Targets | None = None) -> None:
+        """Expand every bound at ``plan``; moves are limited to ``trust_radius_m`` per coordinate; ``targets``
+        are the R_min requirements and weights (default :meth:`~solvers.phase1.Targets.normal`).
 
         Raises :class:`~solvers.params.NonFiniteParameterError` if the point has non-finite values.
         """
@@ -226,6 +231,8 @@ class HorizontalSubproblem:
             p[f"D_{a_}{b_}_rhs"] = np.where(needed, d2min * (1 + 1e-6) - dz2 + np.sum(delta**2, axis=1), -1.0)
         p["q_u0"], p["q_j0"] = u[:, :2], j[:, :2]
         self._z = (plan.u[:, 2], plan.j[:, 2])
+        targets = targets or Targets.normal(s)
+        p["weight"], p["r_req"], p["cap"] = targets.weight, targets.r_req, targets.cap
         p.commit()
 
     def positions(self) -> tuple[np.ndarray, np.ndarray]:

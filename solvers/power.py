@@ -11,6 +11,7 @@ from uav_secure_env.scenario import Scenario
 from .channels import jammer_pu_gain, scheduled_channels
 from .cones import ConeSet
 from .params import ParameterPack
+from .phase1 import Targets
 
 __all__ = ["PowerSubproblem", "power_surrogate"]
 
@@ -38,14 +39,16 @@ class PowerSubproblem:
     """P2.2b, built once per scenario (DPP) and re-solved with the SCA point and geometry as parameters.
 
     Variables are the scheduled GD's power ``p[n] = P_k[n] / P_K^max`` and J's ``pj[n] = P_J[n] /
-    P_J^max`` (both in [0, 1], p01c, p01g). The objective ``sum_k eta_k`` is the mean over slots of
-    the surrogate secrecy SE ``s[n]`` (:func:`power_surrogate`); eta_k >= R_min (p01r), the IT
-    constraint divided by Gamma (IT), and the average budgets (p01b, p01f) hold. The concave log
+    P_J^max`` (both in [0, 1], p01c, p01g). The objective is ``sum_k w_k eta_k`` with ``eta_k`` at most
+    D_k's mean surrogate secrecy SE over the slots ``s[n]`` (:func:`power_surrogate`) and at most
+    ``cap_k``; eta_k >= r_req_k (p01r; the weights, caps and requirements are
+    :class:`~solvers.phase1.Targets`: 1, none and R_min in Algorithm 1 proper, so the objective is the
+    surrogate ASSE), the IT constraint divided by Gamma (IT), and the average budgets (p01b, p01f) hold. The concave log
     terms go through epigraph variables ``r_u``, ``r_j`` so that every parameter multiplies a
     variable (DPP).
     """
 
-    def __init__(self, scenario: Scenario, r_min_margin: float = 1e-6, it_margin: float = 1e-7):
+    def __init__(self, scenario: Scenario, it_margin: float = 1e-7):
         s = scenario
         n, k = s.n_slots, s.n_gds
         self.scenario = s
@@ -55,28 +58,32 @@ class PowerSubproblem:
         self.r_j = cp.Variable(n, name="ln_1p_jnr_E")
         self.sse = cp.Variable(n, name="R_sec_lb")
         # the point in one parameter vector (solvers.params): c_U, P_kU^L, c_JE, w_JE, the Taylor terms
-        # g_p, g_j, g_0, the IT coefficients, the active-slot mask and the one-hot schedule
-        pk = self.params = ParameterPack({**{key: n for key in ("c_u", "w_u", "c_j", "w_j", "g_p", "g_j", "g_0", "it_j",
-                                                              "it_gd", "active")}, "assign": (k, n)}, "P2.2b_point")
+        # g_p, g_j, g_0, the IT coefficients, the active-slot mask, the slot weights, the one-hot schedule and r_req
+        vec = ("c_u", "w_u", "c_j", "w_j", "g_p", "g_j", "g_0", "it_j", "it_gd", "active")
+        pk = self.params = ParameterPack({**{key: n for key in vec}, "assign": (k, n), "r_req": k, "weight": k,
+                                          "cap": k}, "P2.2b_point")
         surrogate = (cp.multiply(pk["w_u"], self.r_u) + cp.multiply(pk["w_j"], self.r_j)
                      + cp.multiply(pk["g_p"], self.p) + cp.multiply(pk["g_j"], self.pj) + pk["g_0"]) / LN2
-        eta = pk["assign"] @ self.sse / n
+        eta = cp.Variable(k, name="eta")
         cones = ConeSet()
         cones.log_ge(1 + cp.multiply(pk["c_u"], self.p), self.r_u)
         cones.log_ge(1 + cp.multiply(pk["c_j"], self.pj), self.r_j)
         constraints = cones.constraints() + [
             self.sse <= surrogate,  # zhankai2
-            eta >= s.r_min_bps_hz * (1 + r_min_margin),  # p01r
+            eta <= pk["assign"] @ self.sse / n, eta <= pk["cap"],
+            eta >= pk["r_req"],  # p01r
             cp.multiply(pk["it_j"], self.pj) + cp.multiply(pk["it_gd"], self.p) <= 1 - it_margin,  # IT / Gamma
             cp.sum(cp.multiply(pk["active"], self.p)) <= n * s.p_gd_avg_w / s.p_gd_max_w,  # p01b
             cp.sum(self.pj) <= n * s.p_j_avg_w / s.p_j_max_w,  # p01f
             self.p >= 0, self.p <= 1, self.pj >= 0, self.pj <= 1,  # p01c, p01g
         ]
-        self.problem = cp.Problem(cp.Maximize(cp.sum(self.sse) / n), constraints)
+        self.problem = cp.Problem(cp.Maximize(pk["weight"] @ eta), constraints)
         assert self.problem.is_dpp()
 
-    def set_point(self, plan: Plan) -> None:
+    def set_point(self, plan: Plan, targets: Targets | None = None) -> None:
+        """Expand the surrogate at ``plan``, with ``targets`` (default: :meth:`~solvers.phase1.Targets.normal`)."""
         s = self.scenario
+        targets = targets or Targets.normal(s)
         ch = scheduled_channels(s, plan.schedule)
         e = s.e_track
         u, j = plan.u, plan.j
@@ -108,6 +115,7 @@ class PowerSubproblem:
         pk["it_gd"] = s.p_gd_max_w * ch.gain_pu / s.gamma_w
         pk["active"] = act
         pk["assign"] = (plan.schedule[None, :] == np.arange(s.n_gds)[:, None]).astype(float)
+        pk["weight"], pk["r_req"], pk["cap"] = targets.weight, targets.r_req, targets.cap
         pk.commit()
 
     def powers(self) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ from .bcd import BCDSolver, SolverError, SolverSettings
 __all__ = ["SolveResult", "solve", "cache_key", "default_cache_dir", "SOLVER_REVISION"]
 
 #: Bumped whenever a change to the algorithm can change its answer, so that old cache entries are not reused.
-SOLVER_REVISION = 5
+SOLVER_REVISION = 6
 
 
 def default_cache_dir() -> Path:
@@ -38,10 +38,12 @@ def _versions() -> dict[str, str]:
             "python": platform.python_version()}
 
 
-def cache_key(scenario: Scenario, settings: SolverSettings) -> str:
-    """SHA-256 of the scenario, the settings and the solver revision."""
-    payload = json.dumps({"scenario": scenario.to_dict(), "settings": settings.to_dict(),
-                          "revision": SOLVER_REVISION}, sort_keys=True)
+def cache_key(scenario: Scenario, settings: SolverSettings, start_plan: Plan | None = None) -> str:
+    """SHA-256 of the scenario, the settings, the caller's starting plan (if any) and the solver revision."""
+    inputs = {"scenario": scenario.to_dict(), "settings": settings.to_dict(), "revision": SOLVER_REVISION}
+    if start_plan is not None:
+        inputs["start_plan"] = start_plan.to_dict()
+    payload = json.dumps(inputs, sort_keys=True)
     return hashlib.sha256(payload.encode()).hexdigest()
 
 
@@ -50,10 +52,15 @@ class SolveResult:
     """A finished solve: the plan (Plan schema), its true ASSE, the per-iteration history and context.
 
     JSON keys: ``plan`` (the Plan schema), ``asse`` (score_plan's ASSE of the plan), ``asse_exact``,
-    ``feasible``, ``iterations``, ``failed_solves`` (every solve that was not ``optimal`` at the first
-    solver's first attempt, with the status of each attempt), ``history`` (per iteration: true ASSE, and per
-    block: status, attempts, setup and solve time, solver iterations, surrogate objective, candidate
-    ASSE, accepted), ``timings``, ``scenario``, ``settings``, ``versions`` and ``cache_key``.
+    ``feasible``, ``iterations``, ``stop`` (why the winning start's run ended: ``converged``,
+    ``iteration cap``, see :data:`~solvers.bcd.STOP_REASONS`), ``start`` (the winning start),
+    ``starts`` (per start: ASSE, iterations of phase 1 and 2, stop reason; see
+    :class:`~solvers.bcd.BCDOutcome`), ``failed_solves`` (every solve of the winning start's run that
+    was not ``optimal`` at the first solver's first attempt, with the status of each attempt),
+    ``history`` (the winning start's run, per iteration: phase (1 while R_min is not met), true ASSE,
+    R_min shortfall, and per block: status, attempts, setup and solve time, solver iterations,
+    surrogate objective, candidate ASSE, accepted; ``stop`` on the last), ``timings``, ``scenario``,
+    ``settings``, ``versions`` and ``cache_key``.
     """
 
     plan: Plan
@@ -61,6 +68,7 @@ class SolveResult:
     asse_exact: float
     feasible: bool
     history: list
+    starts: list
     timings: dict
     scenario: Scenario
     settings: SolverSettings
@@ -69,7 +77,16 @@ class SolveResult:
 
     @property
     def iterations(self) -> int:
+        """Outer iterations of the winning start's run, phase 1 included."""
         return len(self.history) - 1
+
+    @property
+    def stop(self) -> str:
+        return self.history[-1].get("stop", "")
+
+    @property
+    def start(self) -> str:
+        return self.history[0]["start"]
 
     @property
     def failed_solves(self) -> list[dict]:
@@ -83,8 +100,9 @@ class SolveResult:
 
     def to_dict(self) -> dict[str, Any]:
         return {"asse": self.asse, "asse_exact": self.asse_exact, "feasible": self.feasible,
-                "plan": self.plan.to_dict(), "iterations": self.iterations, "failed_solves": self.failed_solves,
-                "history": self.history, "timings": self.timings, "scenario": self.scenario.to_dict(),
+                "plan": self.plan.to_dict(), "iterations": self.iterations, "stop": self.stop, "start": self.start,
+                "starts": self.starts, "failed_solves": self.failed_solves, "history": self.history,
+                "timings": self.timings, "scenario": self.scenario.to_dict(),
                 "settings": self.settings.to_dict(), "versions": self.versions, "cache_key": self.cache_key}
 
     def check_finite(self) -> None:
@@ -96,9 +114,10 @@ class SolveResult:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "SolveResult":
         settings = dict(data["settings"])
-        settings["solvers"] = tuple(settings["solvers"])
+        settings["solvers"], settings["starts"] = tuple(settings["solvers"]), tuple(settings["starts"])
         return cls(plan=Plan.from_dict(data["plan"]), asse=float(data["asse"]), asse_exact=float(data["asse_exact"]),
-                   feasible=bool(data["feasible"]), history=data["history"], timings=data["timings"],
+                   feasible=bool(data["feasible"]), history=data["history"], starts=data["starts"],
+                   timings=data["timings"],
                    scenario=Scenario.from_dict(data["scenario"]), settings=SolverSettings(**settings),
                    versions=data["versions"], cache_key=data["cache_key"])
 
@@ -120,18 +139,25 @@ class SolveResult:
 
 
 def solve(scenario: Scenario | None = None, settings: SolverSettings | None = None, *, use_cache: bool = True,
-          cache_dir: str | os.PathLike | None = None) -> SolveResult:
+          cache_dir: str | os.PathLike | None = None, start_plan: Plan | None = None) -> SolveResult:
     """Solve ``scenario`` with Algorithm 1 (or a benchmark scheme), reusing a cached result when present.
 
-    A cached result is re-scored with ``score_plan`` before it is trusted; one whose score differs
-    (a changed physics model) is solved again. Raises :class:`~solvers.bcd.SolverError` when no
-    starting plan is feasible (a one-line report naming each violated constraint) or, as a guard, when
-    the result would hold a NaN; a failed subproblem solve never ends the run: its block keeps the
-    best feasible plan so far and the status of each attempt is recorded (``failed_solves``).
+    ``start_plan`` (an agent's plan, say) is one more start, named ``"given"``, besides
+    ``settings.starts``. A cached result is re-scored with ``score_plan`` before it is trusted; one
+    whose score differs (a changed physics model) is solved again. With ``use_cache``, a scenario of a
+    shipped suite is answered from the result shipped with it (:func:`solvers.shipped.shipped_result`:
+    same cache key, re-scored here), or with its recorded refusal. Raises
+    :class:`~solvers.bcd.SolverError` when no start meets the constraints that phase 1 does not
+    repair, when phase 1 reaches R_min from none (one-line reports naming each violated constraint
+    and the smallest shortfall reached) or, as a guard, when the result would hold a NaN; a failed
+    subproblem solve never ends the run: its block keeps the best plan so far and the status of each
+    attempt is recorded (``failed_solves``).
     """
     scenario = scenario or Scenario.paper_default()
     settings = settings or SolverSettings()
-    key = cache_key(scenario, settings)
+    if start_plan is not None:
+        start_plan.check_against(scenario)
+    key = cache_key(scenario, settings, start_plan)
     path = Path(cache_dir or default_cache_dir()) / f"{key}.json"
     if use_cache and path.exists():
         try:
@@ -140,13 +166,19 @@ def solve(scenario: Scenario | None = None, settings: SolverSettings | None = No
                 return cached
         except (ValueError, KeyError, TypeError):
             pass  # an unreadable or stale entry is solved again and overwritten
+    if use_cache and start_plan is None:
+        from .shipped import shipped_result  # (it imports this module)
+
+        shipped = shipped_result(scenario, settings)  # a suite's scenario: the result shipped with it
+        if shipped is not None:
+            return shipped
     start = time.perf_counter()
     solver = BCDSolver(scenario, settings)
-    plan, history = solver.solve()
+    plan, history, starts = solver.solve(start_plan)
     total = time.perf_counter() - start
     score = score_plan(scenario, plan)
     result = SolveResult(plan=plan, asse=score.asse, asse_exact=score.asse_exact, feasible=score.feasible,
-                         history=history, timings={"total_s": total, "build_s": solver.build_s,
+                         history=history, starts=starts, timings={"total_s": total, "build_s": solver.build_s,
                                                    "blocks": solver.timings()},
                          scenario=scenario, settings=settings, versions=_versions(), cache_key=key)
     result.check_finite()

@@ -29,6 +29,7 @@ from uav_secure_env.scenario import Scenario
 from . import bounds
 from .cones import ConeSet, eavesdropper_and_secrecy
 from .params import ParameterPack
+from .phase1 import Targets
 from .horizontal import _PAIRS, POWER_SCALE_W
 from .sca_point import DEG, LENGTH_SCALE_M, SHARED_KEYS, trajectory_point
 
@@ -41,7 +42,8 @@ class VerticalSubproblem:
     Args:
         scenario: the scenario.
         fix_u: keep U's altitude profile at its current value (the FUOJ benchmark).
-        margin: relative safety margin on the speed, budget, IT and R_min constraints.
+        margin: relative safety margin on the speed, budget and IT constraints (R_min's is in
+            :class:`~solvers.phase1.Targets`).
     """
 
     def __init__(self, scenario: Scenario, fix_u: bool = False, margin: float = 1e-7):
@@ -57,7 +59,8 @@ class VerticalSubproblem:
                "h_je2", "yy_a", "yy_b", "y_cap", "y0", "e_cap_l", "e_cap_n", "k1a", "k1b", "k2a", "k2b", "k7a", "k7b",
                "kda", "kdb", "kdm", "k6l_a", "k6l_b", "k6n_a", "k6n_b", "it_root_l", "it_root_n", "it_gd") + tuple(
             f"D_{a_}{b_}_{part}" for a_, b_ in _PAIRS for part in ("grad", "rhs"))
-        self.p = ParameterPack({**{key: n for key in vec}, "radius": (), "assign": (k, n)}, "P2.4b_point")
+        self.p = ParameterPack({**{key: n for key in vec}, "radius": (), "assign": (k, n), "weight": k, "cap": k,
+                                "r_req": k}, "P2.4b_point")  # w_k, cap_k and p01r's r_req_k (solvers.phase1)
         p = self.p
         c = s.plos_a * np.exp(s.plos_a * s.plos_b)
         e_z = s.e_track[:, 2] / L
@@ -79,7 +82,8 @@ class VerticalSubproblem:
         # E's rate (yySCA in z), with l_y <= ln(1 + y0 y) shared by the two logistic terms
         l_y = V("ln_1p_y")
         cones.square_le(self.z_j - e_z, p["yy_a"] - cp.multiply(p["yy_b"], y) - p["h_je2"])
-        cons += eavesdropper_and_secrecy(cones, p, y, l_y, e_l, e_n, sse, rate_u, n, s.r_min_bps_hz, margin)
+        eta = cp.Variable(k, name="eta")  # each GD's average surrogate SSE, counted up to cap_k
+        cons += eavesdropper_and_secrecy(cones, p, y, l_y, e_l, e_n, sse, eta, rate_u, n)
         # IT (ITnew1) with F7, F8 and the concave (D); the logs as in P2.3b
         dz_j_sq = V("dz_J_sq")
         cones.square_le(dz_j, dz_j_sq)
@@ -116,12 +120,13 @@ class VerticalSubproblem:
             cons += [self.z_u == p["z_u0"]]
         cons += cones.constraints()
         self.cone_counts = cones.counts
-        self.problem = cp.Problem(cp.Maximize(cp.sum(sse) / n), cons)
+        self.problem = cp.Problem(cp.Maximize(p["weight"] @ eta), cons)
         if not self.problem.is_dpp():
             raise AssertionError(f"P2.4b must be DPP: {[str(c)[:90] for c in cons if not c.is_dpp()]}")
 
-    def set_point(self, plan: Plan, trust_radius_m: float = 40.0) -> None:
-        """Expand every bound at ``plan``; altitudes move at most ``trust_radius_m`` per slot.
+    def set_point(self, plan: Plan, trust_radius_m: float = 40.0, targets: Targets | None = None) -> None:
+        """Expand every bound at ``plan``; altitudes move at most ``trust_radius_m`` per slot; ``targets``
+        are the R_min requirements and weights (default :meth:`~solvers.phase1.Targets.normal`).
 
         Raises :class:`~solvers.params.NonFiniteParameterError` if the point has non-finite values.
         """
@@ -153,6 +158,8 @@ class VerticalSubproblem:
             p[f"D_{a_}{b_}_grad"] = np.where(needed, 2 * dz, 0.0)
             p[f"D_{a_}{b_}_rhs"] = np.where(needed, d2min * (1 + 1e-6) - h2_ab + dz**2, -1.0)
         self._xy = (plan.u[:, :2], plan.j[:, :2])
+        targets = targets or Targets.normal(s)
+        p["weight"], p["r_req"], p["cap"] = targets.weight, targets.r_req, targets.cap
         p.commit()
 
     def positions(self) -> tuple[np.ndarray, np.ndarray]:

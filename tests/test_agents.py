@@ -145,7 +145,7 @@ def test_evaluate_report_has_every_section(run, tmp_path):
 #: only a cross-machine reference to about 1e-6; bit-exact replay is a same-machine, same-build property.
 REPLAY_REL = 1e-6
 #: The floor of the shipped PPO agent's ratio to BCD: below the lowest seed of the README's seed table
-#: (``models/ppo/seed_table.md``: 74.1 % to 98.0 % over seeds 0-7 on an Intel Xeon), with room for
+#: (``models/ppo/seed_table.md``: 73.0 % to 96.4 % over seeds 0-7 on an Intel Xeon), with room for
 #: rounding across machines.
 PPO_FLOOR = 0.70
 
@@ -180,7 +180,7 @@ def test_shipped_ppo_agent_replays_its_evaluation_above_the_seed_floor(scenario)
 def test_shipped_sac_agent_replays_its_recorded_evaluation(scenario):
     """models/sac, the best/ of `python train.py --algo sac` (resumed to 600k steps), graded deterministically.
 
-    It reaches 85.1 % of BCD (see README); this checks that the shipped folder reproduces the evaluation
+    It reaches 83.8 % of BCD (see README); this checks that the shipped folder reproduces the evaluation
     that chose it as best/ to REPLAY_REL, meets every constraint and keeps 80 % of BCD.
     """
     from solvers import solve

@@ -33,7 +33,7 @@ def _edge_scenarios(base: Scenario) -> list[Scenario]:
         base.replace(r_e_m=0.0),  # perfect knowledge of E
         base.replace(gamma_db=-200.0),  # an interference threshold nothing can meet
         base.replace(p_j_max_w=1e-9, p_j_avg_w=1e-10),  # a jammer that can barely jam
-        base.replace(p_gd_avg_w=0.0, p_j_avg_w=0.0),  # no power budget at all
+        base.replace(p_gd_avg_w=0.0, p_j_avg_w=0.0, r_min_bps_hz=0.0),  # no power budget at all
         base.replace(r_min_bps_hz=0.0, d_min_m=0.0),  # constraints switched off
         base.replace(r_min_bps_hz=1e3, d_min_m=1e3),  # constraints nobody can meet
         base.replace(h_min_m=30.0, h_max_m=30.0 + 1e-6, u_start_m=(*base.u_start_m[:2], 30.0),

@@ -74,6 +74,7 @@ def test_json_round_trip(scenario, tmp_path):
 @pytest.mark.parametrize("changes, field, allowed", [
     ({"h_min_m": 150.0}, "h_min_m", "< h_max_m"),
     ({"p_gd_avg_w": -0.1}, "p_gd_avg_w", ">= 0"),
+    ({"p_gd_avg_w": 0.0}, "p_gd_avg_w", "> 0 while r_min_bps_hz > 0"),
     ({"p_j_max_w": -1.0}, "p_j_max_w", "> 0"),
     ({"duration_s": 10.0}, "u_end_m", "within 225 m horizontally"),
     ({"u_end_m": (200.0, 0.0, 150.0), "duration_s": 10.0}, "u_end_m", "horizontally"),
@@ -104,7 +105,7 @@ def test_randomizer_is_seeded_and_valid(scenario):
     assert len({d.gd_xy_m for d in draws}) == 20
     for d in draws:
         assert d.n_gds == scenario.n_gds
-        assert np.all(np.abs(d.gd_xy) <= r.area_half_m)
+        assert np.all(np.abs(d.gd_xy) <= (r.gd_x_half_m, r.gd_y_half_m))
         assert np.abs(np.hypot(*(d.pu_xy - d.gd_xy).T)).min() <= r.pu_max_offset_m
         assert np.abs(d.gd_xy).max() <= r.max_abs_coordinate_m(scenario)
 

@@ -32,7 +32,8 @@ def test_initial_plans_are_feasible(small, scenario):
 
 def test_true_asse_never_decreases_and_plan_is_feasible(small, results):
     for scheme, result in results[0].items():
-        asse = [h["asse"] for h in result.history]
+        first_feasible = next(i for i, h in enumerate(result.history) if h["feasible"])  # after phase 1, if any
+        asse = [h["asse"] for h in result.history[first_feasible:]]
         assert all(b >= a - 1e-12 for a, b in zip(asse, asse[1:])), (scheme, asse)
         assert result.feasible and score_plan(small, result.plan).feasible
         assert result.asse == pytest.approx(score_plan(small, result.plan).asse, rel=1e-15)
@@ -51,8 +52,8 @@ def test_surrogates_are_tight_lower_bounds(results):
         for prev, h in zip(result.history, result.history[1:]):
             current = prev["asse"]
             for b in h["blocks"]:
-                if b["status"] != "optimal" or "asse" not in b:
-                    continue
+                if b["status"] != "optimal" or "asse" not in b or b["phase"] == 1:
+                    continue  # phase 1's objective weighs the GDs short of R_min more (solvers.phase1)
                 if b["block"] != "P2.1":  # P2.1 is the relaxed LP: an upper bound of the rounded schedule
                     assert b["surrogate"] <= b["asse"] + 1e-5, (scheme, b)
                 assert b["surrogate"] >= current - 1e-5, (scheme, b, current)
@@ -170,8 +171,8 @@ def test_trajectory_bounds_are_tight_at_the_expansion_point(small, scenario, whi
 def test_bad_settings_name_the_field():
     with pytest.raises(ValueError, match="settings.scheme"):
         SolverSettings(scheme="best")
-    with pytest.raises(ValueError, match="settings.start"):
-        SolverSettings(start="spiral")
+    with pytest.raises(ValueError, match="settings.starts"):
+        SolverSettings(starts=("spiral",))
     with pytest.raises(ValueError, match="settings.max_iterations"):
         SolverSettings(max_iterations=0)
 

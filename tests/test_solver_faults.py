@@ -23,35 +23,37 @@ from uav_secure_env import score_plan
 
 
 def assert_sound(scenario, result):
-    """A returned result: finite plan, feasible by score_plan, monotone history, strict JSON."""
+    """A returned result: finite plan, feasible by score_plan, monotone history from R_min on, strict JSON."""
     plan = result.plan
     for key in ("u", "j", "p_gd", "p_j"):
         assert np.all(np.isfinite(getattr(plan, key))), key
     score = score_plan(scenario, plan)
     assert score.feasible, score.violations
     assert result.feasible and math.isfinite(result.asse) and result.asse == score.asse
-    asse = [h["asse"] for h in result.history]
+    first_feasible = next(i for i, h in enumerate(result.history) if h["feasible"])  # after phase 1, if any
+    asse = [h["asse"] for h in result.history[first_feasible:]]
     assert all(b >= a - 1e-12 for a, b in zip(asse, asse[1:])), asse
     json.dumps(result.to_dict(), allow_nan=False)  # no NaN anywhere in the result
 
 
 def test_tiny_gamma_is_a_clear_infeasibility_report(small, tmp_path, monkeypatch, capsys):
     scenario = small.replace(gamma_db=-140.0)
-    report = r"no feasible starting plan: the straight start violates r_min \(p01r"
+    report = r"no feasible plan: phase 1 reached a smallest R_min shortfall of [0-9.e-]+ bps/Hz .* r_min \(p01r"
     with pytest.raises(SolverError, match=report) as err:
         solve(scenario, SolverSettings(max_iterations=2), use_cache=False)
     assert isinstance(err.value, ValueError) and "\n" not in str(err.value)
-    assert set(err.value.violations) == {"straight", "tour"} and "r_min" in err.value.violations["straight"]
+    assert "straight" in err.value.violations and "r_min" in err.value.violations["straight"]
     # python -m solvers solve: one line on stderr, exit code 2, no result file
     path, out = tmp_path / "s.json", tmp_path / "r.json"
     scenario.save(path)
     monkeypatch.setattr(sys, "argv", ["python -m solvers", "solve", "--scenario", str(path), "--out", str(out),
                                       "--no-cache"])
+    monkeypatch.delitem(sys.modules, "solvers.__main__", raising=False)  # as a fresh `python -m` would run it
     with pytest.raises(SystemExit) as exit_:
         runpy.run_module("solvers", run_name="__main__", alter_sys=True)
     assert exit_.value.code == 2
     stderr = capsys.readouterr().err
-    assert stderr.startswith("error: no feasible starting plan") and stderr.count("\n") == 1 and "r_min" in stderr
+    assert stderr.startswith("error: no feasible plan") and stderr.count("\n") == 1 and "r_min" in stderr
     assert not out.exists()
 
 
@@ -61,7 +63,7 @@ def test_bare_minimum_budgets_give_a_feasible_plan_or_a_clear_report(small):
     try:
         result = solve(scenario, SolverSettings(max_iterations=3), use_cache=False)
     except SolverError as exc:  # acceptable, if it names what cannot be met
-        assert "no feasible starting plan" in str(exc) and exc.violations
+        assert "no feasible" in str(exc) and exc.violations
         return
     assert_sound(scenario, result)
     for failure in result.failed_solves:  # flying at the bare minimum leaves P2.3b little or no room
@@ -104,10 +106,10 @@ class Faults:
 
 
 def test_clarabel_failures_fall_back_or_keep_the_best_plan(small, monkeypatch, tmp_path):
-    # Clarabel call i serves iteration i // 4 + 1, block ("P2.1", "P2.2b", "P2.3b", "P2.4b")[i % 4]
+    # one start: Clarabel call i serves iteration i // 4 + 1, block ("P2.1", "P2.2b", "P2.3b", "P2.4b")[i % 4]
     faults = Faults(monkeypatch, {0: "error", 1: "infeasible", 2: "nan", 3: "junk", 6: "error", 7: "infeasible"},
                     scs_fails_after={2, 6, 7})
-    result = solve(small, SolverSettings(max_iterations=3), use_cache=False)
+    result = solve(small, SolverSettings(max_iterations=3, starts=("straight",)), use_cache=False)
     assert faults.calls >= 8
     assert_sound(small, result)
     failed = {(f["iteration"], f["block"]): f for f in result.failed_solves}
@@ -148,7 +150,7 @@ def test_a_non_finite_sca_point_skips_the_block(small, monkeypatch):
         return pt
 
     monkeypatch.setattr(horizontal, "trajectory_point", poisoned)
-    result = solve(small, SolverSettings(max_iterations=2), use_cache=False)
+    result = solve(small, SolverSettings(max_iterations=2, starts=("straight",)), use_cache=False)
     assert_sound(small, result)
     first = next(b for b in result.history[1]["blocks"] if b["block"] == "P2.3b")
     assert first["status"] == "error (non-finite values in the SCA point (f_c))" and not first["accepted"]

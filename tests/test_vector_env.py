@@ -51,7 +51,7 @@ def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
     both UAVs of all environments as one batch, each row with its own UAV's constants.
     """
     randomized = variant == "randomized"
-    kwargs = {"randomizer": ScenarioRandomizer(area_half_m=150.0)} if randomized else {}
+    kwargs = {"randomizer": ScenarioRandomizer(gd_x_half_m=150.0)} if randomized else {}
     if variant == "distinct_uavs":
         small = small.replace(j_blade_power_w=60.0, j_tip_speed_mps=100.0, j_disc_area_m2=0.4, j_weight_n=25.0,
                               j_fuselage_drag_ratio=0.5)

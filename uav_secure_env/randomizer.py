@@ -1,4 +1,4 @@
-"""A seeded scenario randomiser for generalisation studies (GD layout, E's track, P)."""
+"""The benchmark's scenario distribution: seeded draws of the GD layout, E's track and P's position."""
 
 from __future__ import annotations
 
@@ -16,23 +16,47 @@ __all__ = ["ScenarioRandomizer"]
 class ScenarioRandomizer:
     """Draws scenarios around a base scenario; every draw comes from the generator it is given.
 
+    ``ScenarioRandomizer()`` with its defaults, applied to ``Scenario.paper_default()``, is the
+    distribution the benchmark is about (the ``test`` and ``val`` suites are its draws). What varies:
+
+    * **GDs**: K = 4 (the base's K), each uniform in x in [-170, 170] m and y in [-80, 80] m,
+      independently, at least 40 m apart. The paper's layout spans x from -150 to 160 m and y from
+      -60 to 60 m; the rectangle holds it with 10-20 m to spare on every side.
+    * **P**: 10-30 m from one GD chosen uniformly, at a uniform bearing. The paper puts P close to
+      D1 (10 m in the default). At 10 m Gamma already caps that GD's power at about 32 mW (below
+      P_K^ave's 50 mW), and the cap falls with the cube of the distance.
+    * **E's estimated track**: a straight line at the base's 85 m that crosses the area, from a
+      uniform point of the circle of radius 290 m around the origin to the opposite side turned by
+      up to +-45 degrees (the paper's track runs from (-250, 150) to (250, -150), 291.5 m from the
+      origin at each end). A track passing within r_E of a GD is redrawn.
+
+    Everything else is the base's: U's and J's start and end points, Table III's budgets, powers,
+    channel and Gamma. Why these ranges: U flies from (-200, 0) to (200, 0) m in 39 s; its 175 W
+    average horizontal budget buys a path of about 770 m at the budget's constant speed (J's 130 W
+    about 500 m, so J can barely leave its line). GDs spread over the whole 400 m x 400 m square (the
+    randomiser's earlier default) put many layouts out of reach (4 of 6 draws had no feasible
+    start). Within this rectangle BCD finds a feasible plan for nearly every draw (``benchmarks/distribution_bench.py`` measures the rate), while the layouts
+    still differ in every GD's side of U's path, their order along it, P's GD and E's crossing.
+
     Attributes:
-        area_half_m: GDs are uniform in the square [-area_half_m, area_half_m]^2 (the paper's
-            400 m x 400 m area by default).
-        gd_min_separation_m: minimum distance between two GDs (redrawn until it holds).
+        gd_x_half_m, gd_y_half_m: each GD is uniform in the rectangle [-gd_x_half_m, gd_x_half_m] x
+            [-gd_y_half_m, gd_y_half_m], independently of the others.
+        gd_min_separation_m: minimum distance between two GDs (the layout is redrawn until it holds).
         e_track_radius_m: E's estimated track runs from a uniform angle on this circle to the
             opposite side, turned by up to +-45 degrees (the default track spans 291.5 m each side).
-        pu_max_offset_m: P is placed within this distance (at least 5 m) of a uniformly chosen GD,
-            as the paper places P near D1.
+        pu_min_offset_m, pu_max_offset_m: P is placed at a uniform distance in this range and a
+            uniform bearing from a uniformly chosen GD, as the paper places P near D1.
         randomize_gds, randomize_e_track, randomize_pu: which parts to draw; the others come from
             the base scenario.
         max_tries: draws rejected by the scenario's validation (for instance a track passing
             within r_E of a GD) are redrawn up to this many times.
     """
 
-    area_half_m: float = 200.0
-    gd_min_separation_m: float = 50.0
+    gd_x_half_m: float = 170.0
+    gd_y_half_m: float = 80.0
+    gd_min_separation_m: float = 40.0
     e_track_radius_m: float = 290.0
+    pu_min_offset_m: float = 10.0
     pu_max_offset_m: float = 30.0
     randomize_gds: bool = True
     randomize_e_track: bool = True
@@ -40,13 +64,16 @@ class ScenarioRandomizer:
     max_tries: int = 100
 
     def __post_init__(self) -> None:
-        for name in ("area_half_m", "e_track_radius_m"):
+        for name in ("gd_x_half_m", "gd_y_half_m", "e_track_radius_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"randomizer.{name}: must be > 0; got {getattr(self, name)}")
         if self.gd_min_separation_m < 0:
             raise ValueError(f"randomizer.gd_min_separation_m: must be >= 0; got {self.gd_min_separation_m}")
-        if not self.pu_max_offset_m >= 5.0:
-            raise ValueError(f"randomizer.pu_max_offset_m: must be >= 5; got {self.pu_max_offset_m}")
+        if not self.pu_min_offset_m > 0:
+            raise ValueError(f"randomizer.pu_min_offset_m: must be > 0; got {self.pu_min_offset_m}")
+        if not self.pu_max_offset_m >= self.pu_min_offset_m:
+            raise ValueError(f"randomizer.pu_max_offset_m: must be >= pu_min_offset_m ({self.pu_min_offset_m}); "
+                             f"got {self.pu_max_offset_m}")
         if self.max_tries < 1:
             raise ValueError(f"randomizer.max_tries: must be >= 1; got {self.max_tries}")
 
@@ -55,7 +82,7 @@ class ScenarioRandomizer:
         fixed = [abs(c) for name in ("u_start_m", "u_end_m", "j_start_m", "j_end_m") for c in getattr(base, name)[:2]]
         fixed += [float(np.abs(base.gd_xy).max()), float(np.abs(base.pu_xy).max())]
         fixed += [abs(c) for name in ("e_start_m", "e_end_m") for c in getattr(base, name)[:2]]
-        return max(fixed + [self.area_half_m + self.pu_max_offset_m, self.e_track_radius_m])
+        return max(fixed + [max(self.gd_x_half_m, self.gd_y_half_m) + self.pu_max_offset_m, self.e_track_radius_m])
 
     def sample(self, base: Scenario, rng: np.random.Generator) -> Scenario:
         """A valid scenario drawn with ``rng``; raises ScenarioError after ``max_tries`` rejections."""
@@ -75,7 +102,7 @@ class ScenarioRandomizer:
             if self.randomize_pu:
                 anchor = gd[rng.integers(len(gd))]
                 angle = rng.uniform(0.0, 2.0 * math.pi)
-                dist = rng.uniform(5.0, self.pu_max_offset_m)
+                dist = rng.uniform(self.pu_min_offset_m, self.pu_max_offset_m)
                 changes["pu_xy_m"] = (anchor[0] + dist * math.cos(angle), anchor[1] + dist * math.sin(angle))
             try:
                 return base.replace(**changes)
@@ -85,9 +112,9 @@ class ScenarioRandomizer:
 
     def _draw_gds(self, k: int, rng: np.random.Generator) -> np.ndarray:
         for _ in range(1000):
-            gd = rng.uniform(-self.area_half_m, self.area_half_m, size=(k, 2))
+            gd = rng.uniform(-1.0, 1.0, size=(k, 2)) * (self.gd_x_half_m, self.gd_y_half_m)
             d = np.hypot(*(gd[:, None, :] - gd[None, :, :]).transpose(2, 0, 1))
             if k == 1 or d[np.triu_indices(k, 1)].min() >= self.gd_min_separation_m:
                 return gd
         raise ScenarioError(f"randomizer.gd_min_separation_m: cannot place {k} GDs "
-                            f"{self.gd_min_separation_m} m apart in the area")
+                            f"{self.gd_min_separation_m} m apart in the rectangle")

@@ -451,6 +451,8 @@ def _validate(s: Scenario) -> None:
     for name in ("d_min_m", "r_e_m", "p_gd_avg_w", "p_j_avg_w", "r_min_bps_hz", "u_hor_budget_w", "u_ver_budget_w",
                  "j_hor_budget_w", "j_ver_budget_w"):
         _require(getattr(s, name) >= 0.0, name, ">= 0", getattr(s, name))
+    _require(s.p_gd_avg_w > 0.0 or s.r_min_bps_hz == 0.0, "p_gd_avg_w", f"> 0 while r_min_bps_hz > 0 "
+             f"({s.r_min_bps_hz} bps/Hz): with no GD power no GD reaches R_min", s.p_gd_avg_w)
     ratio = s.duration_s / s.slot_s
     _require(math.isfinite(ratio) and abs(ratio - round(ratio)) < 1e-9 * max(ratio, 1.0) and round(ratio) >= 2,
              "duration_s", f"an integer multiple >= 2 of slot_s ({s.slot_s} s)", s.duration_s)

@@ -1,0 +1,185 @@
+"""Solve many (scenario, settings) pairs: serially, on a pool of worker processes, or as Ray tasks.
+
+:func:`solve_many` is the one backend of every sweep (``python -m solvers suite``,
+``scripts/reproduce_paper.py``, ``benchmarks/sweep_bench.py``). Each task runs :func:`solve_job`,
+which never raises: a failed solve is an outcome like a finished one, so one failure never ends a
+sweep. The outcome of a task is a dict:
+
+* ``status``: ``"ok"`` (``result`` holds ``SolveResult.to_dict()``), ``"solver_error"`` (the solver
+  refused the scenario, e.g. no feasible starting plan; ``message`` says why) or ``"error"`` (anything
+  else, a dead worker included; ``message`` and, where known, ``traceback``);
+* ``wall_s``: seconds the solve took where it ran (absent for a dead worker);
+* ``cached``: whether the result came from the cache (``"ok"`` only).
+
+Every backend runs the same :func:`solve_job` on the same inputs, so their results are the same.
+Ray is an optional dependency (``pip install -e '.[ray]'``), imported only when asked for.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import time
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any
+
+from uav_secure_env import Scenario
+
+from .bcd import SolverError, SolverSettings
+from .result import default_cache_dir, solve
+
+__all__ = ["Outcome", "OnDone", "Task", "backend_name", "solve_job", "solve_many"]
+
+#: One unit of a sweep: an id (unique in the sweep), the scenario and the solver settings.
+Task = tuple[str, Scenario, SolverSettings]
+#: What became of one task (see the module docstring).
+Outcome = dict[str, Any]
+#: Called in the calling process as each task finishes, with its id and outcome.
+OnDone = Callable[[str, Outcome], None]
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+_ONE_THREAD = dict.fromkeys(_THREAD_VARS, "1")
+
+
+def solve_job(scenario: Scenario, settings: SolverSettings, use_cache: bool, cache_dir: str) -> Outcome:
+    """One solve, in whatever process runs it: the outcome (see the module docstring); it never raises."""
+    start = time.perf_counter()
+    try:
+        result = solve(scenario, settings, use_cache=use_cache, cache_dir=cache_dir)
+    except SolverError as exc:
+        return {"status": "solver_error", "message": str(exc), "wall_s": time.perf_counter() - start}
+    except Exception as exc:  # noqa: BLE001 -- reported as this task's outcome instead of ending the sweep
+        return {"status": "error", "message": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(limit=3), "wall_s": time.perf_counter() - start}
+    wall = time.perf_counter() - start
+    # solve() does not say whether a stored result (the cache, a suite's shipped one) answered; a return much
+    # faster than the recorded solve time does.
+    cached = bool(wall < 0.5 * float(result.timings.get("total_s", 0.0)))
+    return {"status": "ok", "result": result.to_dict(), "wall_s": wall, "cached": cached}
+
+
+def backend_name(jobs: int, use_ray: bool, n_tasks: int) -> str:
+    """Which backend :func:`solve_many` uses for these arguments: ``"ray"``, ``"processes"`` or ``"serial"``."""
+    if use_ray:
+        return "ray"
+    return "processes" if jobs > 1 and n_tasks > 1 else "serial"
+
+
+def solve_many(tasks: Sequence[Task], *, jobs: int = 1, use_ray: bool = False, ray_address: str | None = None,
+               use_cache: bool = True, cache_dir: str | os.PathLike | None = None,
+               on_done: OnDone | None = None) -> dict[str, Outcome]:
+    """Solve every task and return its outcome by task id, in the order of ``tasks``.
+
+    Backends (see :func:`backend_name`): with ``use_ray``, Ray tasks of one CPU each, on the cluster
+    at ``ray_address`` or, when it is None, on a Ray instance started here (``num_cpus=jobs`` when
+    ``jobs > 1``, else every CPU) and shut down at the end; a Ray session that was already running is
+    used as it is and left running. Otherwise, with ``jobs > 1`` (and more than one task), ``jobs``
+    spawned worker processes (at most one per task); else this process, one task after the other.
+    Workers run one BLAS/OpenMP thread each. ``use_cache`` and ``cache_dir`` (default:
+    :func:`~solvers.result.default_cache_dir`) go to :func:`~solvers.result.solve`; on a Ray cluster,
+    each node needs this package installed and uses the cache folder at that path on its own disk.
+
+    Raises ValueError for duplicate task ids, ``jobs < 1``, or ``use_ray`` without Ray installed.
+    """
+    ids = [tid for tid, _, _ in tasks]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"solve_many: task ids must be unique, got {ids}")
+    if jobs < 1:
+        raise ValueError(f"solve_many: jobs must be >= 1, got {jobs}")
+    cache = str(cache_dir if cache_dir is not None else default_cache_dir())
+    outcomes: dict[str, Outcome] = {}
+
+    def finish(tid: str, outcome: Outcome) -> None:
+        outcomes[tid] = outcome
+        if on_done is not None:
+            on_done(tid, outcome)
+
+    backend = backend_name(jobs, use_ray, len(tasks))
+    if backend == "ray":
+        _run_ray(tasks, jobs, ray_address, use_cache, cache, finish)
+    elif backend == "processes":
+        _run_pool(tasks, jobs, use_cache, cache, finish)
+    else:
+        for tid, scenario, settings in tasks:
+            finish(tid, solve_job(scenario, settings, use_cache, cache))
+    return {tid: outcomes[tid] for tid in ids}
+
+
+def _dead_worker(exc: BaseException) -> Outcome:
+    """The outcome of a task whose worker died (killed for memory, a crash) before it could report."""
+    return {"status": "error", "message": f"worker failed: {type(exc).__name__}: {exc}"}
+
+
+@contextlib.contextmanager
+def _one_thread_env() -> Iterator[None]:
+    """Set the BLAS/OpenMP thread variables to 1 in ``os.environ`` for the block, then restore them."""
+    saved = {name: os.environ.get(name) for name in _THREAD_VARS}
+    os.environ.update(_ONE_THREAD)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def _init_worker() -> None:
+    """Pool worker initializer: the one-thread variables, for anything the worker starts or loads later.
+
+    numpy has loaded by then (unpickling this function imports the package); the spawned worker already
+    inherited the variables from the parent's environment (set around the submissions).
+    """
+    os.environ.update(_ONE_THREAD)
+
+
+def _run_pool(tasks: Sequence[Task], jobs: int, use_cache: bool, cache: str,
+              finish: Callable[[str, Outcome], None]) -> None:
+    """Solve ``tasks`` on ``jobs`` spawned worker processes, calling ``finish`` as each one ends."""
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_init_worker)
+    try:
+        with _one_thread_env():  # the workers are spawned in submit and inherit it before numpy loads there
+            futures = {pool.submit(solve_job, scenario, settings, use_cache, cache): tid
+                       for tid, scenario, settings in tasks}
+        for future in as_completed(futures):
+            try:
+                outcome = future.result()
+            except Exception as exc:  # noqa: BLE001 -- a worker that died
+                outcome = _dead_worker(exc)
+            finish(futures[future], outcome)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_ray(tasks: Sequence[Task], jobs: int, address: str | None, use_cache: bool, cache: str,
+             finish: Callable[[str, Outcome], None]) -> None:
+    """Solve ``tasks`` as Ray tasks of one CPU each, calling ``finish`` as each one ends (see solve_many)."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--ray: Ray is not installed; pip install -e '.[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        if address is None:
+            ray.init(num_cpus=jobs if jobs > 1 else None)
+        else:
+            ray.init(address=address)
+    try:
+        remote = ray.remote(num_cpus=1, runtime_env={"env_vars": _ONE_THREAD})(solve_job)
+        pending = {remote.remote(scenario, settings, use_cache, cache): tid for tid, scenario, settings in tasks}
+        while pending:
+            (ref,), _ = ray.wait(list(pending), num_returns=1)
+            tid = pending.pop(ref)
+            try:
+                outcome = ray.get(ref)
+            except Exception as exc:  # noqa: BLE001 -- a worker that died (RayTaskError, WorkerCrashedError)
+                outcome = _dead_worker(exc)
+            finish(tid, outcome)
+    finally:
+        if started:
+            ray.shutdown()

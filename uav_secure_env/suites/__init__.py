@@ -1,0 +1,149 @@
+"""Named, versioned sets of scenarios (suites), shipped with the package.
+
+A suite is a folder holding ``suite.json`` (``name``, ``version``, ``description`` and the list of
+``scenarios``, each ``{"id": ..., "file": "scenarios/<id>.json"}``) and the scenario JSONs. The
+BCD result of every scenario is shipped beside them under ``bcd/<id>.json`` (a
+:class:`solvers.SolveResult` JSON, or a failure record), so that evaluating on a suite does not
+re-solve. :func:`load_suite` also accepts any folder of scenario JSONs (an ad-hoc suite: every
+``*.json`` in it, named by file stem, version ``None``).
+
+Shipped suites (``scripts/make_suites.py`` writes them, ``python -m solvers suite NAME`` solves them):
+
+* ``paper``: the default scenario (Table III) and the paper's sensitivity cases that it quotes an
+  ASSE for (U's vertical budget 25 W, U's horizontal budget 145 W, Gamma -115 and -95 dB), each
+  with the paper's number.
+* ``test``: held-out draws of ``ScenarioRandomizer()`` from ``Scenario.paper_default()``.
+  No training run may use them.
+* ``val``: draws for the periodic evaluation during training (model selection), disjoint from ``test``.
+
+Held-out draws. Draw i of a randomized suite comes from the generator
+``np.random.default_rng(np.random.SeedSequence(SUITE_ENTROPY, spawn_key=(stream, i)))`` with the
+suite's own ``stream`` (:data:`SUITE_STREAMS`). An environment's randomizer draws from the
+generator Gymnasium seeds with ``reset(seed=s)``, ``SeedSequence(s)`` with an empty spawn key: a
+different stream for every integer seed, so training draws and suite draws never share a
+generator. :func:`held_out_fingerprints` gives the fingerprints of the ``test`` scenarios, with
+which a training loop can refuse a coincident draw (and a test checks that the first training
+seeds give none).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from ..randomizer import ScenarioRandomizer
+from ..scenario import Scenario, ScenarioError
+
+__all__ = ["SUITES_DIR", "SUITE_ENTROPY", "SUITE_STREAMS", "Suite", "SuiteEntry", "available_suites", "load_suite",
+           "draw_suite_scenarios", "fingerprint", "held_out_fingerprints"]
+
+#: Where the shipped suites live (one folder each).
+SUITES_DIR = Path(__file__).resolve().parent
+#: The entropy of every randomized suite's seed sequences (a fixed 128-bit number drawn once).
+SUITE_ENTROPY = 0x5EC0_DA7A_0C0D_E5E7_2026_1216_4A7E_11A5
+#: Each randomized suite's stream (the first spawn-key word).
+SUITE_STREAMS = {"test": 1, "val": 2}
+
+
+@dataclass(frozen=True)
+class SuiteEntry:
+    """One scenario of a suite: its id (unique in the suite), the scenario and the file it came from."""
+
+    id: str
+    scenario: Scenario
+    path: Path
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A named, versioned list of scenarios (see the module docstring)."""
+
+    name: str
+    version: int | None
+    description: str
+    folder: Path
+    entries: tuple[SuiteEntry, ...]
+
+    @property
+    def scenarios(self) -> dict[str, Scenario]:
+        return {e.id: e.scenario for e in self.entries}
+
+    def bcd_result_path(self, scenario_id: str) -> Path:
+        """Where the shipped BCD result of ``scenario_id`` lives (it may not exist for an ad-hoc suite)."""
+        return self.folder / "bcd" / f"{scenario_id}.json"
+
+
+def available_suites() -> list[str]:
+    """Names of the shipped suites."""
+    return sorted(p.parent.name for p in SUITES_DIR.glob("*/suite.json"))
+
+
+def load_suite(name_or_dir: str | Path) -> Suite:
+    """A shipped suite by name, a suite folder (with ``suite.json``) or a folder of scenario JSONs.
+
+    Raises ValueError (one line naming what is wrong) for an unknown name, an empty folder or a
+    scenario that does not validate.
+    """
+    text = str(name_or_dir)
+    folder = Path(text)
+    if not folder.is_dir():
+        shipped = SUITES_DIR / text
+        if "/" in text or not (shipped / "suite.json").is_file():
+            raise ValueError(f"suite: {text!r} is neither a shipped suite ({', '.join(available_suites())}) "
+                             f"nor a folder")
+        folder = shipped
+    index = folder / "suite.json"
+    if index.is_file():
+        try:
+            meta = json.loads(index.read_text())
+            items = [(str(item["id"]), folder / item["file"]) for item in meta["scenarios"]]
+            name, version, description = str(meta["name"]), meta.get("version"), str(meta.get("description", ""))
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"suite {index}: not a valid suite index ({type(exc).__name__}: {exc})") from None
+    else:
+        files = sorted(folder.glob("*.json"))
+        if not files:
+            raise ValueError(f"suite: folder {folder} has neither a suite.json nor scenario JSONs")
+        items = [(p.stem, p) for p in files]
+        name, version, description = folder.name, None, f"every scenario JSON in {folder}"
+    ids = [i for i, _ in items]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"suite {name}: scenario ids must be unique, got {ids}")
+    entries = []
+    for sid, path in items:
+        try:
+            entries.append(SuiteEntry(sid, Scenario.load(path), path))
+        except (OSError, ScenarioError) as exc:
+            raise ValueError(f"suite {name}, scenario {sid} ({path}): {exc}") from None
+    return Suite(name=name, version=version, description=description, folder=folder, entries=tuple(entries))
+
+
+def draw_suite_scenarios(name: str, n: int, randomizer: ScenarioRandomizer | None = None,
+                         base: Scenario | None = None) -> list[Scenario]:
+    """The first ``n`` draws of randomized suite ``name`` (see "Held-out draws" in the module docstring)."""
+    if name not in SUITE_STREAMS:
+        raise ValueError(f"suite: {name!r} is not a randomized suite ({', '.join(SUITE_STREAMS)})")
+    randomizer = randomizer or ScenarioRandomizer()
+    base = base or Scenario.paper_default()
+    return [randomizer.sample(base, np.random.default_rng(np.random.SeedSequence(
+        SUITE_ENTROPY, spawn_key=(SUITE_STREAMS[name], i)))) for i in range(n)]
+
+
+def fingerprint(scenario: Scenario) -> str:
+    """A short hash of the drawn parts of a scenario (GDs, P and E's track, rounded to 1 mm)."""
+    parts = [scenario.gd_xy_m, scenario.pu_xy_m, scenario.e_start_m, scenario.e_end_m]
+    text = json.dumps([np.round(np.asarray(p, dtype=float), 3).tolist() for p in parts])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@lru_cache(maxsize=1)
+def held_out_fingerprints() -> frozenset[str]:
+    """Fingerprints of the shipped ``test`` suite's scenarios (empty if it is not shipped)."""
+    if not (SUITES_DIR / "test" / "suite.json").is_file():
+        return frozenset()
+    return frozenset(fingerprint(e.scenario) for e in load_suite("test").entries)
