@@ -3,6 +3,7 @@
     python train.py                      # PPO, paper scenario, default budget, report against BCD
     python train.py --algo sac --seed 1  # SAC
     python train.py --quick              # about a minute, for trying things out
+    python train.py --randomize          # over the scenario distribution, selected on the val suite
     python train.py --resume runs/ppo-seed0/checkpoints/latest
 
 A run folder (``--out``, default ``runs/<algo>-seed<seed>``) receives: ``best/`` and ``final/``
@@ -10,6 +11,13 @@ A run folder (``--out``, default ``runs/<algo>-seed<seed>``) receives: ``best/``
 every ``--checkpoint-freq`` steps and on Ctrl-C or SIGTERM), ``learning_curve.csv`` (deterministic
 ASSE against BCD over training), TensorBoard logs in ``tb/``, and ``report.md`` / ``summary.json``
 with the final comparison against BCD.
+
+With ``--randomize`` every environment draws a new scenario from ``ScenarioRandomizer()`` around the
+paper's default at each reset (never one of the held-out ``test`` suite's); the periodic evaluation
+grades the deterministic policy on every scenario of the ``val`` suite against its shipped BCD result,
+``best/`` keeps the policy feasible on the most of them and, among those, with the best mean ratio
+(0 for an infeasible plan), and the report is over the ``val`` suite. Grade it on the held-out suite
+with ``python evaluate.py RUN/best bcd --suite test``.
 """
 
 from __future__ import annotations
@@ -31,12 +39,14 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from agents.agent import (SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, TrainedAgent, load_model,
                           load_vec_normalize, read_agent_folder, save_agent)
-from agents.callbacks import BCDEvalCallback
+from agents.callbacks import BCDEvalCallback, SuiteEvalCallback
 from agents.config import ALGORITHMS, config_for
-from agents.evaluation import play
+from agents.evaluation import grade_on_suite, play
 from agents.factory import VECTORIZATIONS, make_vec_env
 from solvers import BCDPolicy, solve
+from uav_secure_env import Scenario, ScenarioRandomizer
 from uav_secure_env.cli import ArgumentParser, load_scenario, run_cli
+from uav_secure_env.suites import held_out_fingerprints, load_suite
 from uav_secure_env.scenario import atomic_write_text
 
 
@@ -63,6 +73,9 @@ class Args:
     """agent or checkpoint folder to continue from (its step count carries on)"""
     quick: bool = False
     """a run of about a minute: 20,000 steps, frequent evaluation (explicit step flags still win)"""
+    randomize: bool = False
+    """train over the scenario distribution (a new ScenarioRandomizer() draw at every reset; graded and
+    selected on the val suite); the default run folder is runs/<algo>-general-seed<seed>"""
     eval_freq: int = 20_000
     """environment steps between deterministic evaluations against BCD"""
     checkpoint_freq: int = 50_000
@@ -74,7 +87,7 @@ class Args:
 #: settings a resumed run takes from its checkpoint unless the flag is given (``scenario`` comes from its
 #: scenario.json), so that ``--resume`` alone continues the same run to the same final step count
 _INHERITED = ("algo", "total_timesteps", "seed", "n_envs", "vec_env", "out", "eval_freq", "checkpoint_freq",
-              "torch_threads")
+              "torch_threads", "randomize")
 
 
 #: flags whose default depends on --algo: the attribute of the algorithm's configuration class
@@ -88,7 +101,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
         if f.type in ("bool", bool):
-            parser.add_argument(flag, action="store_true", help=docs[f.name])
+            parser.add_argument(flag, action="store_true", default=None, help=docs[f.name])  # None: not given
         else:
             kind = int if f.type in ("int", int, "int | None") else str
             suffix = "" if f.default is None else f" (default: {f.default})"
@@ -187,7 +200,7 @@ def save_checkpoint(model, folder: Path, scenario, settings: dict) -> None:
                {**settings, "num_timesteps": int(model.num_timesteps)})
 
 
-def build_model(args: Args, scenario, run_dir: Path):
+def build_model(args: Args, scenario, run_dir: Path, randomizer: ScenarioRandomizer | None = None):
     cfg = config_for(args.algo)
     if args.resume:
         src, settings, saved_scenario, _ = read_agent_folder(args.resume)
@@ -198,12 +211,14 @@ def build_model(args: Args, scenario, run_dir: Path):
             raise ValueError(f"--resume {args.resume}: trained for K = {saved_scenario.n_gds} GDs, but the scenario "
                              f"has K = {scenario.n_gds}; its networks only fit scenarios with K = "
                              f"{saved_scenario.n_gds}")
-        venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma, vectorization=args.vec_env)
+        venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma, vectorization=args.vec_env,
+                            randomizer=randomizer)
         if (src / VECNORMALIZE_FILE).is_file():
             venv = load_vec_normalize(src, venv.venv)
         model = load_model(src, args.algo, scenario, env=venv, tensorboard_log=str(run_dir / "tb"))
         return model, cfg
-    venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma, vectorization=args.vec_env)
+    venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma, vectorization=args.vec_env,
+                        randomizer=randomizer)
     algo_cls = PPO if args.algo == "ppo" else SAC
     model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=str(run_dir / "tb"),
                      verbose=0, **cfg.sb3_kwargs(args.n_envs))
@@ -233,6 +248,34 @@ def report(run_dir: Path, scenario, bcd, agents: dict[str, TrainedAgent], args: 
     atomic_write_text(run_dir / "report.md", text)
     atomic_write_text(run_dir / "summary.json", json.dumps({"args": dataclasses.asdict(args), "train_s": train_s,
                                                             "policies": summary}, indent=2) + "\n")
+    return text
+
+
+def report_suite(run_dir: Path, suite, bcd_asse: dict[str, float], agents: dict[str, TrainedAgent], args: Args,
+                 train_s: float) -> str:
+    """best/ and final/ over every scenario of the validation suite; written to report.md and summary.json."""
+    n = len(suite.entries)
+    lines = [f"# {args.algo.upper()} over the scenario distribution, graded on suite {suite.name} ({n} scenarios)",
+             "", f"Seed {args.seed}; {_duration(train_s)} of training. Score: the mean ratio to each scenario's "
+             "BCD with 0 for an infeasible plan. Grade on the held-out suite with "
+             f"`python evaluate.py {run_dir / 'best'} bcd --suite test`.", "",
+             "| policy | feasible | score (% of BCD) | mean % of BCD, feasible plans | worst feasible (scenario) |",
+             "|---|---|---|---|---|"]
+    summary = {}
+    for name, agent in agents.items():
+        grade = grade_on_suite(agent, suite.scenarios, bcd_asse)
+        graded = {k: r for k, r in grade.ratios.items() if grade.feasible[k] and r is not None}
+        worst = min(graded, key=graded.get) if graded else None
+        mean = sum(graded.values()) / len(graded) if graded else None
+        pct = lambda r: "n/a" if r is None else f"{100 * r:.1f}"  # noqa: E731
+        lines.append(f"| {name} | {grade.n_feasible}/{n} | {pct(grade.score)} | {pct(mean)} | "
+                     f"{'n/a' if worst is None else f'{pct(graded[worst])} ({worst})'} |")
+        summary[name] = {"feasible": grade.n_feasible, "scenarios": n, "score": grade.score,
+                         "mean_ratio_feasible": mean, "ratios": grade.ratios, "feasible_by_scenario": grade.feasible}
+    text = "\n".join(lines) + "\n"
+    atomic_write_text(run_dir / "report.md", text)
+    atomic_write_text(run_dir / "summary.json", json.dumps({"args": dataclasses.asdict(args), "train_s": train_s,
+                                                            "suite": suite.name, "policies": summary}, indent=2) + "\n")
     return text
 
 
@@ -267,16 +310,31 @@ def main(argv: list[str] | None = None) -> int:
     warnings.filterwarnings("ignore", message="rich is experimental")  # SB3's progress bar uses tqdm.rich
     torch.set_num_threads(args.torch_threads)
     scenario = load_scenario(args.scenario)
-    run_dir = Path(args.out or f"runs/{args.algo}-seed{args.seed}")
+    if args.randomize and scenario != Scenario.paper_default():
+        raise ValueError("--randomize: trains over ScenarioRandomizer() around the paper's default scenario; "
+                         "leave --scenario out")
+    kind = "general-" if args.randomize else ""
+    run_dir = Path(args.out or f"runs/{args.algo}-{kind}seed{args.seed}")
     run_dir.mkdir(parents=True, exist_ok=True)
     settings = {**dataclasses.asdict(args), "config": dataclasses.asdict(config_for(args.algo))}
-    print("solving BCD for the benchmark (cached after the first time) ...", flush=True)
-    bcd = solve(scenario)
-    print(f"BCD ASSE {bcd.asse:.4f} bps/Hz; training {args.algo.upper()} for {args.total_timesteps:,} steps "
-          f"-> {run_dir}", flush=True)
-    model, _ = build_model(args, scenario, run_dir)
-    evaluator = BCDEvalCallback(scenario, bcd.asse, args.eval_freq, run_dir, settings,
-                                restore_best=bool(args.resume))
+    randomizer, suite, bcd_val = None, None, {}
+    if args.randomize:
+        randomizer = ScenarioRandomizer(exclude=held_out_fingerprints())  # never a test-suite scenario
+        suite = load_suite("val")
+        bcd_val = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # shipped with the suite
+        print(f"training {args.algo.upper()} over the scenario distribution for {args.total_timesteps:,} steps, "
+              f"graded on suite val ({len(bcd_val)} scenarios, BCD mean ASSE "
+              f"{sum(bcd_val.values()) / len(bcd_val):.4f} bps/Hz) -> {run_dir}", flush=True)
+        evaluator = SuiteEvalCallback(scenario, suite.scenarios, bcd_val, args.eval_freq, run_dir, settings,
+                                      restore_best=bool(args.resume))
+    else:
+        print("solving BCD for the benchmark (cached after the first time) ...", flush=True)
+        bcd = solve(scenario)
+        print(f"BCD ASSE {bcd.asse:.4f} bps/Hz; training {args.algo.upper()} for {args.total_timesteps:,} steps "
+              f"-> {run_dir}", flush=True)
+        evaluator = BCDEvalCallback(scenario, bcd.asse, args.eval_freq, run_dir, settings,
+                                    restore_best=bool(args.resume))
+    model, _ = build_model(args, scenario, run_dir, randomizer)
     checkpoints = CheckpointEvery(run_dir / "checkpoints" / "latest", args.checkpoint_freq, scenario, settings)
     remaining = max(args.total_timesteps - int(model.num_timesteps), 0)
     start = time.perf_counter()
@@ -306,7 +364,10 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + (_received[-1] if _received else signal.SIGINT)
     evaluator.evaluate()  # a last point on the learning curve (and best/ if it is the best)
     agents = {"final": TrainedAgent.load(run_dir / "final"), "best": TrainedAgent.load(run_dir / "best")}
-    print(report(run_dir, scenario, bcd, agents, args, train_s))
+    if suite is not None:
+        print(report_suite(run_dir, suite, bcd_val, agents, args, train_s))
+    else:
+        print(report(run_dir, scenario, bcd, agents, args, train_s))
     print(f"wrote {run_dir / 'report.md'}; {model.num_timesteps:,} steps in {_duration(train_s)} "
           f"({model.num_timesteps / max(train_s, 1e-9):,.0f} steps/s)")
     return 0

@@ -16,15 +16,68 @@ from uav_secure_env import Scenario
 from uav_secure_env.scenario import atomic_write_text
 
 from .agent import TrainedAgent, save_agent
-from .evaluation import play
+from .evaluation import grade_on_suite, play
 
-__all__ = ["BCDEvalCallback", "LEARNING_CURVE_FILE"]
+__all__ = ["BCDEvalCallback", "SuiteEvalCallback", "LEARNING_CURVE_FILE"]
 
 LEARNING_CURVE_FILE = "learning_curve.csv"
 _FIELDS = ("timesteps", "wall_s", "return", "asse", "asse_exact", "ratio_to_bcd", "feasible")
 
 
-class BCDEvalCallback(BaseCallback):
+class _GradingCallback(BaseCallback):
+    """Every ``eval_freq`` environment steps, call :meth:`evaluate` (which grades the policy, appends a row to
+    ``run_dir/learning_curve.csv`` with ``fields`` and keeps ``run_dir/best``); the plumbing both graders share."""
+
+    def __init__(self, eval_freq: int, run_dir: Path, settings: dict, fields: tuple[str, ...], lowest_rank: tuple,
+                 restore_best: bool, verbose: int = 0):
+        super().__init__(verbose)
+        self.eval_freq, self.run_dir = max(int(eval_freq), 1), Path(run_dir)
+        self.settings, self.fields = settings, fields
+        self.best_rank = lowest_rank
+        self._fresh = not restore_best  # a fresh run starts a new learning curve; a resumed one appends
+        if restore_best:  # a resumed run keeps its best/ unless it does better
+            self.best_rank = self._saved_rank(self.run_dir / "best")
+        self._last = None
+        self._start = time.perf_counter()
+        self.curve = self.run_dir / LEARNING_CURVE_FILE
+
+    def _saved_rank(self, folder: Path) -> tuple:
+        raise NotImplementedError
+
+    def evaluate(self) -> dict:
+        raise NotImplementedError
+
+    def _init_callback(self) -> None:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        _prepare_curve(self.curve, fresh=self._fresh, fields=self.fields)
+        self._last = self.num_timesteps
+
+    def _vec_normalize(self) -> VecNormalize | None:
+        env = self.model.get_env()
+        return env if isinstance(env, VecNormalize) else None
+
+    def _record(self, row: dict, logged: tuple[str, ...]) -> None:
+        _append_row(self.curve, [row[f] for f in self.fields])
+        for key in logged:
+            self.logger.record(f"eval/{key}", row[key])
+
+    def _keep_if_best(self, rank: tuple, scenario: Scenario, best_eval: dict) -> None:
+        if rank > self.best_rank:
+            self.best_rank = rank
+            save_agent(self.run_dir / "best", self.model, self._vec_normalize(), scenario,
+                       {**self.settings, "num_timesteps": int(self.num_timesteps), "best_eval": best_eval})
+
+    def _elapsed(self) -> float:
+        return round(time.perf_counter() - self._start, 2)
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last >= self.eval_freq:
+            self._last = self.num_timesteps
+            self.evaluate()
+        return True
+
+
+class BCDEvalCallback(_GradingCallback):
     """Every ``eval_freq`` environment steps, play the deterministic policy and compare it with BCD.
 
     Logs ``eval/asse``, ``eval/ratio_to_bcd`` and ``eval/return`` to TensorBoard, appends a row
@@ -35,49 +88,68 @@ class BCDEvalCallback(BaseCallback):
 
     def __init__(self, scenario: Scenario, bcd_asse: float, eval_freq: int, run_dir: Path, settings: dict,
                  verbose: int = 0, restore_best: bool = False):
-        super().__init__(verbose)
-        self.scenario, self.bcd_asse, self.eval_freq = scenario, bcd_asse, max(int(eval_freq), 1)
-        self.run_dir, self.settings = Path(run_dir), settings
-        self.best_rank: tuple[bool, float] = (False, float("-inf"))
-        self._fresh = not restore_best  # a fresh run starts a new learning curve; a resumed one appends
-        if restore_best:  # a resumed run keeps its best/ unless it does better
-            self.best_rank = _saved_rank(self.run_dir / "best")
-        self._last = None
-        self._start = time.perf_counter()
-        self.curve = self.run_dir / LEARNING_CURVE_FILE
+        self.scenario, self.bcd_asse = scenario, bcd_asse
+        super().__init__(eval_freq, run_dir, settings, _FIELDS, (False, float("-inf")), restore_best, verbose)
 
-    def _init_callback(self) -> None:
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        _prepare_curve(self.curve, fresh=self._fresh)
-        self._last = self.num_timesteps
-
-    def _vec_normalize(self) -> VecNormalize | None:
-        env = self.model.get_env()
-        return env if isinstance(env, VecNormalize) else None
+    def _saved_rank(self, folder: Path) -> tuple[bool, float]:
+        return _saved_rank(folder)
 
     def evaluate(self) -> dict:
         agent = TrainedAgent.from_training(self.model, self._vec_normalize(), self.scenario, self.settings)
         episode = play(agent, self.scenario)
-        row = {"timesteps": self.num_timesteps, "wall_s": round(time.perf_counter() - self._start, 2),
+        row = {"timesteps": self.num_timesteps, "wall_s": self._elapsed(),
                "return": episode.episode_return, "asse": episode.score.asse, "asse_exact": episode.score.asse_exact,
                "ratio_to_bcd": episode.score.asse / self.bcd_asse if self.bcd_asse > 0 else float("nan"),
                "feasible": episode.score.feasible}
-        _append_row(self.curve, [row[f] for f in _FIELDS])
-        for key in ("asse", "ratio_to_bcd", "return"):
-            self.logger.record(f"eval/{key}", row[key])
+        self._record(row, ("asse", "ratio_to_bcd", "return"))
         rank = (episode.score.feasible, episode.episode_return)  # any feasible plan beats every infeasible one
-        if rank > self.best_rank:
-            self.best_rank = rank
-            save_agent(self.run_dir / "best", self.model, self._vec_normalize(), self.scenario,
-                       {**self.settings, "num_timesteps": int(self.num_timesteps),
-                        "best_eval": {"feasible": bool(rank[0]), "return": float(rank[1])}})
+        self._keep_if_best(rank, self.scenario, {"feasible": bool(rank[0]), "return": float(rank[1])})
         return row
 
-    def _on_step(self) -> bool:
-        if self.num_timesteps - self._last >= self.eval_freq:
-            self._last = self.num_timesteps
-            self.evaluate()
-        return True
+
+_SUITE_FIELDS = ("timesteps", "wall_s", "feasible_fraction", "score", "mean_ratio_all", "ratio_to_bcd", "feasible")
+
+
+class SuiteEvalCallback(_GradingCallback):
+    """Every ``eval_freq`` steps, grade the deterministic policy on every scenario of a validation suite.
+
+    For a policy trained over the scenario distribution (``train.py --randomize``). Each grading plays
+    one episode per scenario against that scenario's BCD ASSE (:func:`~agents.evaluation.grade_on_suite`)
+    and appends to ``learning_curve.csv``: the fraction of feasible plans, the ``score`` (mean ratio to
+    BCD with 0 for an infeasible plan), the mean ratio of all plans, and, for the learning-curve
+    figure, ``ratio_to_bcd`` (= score) and ``feasible`` (every plan feasible). ``run_dir/best`` keeps
+    the policy feasible on the most scenarios and, among those, with the best score.
+    """
+
+    def __init__(self, base: Scenario, scenarios: dict[str, Scenario], bcd_asse: dict[str, float], eval_freq: int,
+                 run_dir: Path, settings: dict, verbose: int = 0, restore_best: bool = False):
+        self.base, self.scenarios, self.bcd_asse = base, scenarios, bcd_asse
+        super().__init__(eval_freq, run_dir, settings, _SUITE_FIELDS, (-1, float("-inf")), restore_best, verbose)
+
+    def _saved_rank(self, folder: Path) -> tuple[int, float]:
+        return _saved_suite_rank(folder)
+
+    def evaluate(self) -> dict:
+        agent = TrainedAgent.from_training(self.model, self._vec_normalize(), self.base, self.settings)
+        grade = grade_on_suite(agent, self.scenarios, self.bcd_asse)
+        ratios = [r for r in grade.ratios.values() if r is not None]
+        n = len(self.scenarios)
+        row = {"timesteps": self.num_timesteps, "wall_s": self._elapsed(), "feasible_fraction": grade.n_feasible / n,
+               "score": grade.score, "mean_ratio_all": sum(ratios) / max(len(ratios), 1), "ratio_to_bcd": grade.score,
+               "feasible": grade.n_feasible == n}
+        self._record(row, ("feasible_fraction", "score", "mean_ratio_all"))
+        self._keep_if_best(grade.rank, self.base, {"suite_feasible": grade.n_feasible, "suite_size": n,
+                                                    "score": grade.score, "feasible": grade.n_feasible == n})
+        return row
+
+
+def _saved_suite_rank(folder: Path) -> tuple[float, float]:
+    """The (feasible scenarios, score) rank stored by a SuiteEvalCallback's best/ save, or the lowest rank."""
+    try:
+        best = json.loads((folder / "settings.json").read_text())["best_eval"]
+        return int(best["suite_feasible"]), float(best["score"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return -1, float("-inf")
 
 
 def _saved_rank(folder: Path) -> tuple[bool, float]:
@@ -89,11 +161,11 @@ def _saved_rank(folder: Path) -> tuple[bool, float]:
         return False, float("-inf")
 
 
-def _prepare_curve(curve: Path, fresh: bool) -> None:
+def _prepare_curve(curve: Path, fresh: bool, fields: tuple[str, ...] = _FIELDS) -> None:
     """Create the CSV with its header (atomically; anew for a ``fresh`` run), or cut a partial last line."""
     data = b"" if fresh or not curve.exists() else curve.read_bytes()
     if b"\n" not in data:  # new, empty, or cut inside the header
-        atomic_write_text(curve, ",".join(_FIELDS) + "\n")
+        atomic_write_text(curve, ",".join(fields) + "\n")
     elif not data.endswith(b"\n"):
         with open(curve, "r+b") as fh:
             fh.truncate(data.rfind(b"\n") + 1)

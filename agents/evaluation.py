@@ -10,7 +10,7 @@ import gymnasium as gym
 import uav_secure_env  # noqa: F401
 from uav_secure_env import Plan, PlanScore, Scenario, score_plan
 
-__all__ = ["Episode", "play"]
+__all__ = ["Episode", "SuiteGrade", "grade_on_suite", "play"]
 
 
 @dataclass(frozen=True)
@@ -42,3 +42,39 @@ def play(policy, scenario: Scenario, seed: int = 0) -> Episode:
     plan = env.unwrapped.episode_plan()
     env.close()
     return Episode(plan=plan, score=score_plan(scenario, plan), episode_return=total, decision_s=decide)
+
+
+@dataclass(frozen=True)
+class SuiteGrade:
+    """A deterministic policy graded on every scenario of a suite against each one's BCD result.
+
+    ``ratios[id]`` is the ASSE over BCD's (None where BCD's is zero), ``feasible[id]`` whether the
+    plan meets every constraint. ``score`` is the mean over scenarios of the ratio of each feasible
+    plan and 0 for an infeasible one (a grade is only given to a feasible plan); ``rank`` orders
+    policies as model selection does: more feasible scenarios first, then the higher ``score``.
+    """
+
+    ratios: dict
+    feasible: dict
+
+    @property
+    def n_feasible(self) -> int:
+        return sum(self.feasible.values())
+
+    @property
+    def score(self) -> float:
+        return sum((r or 0.0) if self.feasible[k] else 0.0 for k, r in self.ratios.items()) / max(len(self.ratios), 1)
+
+    @property
+    def rank(self) -> tuple[int, float]:
+        return self.n_feasible, self.score
+
+
+def grade_on_suite(policy, scenarios: dict[str, Scenario], bcd_asse: dict[str, float]) -> SuiteGrade:
+    """Play ``policy`` once on each scenario and grade it against ``bcd_asse[id]`` (see :class:`SuiteGrade`)."""
+    ratios, feasible = {}, {}
+    for sid, scenario in scenarios.items():
+        score = play(policy, scenario).score
+        ratios[sid] = score.asse / bcd_asse[sid] if bcd_asse[sid] > 0 else None
+        feasible[sid] = bool(score.feasible)
+    return SuiteGrade(ratios, feasible)

@@ -68,7 +68,7 @@ def main() -> None:
     for name, n in (("test", args.test), ("val", args.val)):
         draws = draw_suite_scenarios(name, n, randomizer, base)
         write_suite(name, [(f"{name}_{i:03d}", s, {"draw": i}) for i, s in enumerate(draws)],
-                    {"randomizer": {k: v for k, v in vars(randomizer).items()},
+                    {"randomizer": {k: v for k, v in vars(randomizer).items() if k != "exclude"},
                      "seeds": f"np.random.SeedSequence({SUITE_ENTROPY:#x}, spawn_key=({SUITE_STREAMS[name]}, i))"})
 
 

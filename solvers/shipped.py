@@ -3,9 +3,10 @@
 ``python -m solvers suite NAME --out uav_secure_env/suites/NAME/bcd`` writes them: a
 :class:`~solvers.result.SolveResult` JSON per solved scenario, a failure record (``status``,
 ``message``, ``scenario``, ``settings``, ``cache_key``) per scenario the solver refused. A file whose
-recorded cache key is not the one this solver revision computes (an older revision's) answers nothing. :func:`shipped_result`
-answers a ``(scenario, settings)`` pair from them when the cache key matches (same scenario, same
-settings, same ``SOLVER_REVISION``), so evaluating on a suite does not re-solve.
+recorded cache key is not the one this solver revision computes (an older revision's) answers
+nothing. :func:`shipped_result` answers a ``(scenario, settings)`` pair from them when the cache key
+matches (same scenario, same settings, same ``SOLVER_REVISION``), so evaluating on a suite does not
+re-solve.
 
 A shipped plan is re-scored before it is trusted: its ASSE must come back to :data:`RESCORE_REL`
 (it was recorded on another machine, whose numpy may round exp and log differently in the last

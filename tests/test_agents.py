@@ -264,3 +264,32 @@ def test_sac_trains_saves_and_reloads(small, tmp_path):
     obs = np.zeros(agent.model.observation_space.shape, dtype=np.float32)
     assert np.array_equal(agent.predict(obs)[0], agent.predict(obs)[0])
     assert TrainedAgent.load(tmp_path / "run" / "best").settings["algo"] == "sac"
+
+
+def test_randomized_training_is_graded_and_selected_on_the_val_suite(tmp_path):
+    """train.py --randomize: a learning curve over the val suite, best/ ranked by feasible count, a suite
+    report, and --resume keeps the mode; --randomize refuses another base scenario."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "general"
+    cmd = [sys.executable, "train.py", "--randomize", "--total-timesteps", "2560", "--n-envs", "16",
+           "--eval-freq", "1280", "--out", str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    header = (out / "learning_curve.csv").read_text().splitlines()[0].split(",")
+    assert {"feasible_fraction", "score", "mean_ratio_all"} <= set(header)
+    best = json.loads((out / "best" / "settings.json").read_text())
+    assert best["randomize"] and best["best_eval"]["suite_size"] == 16
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["suite"] == "val" and len(summary["policies"]["best"]["ratios"]) == 16
+    assert "graded on suite val" in (out / "report.md").read_text()
+    res = subprocess.run([sys.executable, "train.py", "--resume", str(out / "checkpoints" / "latest"),
+                          "--total-timesteps", "5120"], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert json.loads((out / "summary.json").read_text())["args"]["randomize"] is True
+    scen = tmp_path / "other.json"
+    TrainedAgent.load(out / "best").scenario.replace(r_e_m=5.0).save(scen)
+    res = subprocess.run([sys.executable, "train.py", "--randomize", "--scenario", str(scen), "--quick"],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and res.stderr.strip().startswith("error: --randomize")

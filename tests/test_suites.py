@@ -110,3 +110,12 @@ def test_unknown_suite_is_one_line(tmp_path):
                          capture_output=True, text=True)
     assert res.returncode == 2 and res.stderr.strip().startswith("error: suite: 'nope'")
     assert "Traceback" not in res.stderr
+
+
+def test_randomizer_redraws_excluded_scenarios(scenario):
+    first = ScenarioRandomizer().sample(scenario, np.random.default_rng(5))
+    guarded = ScenarioRandomizer(exclude=frozenset({fingerprint(first)}))
+    again = guarded.sample(scenario, np.random.default_rng(5))
+    assert fingerprint(again) != fingerprint(first)
+    with pytest.raises(ValueError, match="randomizer.exclude"):
+        ScenarioRandomizer(exclude=frozenset({1}))

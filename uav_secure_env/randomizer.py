@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .scenario import Scenario, ScenarioError
 
-__all__ = ["ScenarioRandomizer"]
+__all__ = ["ScenarioRandomizer", "fingerprint"]
+
+
+def fingerprint(scenario: Scenario) -> str:
+    """A short hash of the parts a randomizer draws (GDs, P and E's track, rounded to 1 mm)."""
+    parts = [scenario.gd_xy_m, scenario.pu_xy_m, scenario.e_start_m, scenario.e_end_m]
+    text = json.dumps([np.round(np.asarray(p, dtype=float), 3).tolist() for p in parts])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -35,8 +44,9 @@ class ScenarioRandomizer:
     average horizontal budget buys a path of about 770 m at the budget's constant speed (J's 130 W
     about 500 m, so J can barely leave its line). GDs spread over the whole 400 m x 400 m square (the
     randomiser's earlier default) put many layouts out of reach (4 of 6 draws had no feasible
-    start). Within this rectangle BCD finds a feasible plan for nearly every draw (``benchmarks/distribution_bench.py`` measures the rate), while the layouts
-    still differ in every GD's side of U's path, their order along it, P's GD and E's crossing.
+    start). Within this rectangle BCD found a feasible plan for 200 of 200 draws
+    (``benchmarks/distribution_bench.py``), while the layouts still differ in every GD's side of U's
+    path, their order along it, P's GD and E's crossing.
 
     Attributes:
         gd_x_half_m, gd_y_half_m: each GD is uniform in the rectangle [-gd_x_half_m, gd_x_half_m] x
@@ -50,6 +60,9 @@ class ScenarioRandomizer:
             the base scenario.
         max_tries: draws rejected by the scenario's validation (for instance a track passing
             within r_E of a GD) are redrawn up to this many times.
+        exclude: fingerprints (:func:`fingerprint`) of scenarios never to return: a draw that
+            coincides with one is redrawn. ``train.py --randomize`` passes the held-out ``test``
+            suite's (``uav_secure_env.suites.held_out_fingerprints``).
     """
 
     gd_x_half_m: float = 170.0
@@ -62,8 +75,12 @@ class ScenarioRandomizer:
     randomize_e_track: bool = True
     randomize_pu: bool = True
     max_tries: int = 100
+    exclude: frozenset[str] = field(default_factory=frozenset, repr=False)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.exclude, (frozenset, set)) or not all(isinstance(f, str) for f in self.exclude):
+            raise ValueError("randomizer.exclude: must be a set of scenario fingerprints (strings)")
+        object.__setattr__(self, "exclude", frozenset(self.exclude))
         for name in ("gd_x_half_m", "gd_y_half_m", "e_track_radius_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"randomizer.{name}: must be > 0; got {getattr(self, name)}")
@@ -105,9 +122,14 @@ class ScenarioRandomizer:
                 dist = rng.uniform(self.pu_min_offset_m, self.pu_max_offset_m)
                 changes["pu_xy_m"] = (anchor[0] + dist * math.cos(angle), anchor[1] + dist * math.sin(angle))
             try:
-                return base.replace(**changes)
+                drawn = base.replace(**changes)
             except ScenarioError as exc:
                 last = exc
+                continue
+            if self.exclude and fingerprint(drawn) in self.exclude:
+                last = ScenarioError("the draw is an excluded (held-out) scenario")
+                continue
+            return drawn
         raise ScenarioError(f"randomizer: no valid scenario in {self.max_tries} draws; last error: {last}")
 
     def _draw_gds(self, k: int, rng: np.random.Generator) -> np.ndarray:

@@ -28,7 +28,6 @@ seeds give none).
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass
 from functools import lru_cache
@@ -36,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..randomizer import ScenarioRandomizer
+from ..randomizer import ScenarioRandomizer, fingerprint
 from ..scenario import Scenario, ScenarioError
 
 __all__ = ["SUITES_DIR", "SUITE_ENTROPY", "SUITE_STREAMS", "Suite", "SuiteEntry", "available_suites", "load_suite",
@@ -132,13 +131,6 @@ def draw_suite_scenarios(name: str, n: int, randomizer: ScenarioRandomizer | Non
     base = base or Scenario.paper_default()
     return [randomizer.sample(base, np.random.default_rng(np.random.SeedSequence(
         SUITE_ENTROPY, spawn_key=(SUITE_STREAMS[name], i)))) for i in range(n)]
-
-
-def fingerprint(scenario: Scenario) -> str:
-    """A short hash of the drawn parts of a scenario (GDs, P and E's track, rounded to 1 mm)."""
-    parts = [scenario.gd_xy_m, scenario.pu_xy_m, scenario.e_start_m, scenario.e_end_m]
-    text = json.dumps([np.round(np.asarray(p, dtype=float), 3).tolist() for p in parts])
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 @lru_cache(maxsize=1)
