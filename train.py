@@ -264,14 +264,12 @@ def report_suite(run_dir: Path, suite, bcd_asse: dict[str, float], agents: dict[
     summary = {}
     for name, agent in agents.items():
         grade = grade_on_suite(agent, suite.scenarios, bcd_asse)
-        graded = {k: r for k, r in grade.ratios.items() if grade.feasible[k] and r is not None}
-        worst = min(graded, key=graded.get) if graded else None
-        mean = sum(graded.values()) / len(graded) if graded else None
         pct = lambda r: "n/a" if r is None else f"{100 * r:.1f}"  # noqa: E731
-        lines.append(f"| {name} | {grade.n_feasible}/{n} | {pct(grade.score)} | {pct(mean)} | "
-                     f"{'n/a' if worst is None else f'{pct(graded[worst])} ({worst})'} |")
+        worst = "n/a" if grade.worst is None else f"{pct(grade.worst[1])} ({grade.worst[0]})"
+        lines.append(f"| {name} | {grade.n_feasible}/{n} | {pct(grade.score)} | {pct(grade.mean_graded)} | {worst} |")
         summary[name] = {"feasible": grade.n_feasible, "scenarios": n, "score": grade.score,
-                         "mean_ratio_feasible": mean, "ratios": grade.ratios, "feasible_by_scenario": grade.feasible}
+                         "mean_ratio_feasible": grade.mean_graded, "ratios": grade.ratios,
+                         "feasible_by_scenario": grade.feasible}
     text = "\n".join(lines) + "\n"
     atomic_write_text(run_dir / "report.md", text)
     atomic_write_text(run_dir / "summary.json", json.dumps({"args": dataclasses.asdict(args), "train_s": train_s,

@@ -7,6 +7,8 @@ import io
 import json
 import os
 import time
+from abc import abstractmethod
+from collections.abc import Callable
 from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
@@ -28,24 +30,23 @@ class _GradingCallback(BaseCallback):
     """Every ``eval_freq`` environment steps, call :meth:`evaluate` (which grades the policy, appends a row to
     ``run_dir/learning_curve.csv`` with ``fields`` and keeps ``run_dir/best``); the plumbing both graders share."""
 
-    def __init__(self, eval_freq: int, run_dir: Path, settings: dict, fields: tuple[str, ...], lowest_rank: tuple,
-                 restore_best: bool, verbose: int = 0):
+    def __init__(self, eval_freq: int, run_dir: Path, settings: dict, fields: tuple[str, ...],
+                 rank_of: Callable[[dict], tuple], lowest_rank: tuple, restore_best: bool, verbose: int = 0):
+        """``rank_of`` reads the rank back from a saved ``best_eval`` dict (a resumed run keeps its best/)."""
         super().__init__(verbose)
         self.eval_freq, self.run_dir = max(int(eval_freq), 1), Path(run_dir)
         self.settings, self.fields = settings, fields
         self.best_rank = lowest_rank
         self._fresh = not restore_best  # a fresh run starts a new learning curve; a resumed one appends
         if restore_best:  # a resumed run keeps its best/ unless it does better
-            self.best_rank = self._saved_rank(self.run_dir / "best")
+            self.best_rank = _saved_rank(self.run_dir / "best", rank_of, lowest_rank)
         self._last = None
         self._start = time.perf_counter()
         self.curve = self.run_dir / LEARNING_CURVE_FILE
 
-    def _saved_rank(self, folder: Path) -> tuple:
-        raise NotImplementedError
-
+    @abstractmethod
     def evaluate(self) -> dict:
-        raise NotImplementedError
+        """Grade the policy, :meth:`_record` the row and :meth:`_keep_if_best`; return the row."""
 
     def _init_callback(self) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -89,10 +90,8 @@ class BCDEvalCallback(_GradingCallback):
     def __init__(self, scenario: Scenario, bcd_asse: float, eval_freq: int, run_dir: Path, settings: dict,
                  verbose: int = 0, restore_best: bool = False):
         self.scenario, self.bcd_asse = scenario, bcd_asse
-        super().__init__(eval_freq, run_dir, settings, _FIELDS, (False, float("-inf")), restore_best, verbose)
-
-    def _saved_rank(self, folder: Path) -> tuple[bool, float]:
-        return _saved_rank(folder)
+        super().__init__(eval_freq, run_dir, settings, _FIELDS, lambda b: (bool(b["feasible"]), float(b["return"])),
+                         (False, float("-inf")), restore_best, verbose)
 
     def evaluate(self) -> dict:
         agent = TrainedAgent.from_training(self.model, self._vec_normalize(), self.scenario, self.settings)
@@ -124,18 +123,16 @@ class SuiteEvalCallback(_GradingCallback):
     def __init__(self, base: Scenario, scenarios: dict[str, Scenario], bcd_asse: dict[str, float], eval_freq: int,
                  run_dir: Path, settings: dict, verbose: int = 0, restore_best: bool = False):
         self.base, self.scenarios, self.bcd_asse = base, scenarios, bcd_asse
-        super().__init__(eval_freq, run_dir, settings, _SUITE_FIELDS, (-1, float("-inf")), restore_best, verbose)
-
-    def _saved_rank(self, folder: Path) -> tuple[int, float]:
-        return _saved_suite_rank(folder)
+        super().__init__(eval_freq, run_dir, settings, _SUITE_FIELDS,
+                         lambda b: (int(b["suite_feasible"]), float(b["score"])), (-1, float("-inf")), restore_best,
+                         verbose)
 
     def evaluate(self) -> dict:
         agent = TrainedAgent.from_training(self.model, self._vec_normalize(), self.base, self.settings)
         grade = grade_on_suite(agent, self.scenarios, self.bcd_asse)
-        ratios = [r for r in grade.ratios.values() if r is not None]
         n = len(self.scenarios)
         row = {"timesteps": self.num_timesteps, "wall_s": self._elapsed(), "feasible_fraction": grade.n_feasible / n,
-               "score": grade.score, "mean_ratio_all": sum(ratios) / max(len(ratios), 1), "ratio_to_bcd": grade.score,
+               "score": grade.score, "mean_ratio_all": grade.mean_all, "ratio_to_bcd": grade.score,
                "feasible": grade.n_feasible == n}
         self._record(row, ("feasible_fraction", "score", "mean_ratio_all"))
         self._keep_if_best(grade.rank, self.base, {"suite_feasible": grade.n_feasible, "suite_size": n,
@@ -143,22 +140,12 @@ class SuiteEvalCallback(_GradingCallback):
         return row
 
 
-def _saved_suite_rank(folder: Path) -> tuple[float, float]:
-    """The (feasible scenarios, score) rank stored by a SuiteEvalCallback's best/ save, or the lowest rank."""
+def _saved_rank(folder: Path, rank_of: Callable[[dict], tuple], lowest: tuple) -> tuple:
+    """``rank_of`` of the ``best_eval`` stored in ``folder/settings.json`` by a best/ save, or ``lowest``."""
     try:
-        best = json.loads((folder / "settings.json").read_text())["best_eval"]
-        return int(best["suite_feasible"]), float(best["score"])
+        return rank_of(json.loads((folder / "settings.json").read_text())["best_eval"])
     except (OSError, ValueError, KeyError, TypeError):
-        return -1, float("-inf")
-
-
-def _saved_rank(folder: Path) -> tuple[bool, float]:
-    """The (feasible, return) rank stored in ``folder/settings.json`` by a best/ save, or the lowest rank."""
-    try:
-        best = json.loads((folder / "settings.json").read_text())["best_eval"]
-        return bool(best["feasible"]), float(best["return"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return False, float("-inf")
+        return lowest
 
 
 def _prepare_curve(curve: Path, fresh: bool, fields: tuple[str, ...] = _FIELDS) -> None:

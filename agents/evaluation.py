@@ -69,6 +69,29 @@ class SuiteGrade:
     def rank(self) -> tuple[int, float]:
         return self.n_feasible, self.score
 
+    @property
+    def graded(self) -> dict:
+        """The ratio of each feasible plan (on a scenario where BCD's ASSE is positive), by scenario id."""
+        return {k: r for k, r in self.ratios.items() if self.feasible[k] and r is not None}
+
+    @property
+    def mean_graded(self) -> float | None:
+        """The mean ratio of the feasible plans, or None if there is none."""
+        graded = self.graded
+        return sum(graded.values()) / len(graded) if graded else None
+
+    @property
+    def worst(self) -> tuple[str, float] | None:
+        """The feasible plan with the lowest ratio: ``(scenario id, ratio)``, or None if there is none."""
+        graded = self.graded
+        return min(graded.items(), key=lambda kv: kv[1]) if graded else None
+
+    @property
+    def mean_all(self) -> float:
+        """The mean ratio of every plan, feasible or not (0 when no ratio is defined)."""
+        ratios = [r for r in self.ratios.values() if r is not None]
+        return sum(ratios) / max(len(ratios), 1)
+
 
 def grade_on_suite(policy, scenarios: dict[str, Scenario], bcd_asse: dict[str, float]) -> SuiteGrade:
     """Play ``policy`` once on each scenario and grade it against ``bcd_asse[id]`` (see :class:`SuiteGrade`)."""

@@ -32,7 +32,7 @@ from uav_secure_env.scenario import atomic_write_text
 
 from .agent import TrainedAgent, is_partial_folder
 from .callbacks import LEARNING_CURVE_FILE
-from .evaluation import Episode, play
+from .evaluation import Episode, SuiteGrade, play
 
 __all__ = ["PolicySpec", "resolve_policy", "write_report", "summarize_policies", "SOLVER_POLICIES", "NAMED_POLICIES"]
 
@@ -260,12 +260,11 @@ def summarize_policies(metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
     out = {}
     for name in names:
         rows = {tag: data["policies"][name] for tag, data in metrics.items() if name in data["policies"]}
-        graded = {tag: m["ratio_to_bcd"] for tag, m in rows.items() if m["feasible"] and m["ratio_to_bcd"] is not None}
-        worst = min(graded, key=graded.get) if graded else None
+        grade = SuiteGrade({tag: m["ratio_to_bcd"] for tag, m in rows.items()},
+                           {tag: bool(m["feasible"]) for tag, m in rows.items()})
         out[name] = {"scenarios": len(rows), "failed": sum(m["status"] != "ok" for m in rows.values()),
-                     "feasible": sum(bool(m["feasible"]) for m in rows.values()), "graded": len(graded),
-                     "mean_ratio": float(np.mean(list(graded.values()))) if graded else None,
-                     "worst": None if worst is None else {"scenario": worst, "ratio": graded[worst]}}
+                     "feasible": grade.n_feasible, "graded": len(grade.graded), "mean_ratio": grade.mean_graded,
+                     "worst": None if grade.worst is None else {"scenario": grade.worst[0], "ratio": grade.worst[1]}}
     return out
 
 
@@ -312,19 +311,18 @@ def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: 
                 continue
             planning[spec.name] = planning_s if planning_s else time.perf_counter() - start
             episodes[spec.name] = play(policy, scenario, seed=seed)
-        bcd_ep = episodes.get("bcd")
-        if bcd_ep is None and "bcd" not in failures:
+        bcd_ep, bcd_failure = episodes.get("bcd"), failures.get("bcd")
+        if bcd_ep is None and bcd_failure is None:  # BCD is the reference even when not one of the policies
             try:
                 bcd_ep = play(resolve_policy("bcd").build(scenario)[0], scenario, seed=seed)
             except SolverError as exc:
-                failures.setdefault("bcd (reference)", str(exc))
+                bcd_failure = str(exc)
         rows = {}
         for spec in specs:
             rows[spec.name] = (_failed(failures[spec.name]) if spec.name in failures
                                else _metrics(scenario, episodes[spec.name], planning[spec.name], bcd_ep))
         metrics[tag] = {"bcd_asse": None if bcd_ep is None else bcd_ep.score.asse, "policies": rows,
-                        **({"bcd_failed": failures.get("bcd", failures.get("bcd (reference)"))} if bcd_ep is None
-                           else {})}
+                        **({"bcd_failed": bcd_failure} if bcd_ep is None else {})}
         for name, ep in episodes.items():
             ep.plan.save(out / "plans" / _slug(tag) / f"{_slug(name)}.json")
         if figures and episodes:

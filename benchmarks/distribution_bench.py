@@ -58,8 +58,8 @@ def row(sid: str, scenario: Scenario, outcome: dict) -> dict:
     score = score_plan(scenario, Plan.from_dict(result["plan"]))  # re-scored here, not taken from the result
     history = result["history"]
     return {**out, "feasible": bool(score.feasible), "asse": score.asse, "iterations": result["iterations"],
-            "stop": result.get("stop") or (history[-1].get("stop") if history else None),
-            "phase1": any(h.get("phase") == 1 for h in history), "violations": score.violations}
+            "stop": result["stop"], "phase1": any(h.get("phase") == 1 for h in history),
+            "violations": score.violations}
 
 
 def percentile(values: list[float], q: float) -> float:
