@@ -4,7 +4,8 @@
     python evaluate.py score --plan P.json [--scenario S.json]
 
 A POLICY is a saved agent folder (from ``train.py``) or one of ``bcd``, ``fuoj``, ``ujnp``,
-``uj2d`` (the solver's schemes), ``heuristic`` (the straight-line baseline) and ``random``. With no
+``uj2d`` (the solver's schemes), ``heuristic`` (the straight-line baseline), ``tour`` (the loitering GD
+tour heuristic, no solver) and ``random``. With no
 POLICY it evaluates the shipped agents under ``models/`` (if any) and ``bcd``. ``--suite`` adds every
 scenario of a suite (``paper``, ``test``, ``val`` or a folder of scenario JSONs; see
 ``uav_secure_env.suites``): BCD's plans come from the suite's shipped results, not from new solves. The

@@ -5,6 +5,7 @@
     python train.py --quick              # about a minute, for trying things out
     python train.py --randomize          # over the scenario distribution, selected on the val suite
     python train.py --resume runs/ppo-seed0/checkpoints/latest
+    python train.py --seeds 0 1 2 3 4    # five runs one after the other and their aggregate (agents/seeds.py)
 
 A run folder (``--out``, default ``runs/<algo>-seed<seed>``) receives: ``best/`` and ``final/``
 (saved agents: model, normalisation, scenario, settings), ``checkpoints/latest`` (overwritten
@@ -18,6 +19,12 @@ grades the deterministic policy on every scenario of the ``val`` suite against i
 ``best/`` keeps the policy feasible on the most of them and, among those, with the best mean ratio
 (0 for an infeasible plan), and the report is over the ``val`` suite. Grade it on the held-out suite
 with ``python evaluate.py RUN/best bcd --suite test``.
+
+With ``--seeds S [S ...]`` the same command trains each seed in ``OUT/<algo>[-general]-seedS`` (``--out``
+names OUT, default ``runs/<algo>[-general]-seeds``; every other flag goes to each run), one after the
+other or as Ray tasks with ``--ray [ADDRESS]``, and writes their aggregate, ``OUT/seeds.md`` /
+``seeds.json`` (each seed, mean, min, max, IQM with a bootstrap 95 % interval) and
+``OUT/learning_curves.png``; see :mod:`agents.seeds`.
 """
 
 from __future__ import annotations
@@ -44,8 +51,9 @@ from agents.config import ALGORITHMS, config_for
 from agents.evaluation import grade_on_suite, play
 from agents.factory import VECTORIZATIONS, make_vec_env
 from solvers import BCDPolicy, solve
-from uav_secure_env import Scenario, ScenarioRandomizer
+from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer
 from uav_secure_env.cli import ArgumentParser, load_scenario, run_cli
+from uav_secure_env.config import GD_ORDERS, RESIDUAL_BASES
 from uav_secure_env.suites import held_out_fingerprints, load_suite
 from uav_secure_env.scenario import atomic_write_text
 
@@ -76,31 +84,52 @@ class Args:
     randomize: bool = False
     """train over the scenario distribution (a new ScenarioRandomizer() draw at every reset; graded and
     selected on the val suite); the default run folder is runs/<algo>-general-seed<seed>"""
+    enforce_budgets: bool = False
+    """hold the propulsion budgets and the interference limit by projection in the action mapping
+    (EnvConfig.enforce_budgets; the agent is played so afterwards), not only by penalties"""
+    gd_order: str = "scenario"
+    """the order of the GDs in the observation and the scheduling scores: scenario (as numbered) or x (by
+    ascending x, so a policy over many layouts does not depend on their numbering; EnvConfig.gd_order)"""
+    residual_to: str = "none"
+    """none, or tour: the action corrects the loitering-tour heuristic's action (residual policy learning;
+    zeros replay the heuristic; EnvConfig.residual_to)"""
     eval_freq: int = 20_000
     """environment steps between deterministic evaluations against BCD"""
     checkpoint_freq: int = 50_000
     """environment steps between checkpoints"""
     torch_threads: int = 1
     """torch CPU threads (1 is fastest on a small shared machine)"""
+    seeds: list[int] | None = None
+    """train one run per seed (OUT/<algo>[-general]-seedS; --out names OUT, default runs/<algo>[-general]-seeds)
+    with the other flags and aggregate them into OUT/seeds.md, seeds.json and learning_curves.png"""
+    ray: str | None = None
+    """with --seeds: train the seeds as Ray tasks of one CPU each, on a local Ray instance or the cluster at ADDRESS"""
+    force: bool = False
+    """with --seeds: retrain the seeds whose run folder already holds a finished summary.json (else read)"""
 
 
 #: settings a resumed run takes from its checkpoint unless the flag is given (``scenario`` comes from its
 #: scenario.json), so that ``--resume`` alone continues the same run to the same final step count
 _INHERITED = ("algo", "total_timesteps", "seed", "n_envs", "vec_env", "out", "eval_freq", "checkpoint_freq",
-              "torch_threads", "randomize")
+              "torch_threads", "randomize", "enforce_budgets", "gd_order", "residual_to")
 
 
 #: flags whose default depends on --algo: the attribute of the algorithm's configuration class
 _PER_ALGO_DEFAULTS = {"total_timesteps": "default_timesteps", "n_envs": "default_n_envs"}
 
 
-def parse_args(argv: list[str] | None = None) -> Args:
+def _given_flags(argv: list[str] | None = None) -> dict:
+    """The flags given on the command line, by ``Args`` field name (argparse's values, before any defaults)."""
     parser = ArgumentParser(prog="python train.py", description=__doc__,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     docs = _field_docs()
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
-        if f.type in ("bool", bool):
+        if f.name == "seeds":
+            parser.add_argument(flag, type=int, nargs="+", default=None, metavar="S", help=docs[f.name])
+        elif f.name == "ray":  # as in python -m solvers suite: "" is a local Ray instance
+            parser.add_argument(flag, nargs="?", const="", default=None, metavar="ADDRESS", help=docs[f.name])
+        elif f.type in ("bool", bool):
             parser.add_argument(flag, action="store_true", default=None, help=docs[f.name])  # None: not given
         else:
             kind = int if f.type in ("int", int, "int | None") else str
@@ -111,7 +140,12 @@ def parse_args(argv: list[str] | None = None) -> Args:
                                                    for name, cls in ALGORITHMS.items()) + ")"
             # None marks "not given": the default (or, with --resume, the checkpoint's value) is filled in below
             parser.add_argument(flag, type=kind, default=None, help=docs[f.name] + suffix)
-    given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
+    return {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    given = _given_flags(argv)
+    _check_seeds(given)
     values = {f.name: f.default for f in dataclasses.fields(Args)}
     if given.get("resume"):
         src, previous = _resume_source(given["resume"])
@@ -121,6 +155,10 @@ def parse_args(argv: list[str] | None = None) -> Args:
     args = Args(**values)
     if args.algo not in ("ppo", "sac"):
         raise ValueError(f"--algo: must be ppo or sac, got {args.algo!r}")
+    if args.gd_order not in GD_ORDERS:
+        raise ValueError(f"--gd-order: must be one of {', '.join(GD_ORDERS)}, got {args.gd_order!r}")
+    if args.residual_to not in RESIDUAL_BASES:
+        raise ValueError(f"--residual-to: must be one of {', '.join(RESIDUAL_BASES)}, got {args.residual_to!r}")
     if args.vec_env not in VECTORIZATIONS:
         raise ValueError(f"--vec-env: must be one of {', '.join(VECTORIZATIONS)}, got {args.vec_env!r}")
     cfg = config_for(args.algo)
@@ -138,6 +176,21 @@ def parse_args(argv: list[str] | None = None) -> Args:
             if name not in given:
                 setattr(args, name, value)
     return args
+
+
+def _check_seeds(given: dict) -> None:
+    """--seeds: distinct integers >= 0, not with --seed or --resume; --ray and --force only with it."""
+    seeds = given.get("seeds")
+    if seeds is None:
+        for name in ("ray", "force"):
+            if name in given:
+                raise ValueError(f"--{name}: only with --seeds (several runs)")
+        return
+    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds: must be distinct integers >= 0, got {' '.join(map(str, seeds))}")
+    for name in ("seed", "resume"):
+        if name in given:
+            raise ValueError(f"--seeds: not with --{name} (each seed is a fresh run; resume one run by its folder)")
 
 
 def _resume_source(path: str) -> tuple[Path, dict]:
@@ -200,7 +253,8 @@ def save_checkpoint(model, folder: Path, scenario, settings: dict) -> None:
                {**settings, "num_timesteps": int(model.num_timesteps)})
 
 
-def build_model(args: Args, scenario, run_dir: Path, randomizer: ScenarioRandomizer | None = None):
+def build_model(args: Args, scenario, run_dir: Path, randomizer: ScenarioRandomizer | None = None,
+                env_config: EnvConfig | None = None):
     cfg = config_for(args.algo)
     if args.resume:
         src, settings, saved_scenario, _ = read_agent_folder(args.resume)
@@ -212,13 +266,13 @@ def build_model(args: Args, scenario, run_dir: Path, randomizer: ScenarioRandomi
                              f"has K = {scenario.n_gds}; its networks only fit scenarios with K = "
                              f"{saved_scenario.n_gds}")
         venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma, vectorization=args.vec_env,
-                            randomizer=randomizer)
+                            randomizer=randomizer, config=env_config)
         if (src / VECNORMALIZE_FILE).is_file():
             venv = load_vec_normalize(src, venv.venv)
         model = load_model(src, args.algo, scenario, env=venv, tensorboard_log=str(run_dir / "tb"))
         return model, cfg
     venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma, vectorization=args.vec_env,
-                        randomizer=randomizer)
+                        randomizer=randomizer, config=env_config)
     algo_cls = PPO if args.algo == "ppo" else SAC
     model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", tensorboard_log=str(run_dir / "tb"),
                      verbose=0, **cfg.sb3_kwargs(args.n_envs))
@@ -305,6 +359,13 @@ class _SignalsDeferred:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.seeds is not None:  # one run per seed, then their aggregate
+        from agents.seeds import default_out, train_flags, train_seeds
+
+        out = Path(args.out or default_out(args.algo, args.randomize))
+        defaults = {f.name: f.default for f in dataclasses.fields(Args)}
+        return train_seeds(args.seeds, train_flags(_given_flags(argv)), out, dataclasses.asdict(args), defaults,
+                           force=args.force, use_ray=args.ray is not None, ray_address=args.ray or None)
     warnings.filterwarnings("ignore", message="rich is experimental")  # SB3's progress bar uses tqdm.rich
     torch.set_num_threads(args.torch_threads)
     scenario = load_scenario(args.scenario)
@@ -314,7 +375,9 @@ def main(argv: list[str] | None = None) -> int:
     kind = "general-" if args.randomize else ""
     run_dir = Path(args.out or f"runs/{args.algo}-{kind}seed{args.seed}")
     run_dir.mkdir(parents=True, exist_ok=True)
-    settings = {**dataclasses.asdict(args), "config": dataclasses.asdict(config_for(args.algo))}
+    env_config = EnvConfig(enforce_budgets=args.enforce_budgets, gd_order=args.gd_order, residual_to=args.residual_to)
+    settings = {**dataclasses.asdict(args), "config": dataclasses.asdict(config_for(args.algo)),
+                "env_config": dataclasses.asdict(env_config)}
     randomizer, suite, bcd_val = None, None, {}
     if args.randomize:
         randomizer = ScenarioRandomizer(exclude=held_out_fingerprints())  # never a test-suite scenario
@@ -332,7 +395,7 @@ def main(argv: list[str] | None = None) -> int:
               f"-> {run_dir}", flush=True)
         evaluator = BCDEvalCallback(scenario, bcd.asse, args.eval_freq, run_dir, settings,
                                     restore_best=bool(args.resume))
-    model, _ = build_model(args, scenario, run_dir, randomizer)
+    model, _ = build_model(args, scenario, run_dir, randomizer, env_config)
     checkpoints = CheckpointEvery(run_dir / "checkpoints" / "latest", args.checkpoint_freq, scenario, settings)
     remaining = max(args.total_timesteps - int(model.num_timesteps), 0)
     start = time.perf_counter()

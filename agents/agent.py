@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
 import pickle
 import shutil
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -15,9 +17,11 @@ import numpy as np
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.vec_env import VecNormalize
 
-from uav_secure_env import Scenario, ScenarioError, observation_layout
+from uav_secure_env import EnvConfig, Scenario, ScenarioError, observation_layout
 from uav_secure_env.actions import action_size
 from uav_secure_env.scenario import fsync_dir, read_json
+
+from .fast_policy import FastPolicy, UnsupportedPolicyError
 
 __all__ = ["TrainedAgent", "save_agent", "AgentError", "MODEL_FILE", "NORMALIZATION_FILE", "VECNORMALIZE_FILE",
            "SCENARIO_FILE", "SETTINGS_FILE", "is_partial_folder", "agent_source", "read_agent_folder", "load_model",
@@ -153,11 +157,24 @@ def read_agent_folder(folder: str | os.PathLike) -> tuple[Path, dict[str, Any], 
         scenario = Scenario.load(src / SCENARIO_FILE)
     except ScenarioError as exc:
         raise AgentError(str(exc)) from None  # names the file, the field and its range
+    if "env_config" in settings:
+        settings = {**settings, "env_config": _check_env_config(settings["env_config"], src / SETTINGS_FILE)}
     norm = None
     if (src / NORMALIZATION_FILE).exists():
         norm = _check_normalization(read_json(src / NORMALIZATION_FILE, "agent normalization", AgentError),
                                     src / NORMALIZATION_FILE, scenario.n_gds)
     return src, settings, scenario, norm
+
+
+def _check_env_config(value, path: Path) -> dict:
+    """``settings.env_config``: the EnvConfig the agent was trained in (its fields, validated)."""
+    if not isinstance(value, dict):
+        raise AgentError(f"agent settings file {path}: env_config must be a JSON object of EnvConfig fields, got "
+                         f"{type(value).__name__}")
+    try:
+        return dataclasses.asdict(EnvConfig().replace(**value))
+    except (TypeError, ValueError) as exc:
+        raise AgentError(f"agent settings file {path}: env_config: {exc}") from None
 
 
 def observation_size(n_gds: int) -> int:
@@ -222,11 +239,24 @@ def _first_line(exc: BaseException) -> str:
 
 
 class TrainedAgent:
-    """Plays like SB3's ``predict`` on raw environment observations, normalising them as in training."""
+    """Plays like SB3's ``predict`` on raw environment observations, normalising them as in training.
+
+    A deterministic ``predict`` goes through :class:`agents.fast_policy.FastPolicy` (built at the first call,
+    again if ``model.policy`` or ``fast_backend`` changes): with ``fast_backend = "torch"``, the default, the
+    same actions as SB3's ``predict`` bit for bit, several times faster; ``"numpy"`` is faster still
+    and equal to float32 rounding; None uses SB3's ``predict``. It reads the model's current weights, so a
+    :meth:`from_training` view of a model that keeps training plays its latest weights. A policy FastPolicy
+    does not support plays through SB3's ``predict`` (warning once, the reason in ``fast_path_error``), as
+    does ``deterministic=False``.
+    """
+
+    #: FastPolicy's backend for deterministic actions ("torch", "numpy"), or None for SB3's predict
+    fast_backend: str | None = "torch"
 
     def __init__(self, model, scenario: Scenario, settings: dict[str, Any], normalization: dict | None = None,
                  folder: Path | None = None):
         self.model, self.scenario, self.settings, self.folder = model, scenario, settings, folder
+        self._fast, self._fast_for, self.fast_path_error = None, None, None
         self._norm = None
         if normalization is not None:
             self._norm = (np.asarray(normalization["mean"]), np.sqrt(np.asarray(normalization["var"]) +
@@ -251,6 +281,13 @@ class TrainedAgent:
         model = load_model(src, settings["algo"], scenario)
         return cls(model, scenario, settings, norm, Path(folder))
 
+    @property
+    def env_config(self) -> EnvConfig | None:
+        """The environment configuration the agent was trained in (``settings.env_config``), which it is
+        played in; None for agents saved before it was recorded (they trained in the default)."""
+        value = self.settings.get("env_config")
+        return None if value is None else EnvConfig().replace(**value)
+
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         if self._norm is None:
             return obs
@@ -258,5 +295,22 @@ class TrainedAgent:
         return np.clip((np.asarray(obs, dtype=np.float64) - mean) / std, -clip, clip).astype(np.float32)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        fast = self._fast_policy() if deterministic else None
+        if fast is not None:  # an MLP policy has no state: SB3 hands ``state`` back as given
+            return fast(self.normalize(observation)), state
         return self.model.predict(self.normalize(observation), state=state, episode_start=episode_start,
                                   deterministic=deterministic)
+
+    def _fast_policy(self):
+        """The FastPolicy of ``model.policy`` for ``fast_backend``, or None (no backend, or not supported)."""
+        policy, backend = self.model.policy, self.fast_backend
+        if self._fast_for is None or self._fast_for[0] is not policy or self._fast_for[1] != backend:
+            self._fast, self._fast_for, self.fast_path_error = None, (policy, backend), None
+            if backend is not None:
+                try:
+                    self._fast = FastPolicy(policy, backend)
+                except UnsupportedPolicyError as exc:
+                    self.fast_path_error = str(exc)
+                    warnings.warn(f"TrainedAgent: deterministic actions through SB3's predict: {exc}",
+                                  RuntimeWarning, stacklevel=3)
+        return self._fast

@@ -26,10 +26,12 @@ class Episode:
 def play(policy, scenario: Scenario, seed: int = 0) -> Episode:
     """Run ``policy.predict(obs, deterministic=True)`` for one episode of ``DualUAVSecure-v0``.
 
-    The environment is deterministic for a seed, so one episode grades a deterministic policy.
+    The environment is deterministic for a seed, so one episode grades a deterministic policy. It
+    has the policy's ``env_config`` where the policy has one (a trained agent plays in the
+    configuration it was trained in, e.g. with ``enforce_budgets``), else the default.
     ``decision_s`` is the total time spent in ``predict``.
     """
-    env = gym.make("DualUAVSecure-v0", scenario=scenario)
+    env = gym.make("DualUAVSecure-v0", scenario=scenario, config=getattr(policy, "env_config", None))
     obs, _ = env.reset(seed=seed)
     total, decide, done = 0.0, 0.0, False
     while not done:

@@ -7,7 +7,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import uav_secure_env  # noqa: F401  (registers the environment)
-from uav_secure_env import Scenario, ScenarioRandomizer
+from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer
 
 from .sb3_vector import SB3VectorEnv
 
@@ -23,12 +23,13 @@ VECTORIZATIONS = ("auto", "native", "dummy")
 NATIVE_FROM_N_ENVS = 16
 
 
-def make_env(scenario: Scenario, seed: int, rank: int, randomizer: ScenarioRandomizer | None = None):
+def make_env(scenario: Scenario, seed: int, rank: int, randomizer: ScenarioRandomizer | None = None,
+             config: EnvConfig | None = None):
     """A thunk building one monitored environment seeded with ``seed + rank`` (drawing its scenario at every
-    reset from ``randomizer`` around ``scenario`` when one is given)."""
+    reset from ``randomizer`` around ``scenario`` when one is given), with ``config`` (default: EnvConfig())."""
 
     def thunk():
-        env = Monitor(gym.make("DualUAVSecure-v0", scenario=scenario, randomizer=randomizer))
+        env = Monitor(gym.make("DualUAVSecure-v0", scenario=scenario, randomizer=randomizer, config=config))
         env.reset(seed=seed + rank)
         env.action_space.seed(seed + rank)
         return env
@@ -37,14 +38,15 @@ def make_env(scenario: Scenario, seed: int, rank: int, randomizer: ScenarioRando
 
 
 def make_vec_env(scenario: Scenario, n_envs: int, seed: int, normalize: bool = True, gamma: float = 0.995,
-                 vectorization: str = "auto", randomizer: ScenarioRandomizer | None = None
-                 ) -> VecNormalize | DummyVecEnv | SB3VectorEnv:
+                 vectorization: str = "auto", randomizer: ScenarioRandomizer | None = None,
+                 config: EnvConfig | None = None) -> VecNormalize | DummyVecEnv | SB3VectorEnv:
     """``n_envs`` environments seeded ``seed + rank``, with running observation and reward normalisation.
 
     ``vectorization`` is one of :data:`VECTORIZATIONS`; both give the same observations, rewards
     and episode statistics for the same seed (tests/test_vector_env.py); the native one is the
     faster from :data:`NATIVE_FROM_N_ENVS` environments on. With a ``randomizer`` every environment
-    draws a new scenario around ``scenario`` at each reset (from its own seeded generator).
+    draws a new scenario around ``scenario`` at each reset (from its own seeded generator); ``config`` is
+the environments' :class:`~uav_secure_env.config.EnvConfig` (e.g. with ``enforce_budgets``).
 
     Observations are normalised (their entries span very different ranges) and rewards scaled by
     a running estimate of the return's spread; both statistics are saved with the agent, and
@@ -57,9 +59,9 @@ def make_vec_env(scenario: Scenario, n_envs: int, seed: int, normalize: bool = T
     if vectorization == "auto":
         vectorization = "native" if n_envs >= NATIVE_FROM_N_ENVS else "dummy"
     if vectorization == "native":
-        venv = SB3VectorEnv(scenario, n_envs, randomizer=randomizer)
+        venv = SB3VectorEnv(scenario, n_envs, randomizer=randomizer, config=config)
     else:
-        venv = DummyVecEnv([make_env(scenario, seed, rank, randomizer) for rank in range(n_envs)])
+        venv = DummyVecEnv([make_env(scenario, seed, rank, randomizer, config) for rank in range(n_envs)])
     venv.seed(seed)
     if not normalize:
         return venv

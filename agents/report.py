@@ -27,6 +27,7 @@ from typing import Any, Callable
 import numpy as np
 
 from uav_secure_env import PlanPolicy, Scenario, straight_line_plan
+from uav_secure_env.policies import tour_plan
 from uav_secure_env.rendering import draw_scene
 from uav_secure_env.scenario import atomic_write_text
 
@@ -37,7 +38,7 @@ from .evaluation import Episode, SuiteGrade, play
 __all__ = ["PolicySpec", "resolve_policy", "write_report", "summarize_policies", "SOLVER_POLICIES", "NAMED_POLICIES"]
 
 SOLVER_POLICIES = ("bcd", "fuoj", "ujnp", "uj2d")
-NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "random")
+NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "tour", "random")
 _SCHEME = {"bcd": "proposed", "fuoj": "fuoj", "ujnp": "ujnp", "uj2d": "uj2d"}
 
 
@@ -65,7 +66,8 @@ class PolicySpec:
 
 
 def resolve_policy(text: str) -> PolicySpec:
-    """``bcd``, ``fuoj``, ``ujnp``, ``uj2d``, ``heuristic``, ``random``, or a saved agent folder."""
+    """``bcd``, ``fuoj``, ``ujnp``, ``uj2d``, ``heuristic`` (straight line), ``tour`` (the loitering GD tour of
+    :func:`~uav_secure_env.policies.tour_plan`), ``random``, or a saved agent folder."""
     if text in SOLVER_POLICIES:
         def build(scenario: Scenario, scheme=_SCHEME[text]):
             from solvers import BCDPolicy, SolverSettings, solve
@@ -76,6 +78,13 @@ def resolve_policy(text: str) -> PolicySpec:
         return PolicySpec(text, build)
     if text == "heuristic":
         return PolicySpec(text, lambda s: (PlanPolicy(s, straight_line_plan(s)), 0.0))
+    if text == "tour":  # the loitering GD tour, built in milliseconds (the residual agents' base)
+        def build_tour(scenario: Scenario):
+            start = time.perf_counter()
+            plan = tour_plan(scenario)
+            return PlanPolicy(scenario, plan), time.perf_counter() - start
+
+        return PolicySpec(text, build_tour)
     if text == "random":
         return PolicySpec(text, lambda s: (RandomPolicy(s), 0.0))
     folder = Path(text)

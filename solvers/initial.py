@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 
 from uav_secure_env import Plan, physics
-from uav_secure_env.policies import it_safe_powers, nearest_gd_schedule
+from uav_secure_env.policies import axis_order, cruise_track, it_safe_powers, nearest_gd_schedule, tour_track
 from uav_secure_env.scenario import Scenario, constant_speed_track
 
 __all__ = ["initial_plan", "tour_track", "tour_order", "cruise_track", "check_start", "hover_value", "SCHEMES",
@@ -80,8 +80,7 @@ def tour_order(scenario: Scenario, start: str = "tour") -> tuple[int, ...]:
     check_start(start, s.n_gds)
     begin, end = s.endpoints("u")
     if start == "tour":
-        axis = end[:2] - begin[:2]
-        return tuple(int(i) for i in np.argsort((s.gd_xy - begin[:2]) @ (axis / max(np.linalg.norm(axis), 1e-12))))
+        return axis_order(s)
     if start == "tour-shortest":
         return _shortest_order(s, range(s.n_gds))
     if start in ("tour-skip-weakest", "tour-skip-2-weakest"):
@@ -89,97 +88,6 @@ def tour_order(scenario: Scenario, start: str = "tour") -> tuple[int, ...]:
         kept = np.sort(np.argsort(hover_value(s))[skip:])
         return _shortest_order(s, [int(i) for i in kept])
     return tuple(int(i) for i in start.removeprefix("tour:").split("-"))
-
-
-def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.ndarray | None:
-    """U's ``[N, 3]`` GD tour with loitering: start -> every GD -> end, at a budget-feasible speed.
-
-    GDs are visited in ``order`` (default: their order along the start-end direction). At each GD, U loiters by
-    shuttling across it at the minimum-power speed (about 10.2 m/s for the default rotor, 126 W,
-    against 168.5 W to hover), and flies the legs between GDs at constant speed. The number of
-    loitering intervals is the largest that keeps the tour within V_xy and U's horizontal budget
-    (p01d); the altitude goes linearly from start to end. Returns None if not even a plain tour fits.
-    """
-    s = scenario
-    start, end = s.endpoints("u")
-    n_int = s.n_slots - 1
-    gds = s.gd_xy[list(tour_order(s) if order is None else order)]
-    rotor = s.rotor("u")
-    v = np.linspace(0.0, s.v_xy_max_mps, 2001)
-    v_loiter = float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor))])
-    half = 0.5 * v_loiter * s.slot_s
-    z = constant_speed_track(start, end, s.n_slots)[:, 2]
-    for loiter_total in range(n_int - len(gds) - 1, -1, -1):
-        per_gd = np.full(len(gds), loiter_total // len(gds))
-        per_gd[: loiter_total % len(gds)] += 1
-        points = [start[:2]]
-        legs = []  # (from, to) of the travel legs, in order, with the loiter points between them
-        loiter_paths = []
-        for k, w in enumerate(gds):
-            nxt = gds[k + 1] if k + 1 < len(gds) else end[:2]
-            prev = points[-1]
-            heading = (nxt - prev) / max(np.linalg.norm(nxt - prev), 1e-12)
-            a_pt, b_pt = w - half * heading, w + half * heading
-            shuttle = [a_pt if i % 2 == 0 else b_pt for i in range(per_gd[k] + 1)]
-            legs.append((prev, shuttle[0]))
-            loiter_paths.append(shuttle)
-            points.append(shuttle[-1])
-        legs.append((points[-1], end[:2]))
-        lengths = np.array([np.linalg.norm(b - a) for a, b in legs])
-        travel = n_int - loiter_total
-        if travel < len(legs):
-            continue
-        slots = np.maximum(1, np.floor(lengths / lengths.sum() * travel)).astype(int)
-        while slots.sum() < travel:  # give the spare intervals to the fastest legs
-            slots[np.argmax(lengths / slots)] += 1
-        while slots.sum() > travel:
-            slots[np.argmin(np.where(slots > 1, lengths / slots, np.inf))] -= 1
-        track = [start[:2]]
-        for leg, ((a, b), m) in enumerate(zip(legs, slots)):
-            for i in range(1, m + 1):
-                track.append(a + (b - a) * i / m)
-            if leg < len(loiter_paths):
-                track.extend(loiter_paths[leg][1:])
-        xy = np.array(track)
-        if len(xy) != s.n_slots:
-            continue
-        xy[-1] = end[:2]
-        speed = np.hypot(*np.diff(xy, axis=0).T) / s.slot_s
-        power = physics.propulsion_power_horizontal(speed, **rotor).mean()
-        if speed.max() <= s.v_xy_max_mps * (1 - 1e-9) and power <= s.u_hor_budget_w * (1 - 1e-6):
-            return np.column_stack([xy, z])
-    return None
-
-
-def cruise_track(scenario: Scenario, uav: str) -> np.ndarray:
-    """``uav``'s ``[N, 3]`` straight flight from start to end that its horizontal budget allows.
-
-    At constant speed when that costs no more than the budget. When the mission is so long that
-    the constant speed falls below the minimum-power speed v* (about 10.2 m/s by default) and its
-    cost exceeds the budget, the UAV first shuttles back and forth along its course at v* and then
-    flies the rest at just over v*, the cheapest way to spend the spare time.
-    """
-    s = scenario
-    start, end = s.endpoints(uav)
-    n_int = s.n_slots - 1
-    straight = constant_speed_track(start, end, s.n_slots)
-    rotor = s.rotor(uav)
-    dist = float(np.linalg.norm(end[:2] - start[:2]))
-    budget = s.budgets(uav)[0]
-    if physics.propulsion_power_horizontal(dist / (n_int * s.slot_s), **rotor) <= budget * (1 - 1e-6):
-        return straight
-    v = np.linspace(0.0, s.v_xy_max_mps, 2001)
-    v_star = float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor))])
-    step = v_star * s.slot_s
-    heading = (end[:2] - start[:2]) / max(dist, 1e-12)
-    travel = int(np.clip(np.floor(dist / step), 1, n_int))
-    shuttle = n_int - travel
-    xy = [start[:2] + heading * step * (i % 2) for i in range(shuttle + 1)]
-    a = xy[-1]
-    xy += [a + (end[:2] - a) * i / travel for i in range(1, travel + 1)]
-    out = np.column_stack([np.array(xy), straight[:, 2]])
-    out[-1] = end
-    return out
 
 
 def _at_fixed_altitude(scenario: Scenario, track: np.ndarray, uav: str, floor: float) -> np.ndarray:

@@ -43,16 +43,26 @@ def test_make_vec_returns_the_native_env_with_autoreset_declared():
     assert envs.observation_space.dtype == np.float32 and envs.action_space.dtype == np.float32
 
 
-@pytest.mark.parametrize("variant", ["plain", "randomized", "distinct_uavs"])
+@pytest.mark.parametrize("variant", ["plain", "randomized", "distinct_uavs", "enforced", "enforced_distinct_uavs",
+                                     "sorted", "residual"])
 def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
     """B = 4 environments, three episodes each (so NEXT_STEP autoresets happen), wide random actions.
 
     ``distinct_uavs`` gives J other rotor constants and weight than U: the vector environment moves
-    both UAVs of all environments as one batch, each row with its own UAV's constants.
+    both UAVs of all environments as one batch, each row with its own UAV's constants. ``enforced``
+    turns on ``enforce_budgets`` (with the randomizer): the budget projections on both paths;
+    ``sorted`` lists the GDs by x (``gd_order``), ``residual`` adds the tour heuristic's action to the
+    policy's (``residual_to``), both with the randomizer.
     """
-    randomized = variant == "randomized"
+    randomized = variant in ("randomized", "enforced", "sorted", "residual")
     kwargs = {"randomizer": ScenarioRandomizer(gd_x_half_m=150.0)} if randomized else {}
-    if variant == "distinct_uavs":
+    if variant.startswith("enforced"):
+        kwargs["config"] = {"enforce_budgets": True}
+    if variant == "sorted":
+        kwargs["config"] = {"gd_order": "x"}
+    if variant == "residual":
+        kwargs["config"] = {"gd_order": "x", "residual_to": "tour", "enforce_budgets": True}
+    if variant.endswith("distinct_uavs"):
         small = small.replace(j_blade_power_w=60.0, j_tip_speed_mps=100.0, j_disc_area_m2=0.4, j_weight_n=25.0,
                               j_fuselage_drag_ratio=0.5)
         assert small.rotor("u") != small.rotor("j") and small.weight("u") != small.weight("j")

@@ -7,7 +7,23 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["EnvConfig"]
+import numpy as np
+
+__all__ = ["EnvConfig", "GD_ORDERS", "RESIDUAL_BASES", "gd_order"]
+
+#: The values of ``EnvConfig.gd_order``.
+GD_ORDERS = ("scenario", "x")
+#: The values of ``EnvConfig.residual_to``.
+RESIDUAL_BASES = ("none", "tour")
+_CHOICES = {"gd_order": GD_ORDERS, "residual_to": RESIDUAL_BASES}
+
+
+def gd_order(gd_xy, order: str) -> list[int]:
+    """The scenario indices of the GDs in the order the observation lists them (``EnvConfig.gd_order``)."""
+    k = len(gd_xy)
+    if order == "scenario":
+        return list(range(k))
+    return sorted(range(k), key=lambda i: (float(gd_xy[i][0]), float(gd_xy[i][1]), i))
 
 
 @dataclass(frozen=True)
@@ -30,6 +46,25 @@ class EnvConfig:
         rmin_penalty: weight of an R_min shortfall, ``rmin_penalty * sum_k max(0, 1 - SSE_k / R_min)``,
             charged in the last step (p01r).
         position_scale_m: length that normalises positions in the observation.
+        enforce_budgets: also hold the four propulsion budgets (p01d, p01e) and the interference
+            limit at P (IT) by projection, as the average powers always are
+            (:mod:`uav_secure_env.budgets`): a move is shortened where it would leave too little energy
+            to reach q^F, and both transmit powers are scaled down where they would exceed Gamma. Their
+            penalties then only fire where a scenario's budgets admit no flight at all. Off by default:
+            the benchmark's constraints are penalties, and the paper-scenario agents learnt them so.
+        gd_order: the order in which the observation lists the GDs (``u_to_gd``, ``rmin_progress``) and
+            the action scores them: ``"scenario"`` (as numbered in the scenario) or ``"x"`` (by ascending
+            x, U's direction of flight from q_U^I to q_U^F, ties by y). With ``"x"`` a policy's inputs
+            do not depend on how a layout's GDs happen to be numbered, which a policy for many layouts
+            would otherwise have to learn for each of the K! numberings. Plans always use the
+            scenario's numbering.
+        residual_to: ``"none"``, or ``"tour"``: the action is a correction to the loitering GD tour
+            heuristic (:func:`~uav_secure_env.policies.tour_plan`, built at every reset in
+            milliseconds), residual policy learning. The velocities fly towards the heuristic plan's
+            next positions (closed loop, from where the UAVs are) plus ``V * a``; the powers are the
+            heuristic's plus ``P^max a / 2``; its scheduled GD gets +0.5 and the others -0.5 added to
+            the scores ``a``, which can overrule it. All zeros replay the heuristic exactly.
+            Fixed when the environment is made (like ``position_scale_m``).
     """
 
     it_penalty: float = 10.0
@@ -37,10 +72,22 @@ class EnvConfig:
     distance_penalty: float = 10.0
     rmin_penalty: float = 10.0
     position_scale_m: float = 200.0
+    enforce_budgets: bool = False
+    gd_order: str = "scenario"
+    residual_to: str = "none"
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if f.name in _CHOICES:
+                if value not in _CHOICES[f.name]:
+                    raise ValueError(f"config.{f.name}: must be one of {list(_CHOICES[f.name])}, got {value!r}")
+                continue
+            if f.type in ("bool", bool):
+                if not isinstance(value, (bool, np.bool_)):
+                    raise ValueError(f"config.{f.name}: expected true or false, got {value!r}")
+                object.__setattr__(self, f.name, bool(value))
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"config.{f.name}: expected a finite number, got {value!r}")
             object.__setattr__(self, f.name, float(value))

@@ -11,13 +11,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import actions, physics
-from .config import EnvConfig
+import numpy as np
+
+from . import actions, budgets, physics
+from .config import EnvConfig, gd_order
 from .plan import tolerance
+from .policies import tour_plan
 from .scenario import Scenario
 from .xp import namespace
 
-__all__ = ["StepConstants", "move", "move_towards", "penalty_it", "penalty_distance", "energy_overrun_growth",
+__all__ = ["StepConstants", "move", "move_towards", "enforce_interference", "energy_left", "keep_apart",
+           "ResidualBase", "residual_base", "residual_action", "penalty_it", "penalty_distance", "energy_overrun_growth",
            "rmin_shortfall"]
 
 
@@ -43,8 +47,10 @@ class StepConstants:
     energy_totals: tuple[float, ...]  # (N - 1) * budget: U hor, U ver, J hor, J ver (p01d, p01e)
     energy_allowed: tuple[float, ...]
     energy_norm: tuple[float, ...]  # (N - 1) * max(budget, 1 W): the unit of an overrun's penalty
+    energy_limits: tuple[float, ...]  # (N - 1) * (budget + half the allowance): what enforce_budgets aims at
     gamma: float
     tol_it: float
+    it_limit: float  # Gamma plus half the allowance: where enforce_budgets scales the powers down
     d_min: float
     tol_dist: float
     r_min: float
@@ -53,6 +59,8 @@ class StepConstants:
     rotor_j: tuple[float, ...]
     weight_u: float
     weight_j: float
+    v_star_u: float  # the speed of least horizontal power (budgets.minimum_power_speed)
+    v_star_j: float
     u_start: tuple[float, float, float]
     u_end: tuple[float, float, float]
     j_start: tuple[float, float, float]
@@ -62,20 +70,24 @@ class StepConstants:
     @classmethod
     def of(cls, s: Scenario) -> "StepConstants":
         n = s.n_slots
-        budgets = (s.u_hor_budget_w, s.u_ver_budget_w, s.j_hor_budget_w, s.j_ver_budget_w)
+        budget_w = (s.u_hor_budget_w, s.u_ver_budget_w, s.j_hor_budget_w, s.j_ver_budget_w)
         f = lambda v: tuple(float(x) for x in v)  # noqa: E731
         return cls(n_slots=n, slot_s=float(s.slot_s), v_xy_max=float(s.v_xy_max_mps), v_z_max=float(s.v_z_max_mps),
                    h_min=float(s.h_min_m), h_max=float(s.h_max_m), z_mid=(s.h_max_m + s.h_min_m) / 2.0,
                    z_half=(s.h_max_m - s.h_min_m) / 2.0, p_gd_max=float(s.p_gd_max_w),
                    p_j_max=float(s.p_j_max_w), power_totals=(n * s.p_gd_avg_w, n * s.p_j_avg_w),
-                   energy_totals=tuple((n - 1) * b for b in budgets),
-                   energy_allowed=tuple((n - 1) * (b + tolerance(b, "propulsion")) for b in budgets),
-                   energy_norm=tuple((n - 1) * max(b, 1.0) for b in budgets),
-                   gamma=float(s.gamma_w), tol_it=tolerance(s.gamma_w, "interference"), d_min=float(s.d_min_m),
+                   energy_totals=tuple((n - 1) * b for b in budget_w),
+                   energy_allowed=tuple((n - 1) * (b + tolerance(b, "propulsion")) for b in budget_w),
+                   energy_norm=tuple((n - 1) * max(b, 1.0) for b in budget_w),
+                   energy_limits=tuple((n - 1) * (b + tolerance(b, "propulsion") / 2.0) for b in budget_w),
+                   gamma=float(s.gamma_w), tol_it=tolerance(s.gamma_w, "interference"),
+                   it_limit=float(s.gamma_w) + tolerance(s.gamma_w, "interference") / 2.0, d_min=float(s.d_min_m),
                    tol_dist=tolerance(s.d_min_m, "length"), r_min=float(s.r_min_bps_hz),
                    tol_rmin=tolerance(s.r_min_bps_hz, "rate"),
                    rotor_u=_rotor_tuple(s.rotor("u")), rotor_j=_rotor_tuple(s.rotor("j")),
                    weight_u=float(s.weight("u")), weight_j=float(s.weight("j")),
+                   v_star_u=budgets.minimum_power_speed(_rotor_tuple(s.rotor("u")), float(s.v_xy_max_mps)),
+                   v_star_j=budgets.minimum_power_speed(_rotor_tuple(s.rotor("j")), float(s.v_xy_max_mps)),
                    u_start=f(s.u_start_m), u_end=f(s.u_end_m), j_start=f(s.j_start_m), j_end=f(s.j_end_m),
                    channel=physics.ChannelConstants.of(s))
 
@@ -88,22 +100,28 @@ def _rotor_tuple(rotor: dict) -> tuple[float, ...]:
     return tuple(float(rotor[name]) for name in _ROTOR_ORDER)
 
 
-def move(c: StepConstants, uav: str, x, y, z, vx, vy, vz, intervals_left):
+def move(c: StepConstants, uav: str, x, y, z, vx, vy, vz, intervals_left, energy_left=None):
     """The move of ``uav`` ('u' or 'j') to the next slot at velocity ``(vx, vy, vz)``, and its propulsion powers.
 
     The speed limits are already in the velocity (:func:`~uav_secure_env.actions.decode_velocity`);
     the projections keep the endpoint reachable in ``intervals_left`` further intervals and the
-    altitude in band (p01n-p01p). Returns ``(x', y', z', P_hor, P_ver)``: the horizontal power at the
-    realised speed (speedxy) and the vertical power at the realised climb rate (speedz).
+    altitude in band (p01n-p01p). With ``energy_left`` (the horizontal and vertical energy left before
+    the budget limit, W x intervals) the move is also projected onto the propulsion budgets
+    (:mod:`~uav_secure_env.budgets`). Returns ``(x', y', z', P_hor, P_ver)``: the horizontal power at
+    the realised speed (speedxy) and the vertical power at the realised climb rate (speedz).
     """
     if uav == "u":
-        return move_towards(c, c.u_end, c.rotor_u, c.weight_u, x, y, z, vx, vy, vz, intervals_left)
-    return move_towards(c, c.j_end, c.rotor_j, c.weight_j, x, y, z, vx, vy, vz, intervals_left)
+        return move_towards(c, c.u_end, c.rotor_u, c.weight_u, x, y, z, vx, vy, vz, intervals_left, energy_left,
+                            c.v_star_u)
+    return move_towards(c, c.j_end, c.rotor_j, c.weight_j, x, y, z, vx, vy, vz, intervals_left, energy_left,
+                        c.v_star_j)
 
 
-def move_towards(c: StepConstants, target, rotor, weight, x, y, z, vx, vy, vz, intervals_left):
+def move_towards(c: StepConstants, target, rotor, weight, x, y, z, vx, vy, vz, intervals_left, energy_left=None,
+                 v_star=None):
     """:func:`move` with the UAV's constants given: its final position ``target`` (a triple), its rotor
-    constants (in ``StepConstants.rotor_u``'s order) and its weight.
+    constants (in ``StepConstants.rotor_u``'s order), its weight and, with ``energy_left``, its speed
+    of least power ``v_star``.
 
     The constants may be floats or arrays of the state's shape: the vector environment moves U and J
     of all its environments as one batch of 2B UAVs.
@@ -112,12 +130,106 @@ def move_towards(c: StepConstants, target, rotor, weight, x, y, z, vx, vy, vz, i
     dt = c.slot_s
     tx, ty, tz = target
     nx, ny = actions.project_horizontal_xy(x, y, x + vx * dt, y + vy * dt, tx, ty, c.v_xy_max * dt, intervals_left)
-    nz = actions.project_vertical(z + vz * dt, tz, c.v_z_max * dt, intervals_left, c.h_min, c.h_max)
+    nz = z + vz * dt
+    if energy_left is not None:
+        hor_left, ver_left = energy_left
+        nx, ny = budgets.project_horizontal_energy(x, y, nx, ny, tx, ty, hor_left, intervals_left, dt, rotor, v_star)
+        low, high = budgets.vertical_energy_interval(z, tz, ver_left, weight, dt)
+        nz = xp.minimum(xp.maximum(nz, low), high)  # the altitude band and the endpoint clamp below win
+    nz = actions.project_vertical(nz, tz, c.v_z_max * dt, intervals_left, c.h_min, c.h_max)
     # the formulas of propulsion_power_horizontal / _vertical, without their input coercion
     dx, dy = nx - x, ny - y
     p_hor = physics._propulsion_horizontal(xp, xp.sqrt(dx * dx + dy * dy) / dt, *rotor)
     p_ver = weight * xp.maximum((nz - z) / dt, 0.0)
     return nx, ny, nz, p_hor, p_ver
+
+
+def enforce_interference(c: StepConstants, p_gd, p_j, jx, jy, jz, pux, puy, gain_kp):
+    """``(p_gd, p_j)`` both scaled down where they would put more than Gamma at P (``enforce_budgets``, IT).
+
+    ``p_gd`` is the scheduled GD's power (zero where none is) and ``gain_kp`` its mean gain to P; the
+    interference is computed as :func:`~uav_secure_env.physics.slot_kernel` computes it, operation for
+    operation, so the kernel's value after the scaling is Gamma up to one rounding.
+    """
+    xp = namespace(jx)
+    dx, dy = jx - pux, jy - puy
+    interference = physics._jammer_interference(xp, p_j, xp.sqrt(dx * dx + dy * dy), jz, c.channel) + p_gd * gain_kp
+    scale = budgets.interference_scale(interference, c.gamma, c.it_limit)
+    return p_gd * scale, p_j * scale
+
+
+def energy_left(c: StepConstants, spent, uav: str):
+    """``(horizontal, vertical)`` energy (W x intervals) that ``uav`` may still spend under ``enforce_budgets``:
+    the limits minus ``spent`` (U hor, U ver, J hor, J ver; floats or ``[..., 4]`` arrays' columns)."""
+    i = 0 if uav == "u" else 2
+    return c.energy_limits[i] - spent[i], c.energy_limits[i + 1] - spent[i + 1]
+
+
+def keep_apart(c: StepConstants, u, j, u_next, j_next, e_next, intervals_left, spent):
+    """The next altitudes ``(z_U', z_J')`` moved apart where U, J and E's estimate would be closer than D_min
+    (``enforce_budgets``; best effort, :func:`~uav_secure_env.budgets.separate_vertically`): first U from J,
+    then each from E. ``u``, ``j`` are the current and ``u_next``, ``j_next`` the moved positions, ``e_next``
+    E's estimate in the next slot (triples of floats or arrays); ``spent`` the energy spent before the move.
+    Each altitude stays within what the speed, band, endpoint and vertical budget allow.
+    """
+    xp = namespace(u[0])
+    ranges = []
+    for uav, now, target, weight in (("u", u, c.u_end, c.weight_u), ("j", j, c.j_end, c.weight_j)):
+        ranges.append(budgets.vertical_interval(now[2], target[2], energy_left(c, spent, uav)[1], weight, c.slot_s,
+                                                c.v_z_max, intervals_left, c.h_min, c.h_max))
+    dx, dy = u_next[0] - j_next[0], u_next[1] - j_next[1]
+    zu, zj = budgets.separate_vertically(u_next[2], j_next[2], xp.sqrt(dx * dx + dy * dy), c.d_min, *ranges)
+    heights = []
+    for z, pos, limits in ((zu, u_next, ranges[0]), (zj, j_next, ranges[1])):
+        dx, dy = pos[0] - e_next[0], pos[1] - e_next[1]
+        z, _ = budgets.separate_vertically(z, e_next[2], xp.sqrt(dx * dx + dy * dy), c.d_min, limits,
+                                           (e_next[2], e_next[2]))
+        heights.append(z)
+    return heights[0], heights[1]
+
+
+@dataclass(frozen=True)
+class ResidualBase:
+    """The heuristic plan a residual action corrects (``EnvConfig.residual_to``): U's and J's ``[N, 3]``
+    positions, and per slot ``[N, 9 + K]`` the action entries it fixes in advance (zero velocities, its
+    powers, +-0.5 scores for its scheduled GD in the observation's GD order)."""
+
+    u: np.ndarray
+    j: np.ndarray
+    fixed: np.ndarray
+
+
+def residual_base(scenario: Scenario, config: EnvConfig) -> ResidualBase | None:
+    """The :class:`ResidualBase` of ``config.residual_to`` on ``scenario`` (None for ``"none"``)."""
+    if config.residual_to == "none":
+        return None
+    s = scenario
+    plan = tour_plan(s)
+    position = {k: i for i, k in enumerate(gd_order(s.gd_xy, config.gd_order))}
+    position[-1] = s.n_gds
+    fixed = np.zeros((s.n_slots, actions.action_size(s.n_gds)))
+    fixed[:, actions.IDX_P_GD] = 2.0 * plan.p_gd / s.p_gd_max_w - 1.0
+    fixed[:, actions.IDX_P_J] = 2.0 * plan.p_j / s.p_j_max_w - 1.0
+    fixed[:, actions.IDX_SCHEDULE:] = -0.5
+    fixed[np.arange(s.n_slots), actions.IDX_SCHEDULE + np.array([position[int(k)] for k in plan.schedule])] = 0.5
+    return ResidualBase(u=plan.u, j=plan.j, fixed=fixed)
+
+
+def residual_action(c: StepConstants, action: np.ndarray, fixed: np.ndarray, u, j, u_target, j_target) -> np.ndarray:
+    """The action applied under ``residual_to``: ``action`` (clipped to [-1, 1]) plus the heuristic's.
+
+    ``fixed`` is :class:`ResidualBase`'s row of the slot; the velocities fly from ``u``, ``j`` towards the
+    heuristic's next positions ``u_target``, ``j_target`` (``[..., 3]`` arrays). The velocity and power
+    entries of the sum are clipped to [-1, 1]; the scores (in [-1.5, 1.5]) are divided by 1.5, which
+    keeps them in the action box without changing their argmax.
+    """
+    scale = np.array([c.v_xy_max, c.v_xy_max, c.v_z_max]) * c.slot_s
+    out = action + fixed
+    out[..., 0:3] += (np.asarray(u_target) - np.asarray(u)) / scale
+    out[..., 3:6] += (np.asarray(j_target) - np.asarray(j)) / scale
+    out[..., :actions.IDX_SCHEDULE] = np.minimum(np.maximum(out[..., :actions.IDX_SCHEDULE], -1.0), 1.0)
+    out[..., actions.IDX_SCHEDULE:] /= 1.5
+    return out
 
 
 def penalty_it(c: StepConstants, cfg: EnvConfig, interference):

@@ -9,8 +9,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import actions, core, physics
-from .config import EnvConfig
+from . import actions, budgets, core, physics
+from .config import EnvConfig, gd_order
 from .plan import Plan
 from .randomizer import ScenarioRandomizer
 from .scenario import Scenario
@@ -56,8 +56,13 @@ class DualUAVSecureEnv(gym.Env):
     speed limits, the next position is projected so that the final position stays reachable in the
     remaining intervals and the altitude stays in [H_min, H_max]; the last move lands exactly on
     q^F. The average power budgets (p01b, p01f) are enforced by projection too: a slot's power is
-    capped by what is left of ``N * P_ave``. The velocity of the last step is ignored (there is no
-    move after slot N).
+    capped by what is left of ``N * P_ave``. With ``config.enforce_budgets`` the four propulsion
+    budgets (p01d, p01e) and the interference limit (IT) are projected onto as well
+    (:mod:`uav_secure_env.budgets`): a move is shortened where it would leave too little energy to
+    reach q^F, and both transmit powers are scaled down where they would put more than Gamma at P.
+    The velocity of the last step is ignored (there is no move after slot N). With
+    ``config.residual_to="tour"`` the action is a correction to the loitering-tour heuristic's action
+    (:func:`~uav_secure_env.core.residual_action`): zeros replay :func:`~uav_secure_env.policies.tour_plan`.
 
     ## Observation space
     ``Box(float32)`` of size 21 + 3K (positions relative to the origin, divided by
@@ -74,6 +79,8 @@ class DualUAVSecureEnv(gym.Env):
     | power_left     | fraction of the GDs' and J's average-power budget left             | [0, 1]       |
     | rmin_progress  | each GD's secrecy SE so far divided by N R_min, capped at 1        | [0, 1]       |
 
+    The GDs of ``u_to_gd`` and ``rmin_progress`` (and the scheduling scores of the action) come in
+    ``config.gd_order``: the scenario's numbering by default, or by ascending x.
     The ``scaled`` entries are bounded by the farthest reachable position, so the Box is finite.
     ``observation_layout(K)`` gives the slices by name.
 
@@ -132,8 +139,21 @@ class DualUAVSecureEnv(gym.Env):
         low, high = self._observation_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._figure = None
+        self._base, self._base_of = None, None
         self._set_scenario(self.scenario)
+        self._check_budget_projection()
         self._reset_state()
+
+    def _check_budget_projection(self) -> None:
+        """``enforce_budgets`` holds the horizontal budget only for rotors whose power is convex above its minimum."""
+        if not self.config.enforce_budgets:
+            return
+        c = self._c
+        for uav, rotor in (("u", c.rotor_u), ("j", c.rotor_j)):
+            if not budgets.horizontal_power_is_convex_above_minimum(rotor, c.v_xy_max):
+                raise ValueError(f"config.enforce_budgets: {uav.upper()}'s horizontal propulsion power is not convex "
+                                 f"between its least-power speed and V_xy, so the budget projection cannot hold "
+                                 f"p01d; turn it off for this scenario's rotor constants")
 
     # ------------------------------------------------------------------ scenario handling
     def _position_extent(self, s: Scenario, max_abs_coordinate: float | None = None) -> float:
@@ -191,6 +211,13 @@ class DualUAVSecureEnv(gym.Env):
         self._energy = [0.0] * 4  # W x slots spent: U hor, U ver, J hor, J ver
         self._power_spent = [0.0, 0.0]  # W x slots: GDs, J
         self._gd_sse = [0.0] * self.scenario.n_gds  # sum over slots of each GD's SSE
+        self._order = gd_order(self._gd_list, self.config.gd_order)  # observation/score position -> GD index
+        if self.config.residual_to == "none":
+            self._base = None
+        elif self._base_of is None or self._base_of[0] is not self.scenario or self._base_of[1] != self.config.gd_order:
+            # one heuristic plan per scenario (and GD order), built at its first reset
+            self._base = core.residual_base(self.scenario, self.config)
+            self._base_of = (self.scenario, self.config.gd_order)
         self._hist_u, self._hist_j, self._hist_p, self._hist_k = [], [], [], []
 
     # ------------------------------------------------------------------ Gymnasium API
@@ -205,11 +232,16 @@ class DualUAVSecureEnv(gym.Env):
             if config.position_scale_m != self.config.position_scale_m:
                 raise ValueError("options['config'].position_scale_m: fixed when the environment is made (it sets "
                                  "the observation bounds); make a new environment to change it")
+            if config.residual_to != self.config.residual_to:
+                raise ValueError("options['config'].residual_to: fixed when the environment is made (it changes "
+                                 "what an action means); make a new environment to change it")
             self.config = config
         if "scenario" in options:
             self._set_scenario(_as_scenario(options["scenario"]))
         elif self.randomizer is not None:
             self._set_scenario(self.randomizer.sample(self.scenario, self.np_random))
+        if "scenario" in options or "config" in options:
+            self._check_budget_projection()
         self._reset_state()
         if self.render_mode == "human":
             self.render()
@@ -221,17 +253,25 @@ class DualUAVSecureEnv(gym.Env):
         if n >= n_slots:
             raise RuntimeError("step() called after the episode ended; call reset()")
         a = validated_action(action, self.action_space.shape)
+        if self._base is not None:  # residual_to: a correction to the heuristic's action
+            following = min(n + 1, n_slots - 1)
+            a = core.residual_action(c, np.array(a), self._base.fixed[n], self._u, self._j, self._base.u[following],
+                                     self._base.j[following]).tolist()
         vux, vuy, vuz = actions.decode_velocity(a[0], a[1], a[2], c.v_xy_max, c.v_z_max)
         vjx, vjy, vjz = actions.decode_velocity(a[3], a[4], a[5], c.v_xy_max, c.v_z_max)
         scores = a[actions.IDX_SCHEDULE:]
         best = scores.index(max(scores))  # the first maximum, as np.argmax
-        k = -1 if best == len(self._gd_list) else best
+        k = -1 if best == len(self._gd_list) else self._order[best]  # scores follow config.gd_order
         spent = self._power_spent
         p_gd = actions.cap_power(actions.decode_power(a[actions.IDX_P_GD], c.p_gd_max), spent[0], c.power_totals[0])
         p_gd = p_gd if k >= 0 else 0.0
         p_j = actions.cap_power(actions.decode_power(a[actions.IDX_P_J], c.p_j_max), spent[1], c.power_totals[1])
         u, j, e_now = self._u, self._j, self._e_list[n]
         w = self._gd_list[max(k, 0)]
+        enforce = cfg.enforce_budgets
+        if enforce:
+            p_gd, p_j = core.enforce_interference(c, p_gd, p_j, j[0], j[1], j[2], self._pu[0], self._pu[1],
+                                                  self._gain_list[max(k, 0)])
         rate_u, rate_u_exp, rate_e, sse, sse_exact, interference = physics.slot_kernel(
             c.channel, u[0], u[1], u[2], j[0], j[1], j[2], e_now[0], e_now[1], e_now[2], w[0], w[1],
             self._gain_list[max(k, 0)], self._pu[0], self._pu[1], p_gd, p_j, k >= 0, self._e_channel[n][max(k, 0)])
@@ -248,8 +288,15 @@ class DualUAVSecureEnv(gym.Env):
         powers = (0.0, 0.0, 0.0, 0.0)
         if n < n_slots - 1:
             left = n_slots - 2 - n
-            *self._u, p_hor_u, p_ver_u = core.move(c, "u", u[0], u[1], u[2], vux, vuy, vuz, left)
-            *self._j, p_hor_j, p_ver_j = core.move(c, "j", j[0], j[1], j[2], vjx, vjy, vjz, left)
+            spent_e = self._energy
+            *self._u, p_hor_u, p_ver_u = core.move(c, "u", u[0], u[1], u[2], vux, vuy, vuz, left,
+                                                   core.energy_left(c, spent_e, "u") if enforce else None)
+            *self._j, p_hor_j, p_ver_j = core.move(c, "j", j[0], j[1], j[2], vjx, vjy, vjz, left,
+                                                   core.energy_left(c, spent_e, "j") if enforce else None)
+            if enforce and c.d_min > 0.0:
+                self._u[2], self._j[2] = core.keep_apart(c, u, j, self._u, self._j, self._e_list[n + 1], left, spent_e)
+                p_ver_u = c.weight_u * max((self._u[2] - u[2]) / c.slot_s, 0.0)  # as move_towards computes it
+                p_ver_j = c.weight_j * max((self._j[2] - j[2]) / c.slot_s, 0.0)
             powers = (p_hor_u, p_ver_u, p_hor_j, p_ver_j)
         growth = 0.0
         before = self._energy
@@ -288,8 +335,9 @@ class DualUAVSecureEnv(gym.Env):
         time_left, *e_now_next = self._slot_obs[n]
         obs = [time_left, u[0] / scale, u[1] / scale, (u[2] - z_mid) / z_half, j[0] / scale, j[1] / scale,
                (j[2] - z_mid) / z_half, *e_now_next]
-        for gx, gy in self._gd_list:
-            obs += ((u[0] - gx) / scale, (u[1] - gy) / scale)
+        gd = self._gd_list
+        for i in self._order:
+            obs += ((u[0] - gd[i][0]) / scale, (u[1] - gd[i][1]) / scale)
         obs += ((j[0] - self._pu[0]) / scale, (j[1] - self._pu[1]) / scale)
         # clipped fractions, with conditionals in place of function calls (this runs every step)
         for e, norm in zip(self._energy, c.energy_norm):
@@ -299,8 +347,9 @@ class DualUAVSecureEnv(gym.Env):
             x = 1.0 - p / total if total > 0 else 0.0
             obs.append(0.0 if x < 0.0 else (1.0 if x > 1.0 else x))
         target = n_slots * c.r_min
-        for g in self._gd_sse:
-            x = g / target if target > 0 else 1.0
+        sse = self._gd_sse
+        for i in self._order:
+            x = sse[i] / target if target > 0 else 1.0
             obs.append(1.0 if x > 1.0 else x)
         return np.array(obs, dtype=np.float32)
 

@@ -5,10 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from . import actions, physics
+from .config import GD_ORDERS
+from .config import gd_order as order_of_gds
 from .plan import Plan
 from .scenario import Scenario, constant_speed_track
 
-__all__ = ["PlanPolicy", "straight_line_plan", "it_safe_powers"]
+__all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "tour_track", "cruise_track", "axis_order",
+           "nearest_gd_schedule", "it_safe_powers"]
 
 
 class PlanPolicy:
@@ -18,11 +21,16 @@ class PlanPolicy:
     works with any rollout loop (SB3's ``evaluate_policy`` included). Its actions are the exact
     inverse of the environment's action mapping (:func:`~uav_secure_env.actions.encode_action`),
     returned in float64 so that replaying a feasible plan reproduces its positions and powers to
-    floating-point rounding and the episode return equals ``score_plan(...).asse``.
+    floating-point rounding and the episode return equals ``score_plan(...).asse``. ``gd_order`` is
+    the environment's ``config.gd_order``, which orders the action's scheduling scores.
     """
 
-    def __init__(self, scenario: Scenario, plan: Plan):
+    def __init__(self, scenario: Scenario, plan: Plan, gd_order: str = "scenario"):
         plan.check_against(scenario)
+        if gd_order not in GD_ORDERS:
+            raise ValueError(f"gd_order: must be one of {list(GD_ORDERS)}, got {gd_order!r}")
+        position = {k: i for i, k in enumerate(order_of_gds(scenario.gd_xy, gd_order))}
+        position[-1] = -1
         self.scenario = scenario
         self.plan = plan
         dt = scenario.slot_s
@@ -30,7 +38,7 @@ class PlanPolicy:
         v_u = np.vstack([np.diff(plan.u, axis=0) / dt, np.zeros((1, 3))])
         v_j = np.vstack([np.diff(plan.j, axis=0) / dt, np.zeros((1, 3))])
         self._actions = np.stack([actions.encode_action(scenario, v_u[i], v_j[i], plan.p_gd[i], plan.p_j[i],
-                                                        int(plan.schedule[i])) for i in range(n)])
+                                                        position[int(plan.schedule[i])]) for i in range(n)])
 
     def slot_of(self, obs: np.ndarray) -> np.ndarray:
         """0-based slot index from the observation's ``time_left = (N - n) / (N - 1)``."""
@@ -86,3 +94,130 @@ def it_safe_powers(scenario: Scenario, j: np.ndarray, schedule: np.ndarray, p_gd
     active = np.asarray(schedule) >= 0
     gd = np.minimum(p_gd, headroom / s.gd_pu_mean_gain[np.maximum(schedule, 0)])
     return np.where(active, gd, 0.0), pj
+
+
+def axis_order(scenario: Scenario) -> tuple[int, ...]:
+    """The GDs' indices in their order along U's start-end direction (the tour's default order)."""
+    s = scenario
+    begin, end = s.endpoints("u")
+    axis = end[:2] - begin[:2]
+    return tuple(int(i) for i in np.argsort((s.gd_xy - begin[:2]) @ (axis / max(np.linalg.norm(axis), 1e-12))))
+
+
+def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.ndarray | None:
+    """U's ``[N, 3]`` GD tour with loitering: start -> every GD -> end, at a budget-feasible speed.
+
+    GDs are visited in ``order`` (default: their order along the start-end direction). At each GD, U loiters by
+    shuttling across it at the minimum-power speed (about 10.2 m/s for the default rotor, 126 W,
+    against 168.5 W to hover), and flies the legs between GDs at constant speed. The number of
+    loitering intervals is the largest that keeps the tour within V_xy and U's horizontal budget
+    (p01d); the altitude goes linearly from start to end. Returns None if not even a plain tour fits.
+    """
+    s = scenario
+    start, end = s.endpoints("u")
+    n_int = s.n_slots - 1
+    gds = s.gd_xy[list(axis_order(s) if order is None else order)]
+    rotor = s.rotor("u")
+    v = np.linspace(0.0, s.v_xy_max_mps, 2001)
+    v_loiter = float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor))])
+    half = 0.5 * v_loiter * s.slot_s
+    p_loiter = float(physics.propulsion_power_horizontal(v_loiter, **rotor))
+    speed_limit, power_limit = s.v_xy_max_mps * (1 - 1e-9), s.u_hor_budget_w * (1 - 1e-6)
+    z = constant_speed_track(start, end, s.n_slots)[:, 2]
+    for loiter_total in range(n_int - len(gds) - 1, -1, -1):
+        per_gd = np.full(len(gds), loiter_total // len(gds))
+        per_gd[: loiter_total % len(gds)] += 1
+        points = [start[:2]]
+        legs = []  # (from, to) of the travel legs, in order, with the loiter points between them
+        loiter_paths = []
+        for k, w in enumerate(gds):
+            nxt = gds[k + 1] if k + 1 < len(gds) else end[:2]
+            prev = points[-1]
+            heading = (nxt - prev) / max(np.linalg.norm(nxt - prev), 1e-12)
+            a_pt, b_pt = w - half * heading, w + half * heading
+            shuttle = [a_pt if i % 2 == 0 else b_pt for i in range(per_gd[k] + 1)]
+            legs.append((prev, shuttle[0]))
+            loiter_paths.append(shuttle)
+            points.append(shuttle[-1])
+        legs.append((points[-1], end[:2]))
+        lengths = np.array([np.linalg.norm(b - a) for a, b in legs])
+        travel = n_int - loiter_total
+        if travel < len(legs):
+            continue
+        slots = np.maximum(1, np.floor(lengths / lengths.sum() * travel)).astype(int)
+        while slots.sum() < travel:  # give the spare intervals to the fastest legs
+            slots[np.argmax(lengths / slots)] += 1
+        while slots.sum() > travel:
+            slots[np.argmin(np.where(slots > 1, lengths / slots, np.inf))] -= 1
+        # the check below on the speeds and powers of the legs and loiters, without building the track:
+        # skip a tour that fails it by more than 1e-6 relative (rounding is ~1e-13), which it would fail too
+        leg_speed = lengths / (slots * s.slot_s)
+        mean_power = (loiter_total * p_loiter + (slots * physics.propulsion_power_horizontal(leg_speed, **rotor)).sum()
+                      ) / n_int
+        if leg_speed.max() > speed_limit * (1 + 1e-6) or mean_power > power_limit * (1 + 1e-6):
+            continue
+        track = [start[:2]]
+        for leg, ((a, b), m) in enumerate(zip(legs, slots)):
+            for i in range(1, m + 1):
+                track.append(a + (b - a) * i / m)
+            if leg < len(loiter_paths):
+                track.extend(loiter_paths[leg][1:])
+        xy = np.array(track)
+        if len(xy) != s.n_slots:
+            continue
+        xy[-1] = end[:2]
+        speed = np.hypot(*np.diff(xy, axis=0).T) / s.slot_s
+        power = physics.propulsion_power_horizontal(speed, **rotor).mean()
+        if speed.max() <= speed_limit and power <= power_limit:
+            return np.column_stack([xy, z])
+    return None
+
+
+def cruise_track(scenario: Scenario, uav: str) -> np.ndarray:
+    """``uav``'s ``[N, 3]`` straight flight from start to end that its horizontal budget allows.
+
+    At constant speed when that costs no more than the budget. When the mission is so long that
+    the constant speed falls below the minimum-power speed v* (about 10.2 m/s by default) and its
+    cost exceeds the budget, the UAV first shuttles back and forth along its course at v* and then
+    flies the rest at just over v*, the cheapest way to spend the spare time.
+    """
+    s = scenario
+    start, end = s.endpoints(uav)
+    n_int = s.n_slots - 1
+    straight = constant_speed_track(start, end, s.n_slots)
+    rotor = s.rotor(uav)
+    dist = float(np.linalg.norm(end[:2] - start[:2]))
+    budget = s.budgets(uav)[0]
+    if physics.propulsion_power_horizontal(dist / (n_int * s.slot_s), **rotor) <= budget * (1 - 1e-6):
+        return straight
+    v = np.linspace(0.0, s.v_xy_max_mps, 2001)
+    v_star = float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor))])
+    step = v_star * s.slot_s
+    heading = (end[:2] - start[:2]) / max(dist, 1e-12)
+    travel = int(np.clip(np.floor(dist / step), 1, n_int))
+    shuttle = n_int - travel
+    xy = [start[:2] + heading * step * (i % 2) for i in range(shuttle + 1)]
+    a = xy[-1]
+    xy += [a + (end[:2] - a) * i / travel for i in range(1, travel + 1)]
+    out = np.column_stack([np.array(xy), straight[:, 2]])
+    out[-1] = end
+    return out
+
+
+def tour_plan(scenario: Scenario) -> Plan:
+    """The loitering GD tour heuristic, a plan built in milliseconds without a solver (``evaluate.py tour``).
+
+    U flies :func:`tour_track` (every GD in :func:`axis_order`, loitering at each; :func:`cruise_track`
+    if even a plain tour breaks its budget), J flies :func:`cruise_track`, each slot schedules the GD
+    nearest to U, and the powers are P_K^ave and P_J^ave reduced where the IT constraint needs it
+    (:func:`it_safe_powers`). It is the "tour" start of the BCD solver (``solvers.initial``) before
+    any optimisation, and the base plan of ``EnvConfig.residual_to="tour"``.
+    """
+    s = scenario
+    u = tour_track(s)
+    if u is None:
+        u = cruise_track(s, "u")
+    j = cruise_track(s, "j")
+    schedule = nearest_gd_schedule(s, u)
+    p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
+    return Plan(u=u, j=j, p_gd=p_gd, p_j=p_j, schedule=schedule)

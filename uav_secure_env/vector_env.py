@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import actions, core, physics
-from .config import EnvConfig
+from .config import EnvConfig, gd_order
 from .env import DualUAVSecureEnv, observation_layout
 from .randomizer import ScenarioRandomizer
 from .scenario import Scenario
@@ -108,12 +108,19 @@ class DualUAVSecureVectorEnv(VectorEnv):
         self._gd_sse = np.zeros((b, self._k))
         self._autoreset = np.zeros(b, dtype=bool)
         self._rows = np.arange(b)
+        self._sorted = self.config.gd_order != "scenario"  # else the order is the identity: no gathers
+        self._order = np.broadcast_to(np.arange(self._k), (b, self._k)).copy()  # [B, K] as the single env's
+        self._residual = self.config.residual_to != "none"  # residual_to: each environment's heuristic plan
+        self._base_u, self._base_j = np.zeros((b, n, 3)), np.zeros((b, n, 3))
+        self._base_fixed = np.zeros((b, n, actions.action_size(self._k)))
+        self._base_of: list[Scenario | None] = [None] * b
         # U and J of all environments move as one batch of 2B UAVs (rows 0..B-1: U, B..2B-1: J)
         c = self._c
         uj = lambda u_value, j_value: np.repeat(np.array([u_value, j_value], dtype=float), b)  # noqa: E731
         self._uj_target = tuple(uj(tu, tj) for tu, tj in zip(c.u_end, c.j_end))
         self._uj_rotor = tuple(uj(ru, rj) for ru, rj in zip(c.rotor_u, c.rotor_j))
         self._uj_weight = uj(c.weight_u, c.weight_j)
+        self._uj_v_star = uj(c.v_star_u, c.v_star_j)
         self._allowed, self._totals, self._norms = (np.array(v) for v in (self._c.energy_allowed,
                                                                           self._c.energy_totals, self._c.energy_norm))
         self._needs_reset = True
@@ -131,6 +138,15 @@ class DualUAVSecureVectorEnv(VectorEnv):
                 self._e_track[i], self._gd_xy[i] = s.e_track, s.gd_xy
                 self._gain[i], self._pu[i] = s.gd_pu_mean_gain, s.pu_xy
                 self._e_channel[:, i] = physics.eavesdropper_channel_table(self._c.channel, s.e_track, s.gd_xy)
+        if self._sorted:
+            for i in np.flatnonzero(mask):
+                self._order[i] = gd_order(self._gd_xy[i], self.config.gd_order)
+        if self._residual:
+            for i in np.flatnonzero(mask):
+                if self._base_of[i] is not self._scenarios[i]:
+                    base = core.residual_base(self._scenarios[i], self.config)
+                    self._base_u[i], self._base_j[i], self._base_fixed[i] = base.u, base.j, base.fixed
+                    self._base_of[i] = self._scenarios[i]
         c = self._c
         self._slot[mask] = 0
         self._elapsed[mask] = 0
@@ -160,7 +176,10 @@ class DualUAVSecureVectorEnv(VectorEnv):
             np.divide(p[:, 0], scale, out=obs[start])
             np.divide(p[:, 1], scale, out=obs[start + 1])
             np.divide(p[:, 2] - z_mid, z_half, out=obs[start + 2])
-        obs[lay["u_to_gd"]] = ((self._u[:, None, :2] - self._gd_xy) / scale).reshape(self.num_envs, -1).T
+        gd_xy, gd_sse = self._gd_xy, self._gd_sse
+        if self._sorted:
+            gd_xy, gd_sse = gd_xy[self._rows[:, None], self._order], gd_sse[self._rows[:, None], self._order]
+        obs[lay["u_to_gd"]] = ((self._u[:, None, :2] - gd_xy) / scale).reshape(self.num_envs, -1).T
         pu = lay["j_to_pu"].start
         np.divide(self._j[:, 0] - self._pu[:, 0], scale, out=obs[pu])
         np.divide(self._j[:, 1] - self._pu[:, 1], scale, out=obs[pu + 1])
@@ -170,7 +189,7 @@ class DualUAVSecureVectorEnv(VectorEnv):
             left = np.where(totals > 0, 1.0 - self._spent / totals, 0.0)
         obs[lay["power_left"]] = np.minimum(np.maximum(left, 0.0), 1.0).T
         target = n_slots * c.r_min
-        obs[lay["rmin_progress"]] = np.minimum(self._gd_sse / target, 1.0).T if target > 0 else 1.0
+        obs[lay["rmin_progress"]] = np.minimum(gd_sse / target, 1.0).T if target > 0 else 1.0
         # [B, D] in Fortran order: a transposed view of the float32 cast (a C-order copy would cost a
         # fifth of the step); np.ascontiguousarray gives C order where a consumer needs it
         return obs.astype(np.float32).T
@@ -231,7 +250,15 @@ class DualUAVSecureVectorEnv(VectorEnv):
             self._reset_envs(resetting)
         stepping = ~resetting
         n = self._slot
+        if self._residual:  # a correction to each environment's heuristic action
+            slot_now = np.minimum(self._slot, n_slots - 1)
+            following = np.minimum(self._slot + 1, n_slots - 1)
+            a = core.residual_action(c, np.minimum(np.maximum(a, -1.0), 1.0), self._base_fixed[self._rows, slot_now],
+                                     self._u, self._j, self._base_u[self._rows, following],
+                                     self._base_j[self._rows, following])
         v_u, v_j, p_gd, p_j, k = actions.decode_action(self._proto.scenario, a)
+        if self._sorted:  # the scores follow config.gd_order
+            k = np.where(k >= 0, self._order[self._rows, np.maximum(k, 0)], -1)
         active = k >= 0
         k0 = np.maximum(k, 0)
         p_gd = np.where(active, actions.cap_power(p_gd, self._spent[:, 0], c.power_totals[0]), 0.0)
@@ -240,6 +267,10 @@ class DualUAVSecureVectorEnv(VectorEnv):
         slot = np.minimum(n, n_slots - 1)
         e_now = self._per_slot(self._e_track, slot)
         w = self._gd_xy[self._rows, k0]
+        enforce = cfg.enforce_budgets
+        if enforce:
+            p_gd, p_j = core.enforce_interference(c, p_gd, p_j, j[:, 0], j[:, 1], j[:, 2], self._pu[:, 0],
+                                                  self._pu[:, 1], self._gain[self._rows, k0])
         rate_u, rate_u_exp, rate_e, sse, sse_exact, interference = physics.slot_kernel(
             c.channel, u[:, 0], u[:, 1], u[:, 2], j[:, 0], j[:, 1], j[:, 2], e_now[:, 0], e_now[:, 1], e_now[:, 2],
             w[:, 0], w[:, 1], self._gain[self._rows, k0], self._pu[:, 0], self._pu[:, 1], p_gd, p_j, active,
@@ -259,10 +290,19 @@ class DualUAVSecureVectorEnv(VectorEnv):
         moving = stepping & (left >= 0)
         b = self.num_envs
         pos, vel = np.concatenate((u, j)), np.concatenate((v_u, v_j))  # [2B, 3]: U rows, then J rows
+        energy_left = None
+        if enforce:  # [2B] rows, U's then J's, as pos
+            left_u, left_j = core.energy_left(c, self._energy.T, "u"), core.energy_left(c, self._energy.T, "j")
+            energy_left = tuple(np.concatenate((a, b_)) for a, b_ in zip(left_u, left_j))
         *moved, p_hor, p_ver = core.move_towards(c, self._uj_target, self._uj_rotor, self._uj_weight, pos[:, 0],
                                                  pos[:, 1], pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2],
-                                                 np.concatenate((left, left)))
+                                                 np.concatenate((left, left)), energy_left, self._uj_v_star)
         moved = np.stack(moved, axis=1)
+        if enforce and c.d_min > 0.0:
+            e_next = self._per_slot(self._e_track, np.minimum(n + 1, n_slots - 1))
+            moved[:b, 2], moved[b:, 2] = core.keep_apart(c, u.T, j.T, moved[:b].T, moved[b:].T, e_next.T, left,
+                                                         self._energy.T)
+            p_ver = self._uj_weight * np.maximum((moved[:, 2] - pos[:, 2]) / c.slot_s, 0.0)
         powers = np.stack((p_hor[:b], p_ver[:b], p_hor[b:], p_ver[b:]), axis=1)  # U hor, U ver, J hor, J ver
         if not moving.all():  # some environments are resetting or in their last slot: they stay put
             moved = np.where(np.concatenate((moving, moving))[:, None], moved, pos)

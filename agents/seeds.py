@@ -1,0 +1,501 @@
+"""Several seeds of ``python train.py`` and their aggregate: ``python train.py --seeds 0 1 2 3 4 [FLAGS]``.
+
+An RL result is a distribution over seeds, so it is reported as one (Agarwal et al., "Deep RL at
+the edge of the statistical precipice", NeurIPS 2021). :func:`train_seeds` runs
+``python train.py --seed S --out OUT/<run>-seedS FLAGS`` for every seed (``<run>`` is ``ppo``,
+``ppo-general`` with ``--randomize``, ...; each run's output goes to ``OUT/<run>-seedS.log``), one
+after the other, or as Ray tasks of one CPU each with ``--ray [ADDRESS]`` (a local Ray instance, or
+the cluster at ADDRESS, whose nodes must see OUT at the same path: the aggregate reads the run
+folders). A seed whose run folder already holds a finished ``summary.json`` is read, not retrained
+(``--force`` retrains); one trained with other settings is an error, not silently mixed in. A seed
+that fails is reported and the others are still aggregated.
+
+:func:`aggregate` then writes ``OUT/seeds.md`` and ``OUT/seeds.json`` (naming the machine) and
+``OUT/learning_curves.png`` (every seed's curve and the median with the interquartile band):
+
+* on one scenario (the paper's by default), per seed the ASSE of ``best/`` (the best evaluation that
+  met every constraint) as a share of BCD's, whether it is feasible and what it violates, the same
+  for ``final/``, the training minutes and steps; then the mean, min, max and the interquartile mean
+  (IQM) of the feasible seeds' ``best/`` shares with its bootstrap 95 % interval over seeds
+  (:func:`agents.stats.summarize`). The shares are against the present solver's BCD result on the
+  runs' scenario (the shipped one where a suite has it), so a table of earlier runs is re-graded when
+  the solver improves; the agents' ASSE does not change. The curve is the evaluations' ASSE as a
+  share of that BCD result.
+* over the scenario distribution (``--randomize``), per seed ``best/``'s feasible count on the
+  ``val`` suite, its score (the mean ratio to each scenario's BCD, 0 for an infeasible plan) and its
+  mean ratio over the feasible plans, the same for ``final/``, the minutes and steps; then the
+  mean, min and max of the seeds' feasible counts and scores, and the IQM of all (seed, scenario)
+  scores with its stratified bootstrap 95 % interval (:func:`agents.stats.summarize_tasks`). These
+  ratios are the runs' own, against the val suite's shipped BCD results (a summary keeps the ratios,
+  not the ASSE). The curve is the evaluations' val score.
+
+The same seed on the same machine and library build reproduces a run bit for bit; on another CPU
+torch and BLAS round differently in the last digits and PPO amplifies that into another policy,
+so across machines the seed-to-seed spread is what to expect, not a seed's number. Seeds trained at
+once on Ray give the same results; their training minutes are not comparable with a serial run's.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from uav_secure_env.scenario import atomic_write_text
+
+from .stats import summarize, summarize_tasks
+
+__all__ = ["REPORT_MD", "REPORT_JSON", "FIGURE", "TRAIN_SCRIPT", "aggregate", "default_out", "describe_machine",
+           "present_bcd_asse", "run_name", "train_flags", "train_seeds"]
+
+ROOT = Path(__file__).resolve().parents[1]
+#: the training command each seed runs (``python train.py``), found next to this package
+TRAIN_SCRIPT = ROOT / "train.py"
+REPORT_MD, REPORT_JSON, FIGURE = "seeds.md", "seeds.json", "learning_curves.png"
+SUMMARY = "summary.json"
+
+#: settings a finished run need not share with the command to be read instead of retrained (every other must)
+_NOT_COMPARED = ("out", "resume", "quick", "checkpoint_freq", "torch_threads", "seeds", "ray", "force")
+#: train.py's flags that belong to the several-seed command, not to each seed's run
+_NOT_PASSED = ("seed", "seeds", "out", "ray", "force", "resume")
+_ONE_THREAD = dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
+#: seconds a training interrupted with this process is given to save its checkpoint before it is signalled itself
+_GRACE_S = 5.0
+
+
+def run_name(algo: str, randomize: bool) -> str:
+    """The run folders' name before ``-seedS``: train.py's default (``ppo``, ``ppo-general``, ...)."""
+    return f"{algo}-general" if randomize else algo
+
+
+def default_out(algo: str, randomize: bool) -> str:
+    """The parent folder of the runs when ``--out`` is not given: ``runs/<algo>[-general]-seeds``."""
+    return f"runs/{run_name(algo, randomize)}-seeds"
+
+
+def train_flags(given: Mapping[str, object]) -> list[str]:
+    """The flags of each seed's run: the given ones (``{field: value}``) but those of the several-seed command."""
+    flags: list[str] = []
+    for name, value in given.items():
+        if name in _NOT_PASSED or value is None or value is False:
+            continue
+        flag = "--" + name.replace("_", "-")
+        flags += [flag] if value is True else [flag, str(value)]
+    return flags
+
+
+def train_seeds(seeds: Sequence[int], flags: Sequence[str], out: Path, settings: Mapping[str, object],
+                defaults: Mapping[str, object] | None = None, *, force: bool = False, use_ray: bool = False,
+                ray_address: str | None = None) -> int:
+    """Train every seed (see the module docstring), aggregate them; the exit code (0: every seed finished).
+
+    ``flags`` go to each seed's ``python train.py``. ``settings`` are the resolved settings of one run
+    (train.py's ``Args`` as a dict, ``seed`` aside), ``defaults`` the flags' defaults: a finished run in
+    the way is read only if it was trained with the same settings (a setting it predates counts as its
+    default; those of ``_NOT_COMPARED`` do not count), else it is an error (ValueError).
+    """
+    out = Path(out)
+    name = run_name(str(settings["algo"]), bool(settings["randomize"]))
+    runs = {s: out / f"{name}-seed{s}" for s in seeds}
+    todo = []
+    for seed, run in runs.items():
+        done = _finished(run)
+        if done is not None and not force:
+            wrong = _mismatch(done.get("args", {}), {**settings, "seed": seed}, defaults or {})
+            if wrong:
+                raise ValueError(f"--seeds: {run} holds a finished run with other settings ({wrong}); use another "
+                                 "--out, or --force to retrain it")
+            print(f"seed {seed}: finished run in {run} (read, not retrained; --force retrains)", flush=True)
+        else:
+            todo.append(seed)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = {s: ([sys.executable, str(TRAIN_SCRIPT), "--seed", str(s), "--out", str(runs[s]), *flags],
+                out / f"{runs[s].name}.log") for s in todo}
+    if todo:
+        where = ("on Ray" + (f" at {ray_address}" if ray_address else " (a local instance)")) if use_ray else \
+            "one after the other"
+        print(f"training seed(s) {', '.join(map(str, todo))} {where}: python train.py {' '.join(flags)} "
+              f"-> {out}/{name}-seedS (logs {out}/{name}-seedS.log)", flush=True)
+    failed: dict[int, str] = {}
+    try:
+        failed = (_run_ray if use_ray else _run_serial)(jobs, ray_address)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: an unfinished seed saved its checkpoint in {out}/{name}-seedS/checkpoints/latest; "
+              "finish it with `python train.py --resume THAT_FOLDER`, then rerun this command to aggregate (finished "
+              "seeds are read; an unfinished one is trained anew)", file=sys.stderr, flush=True)
+        return 130
+    finished = {s: run for s, run in runs.items() if s not in failed}
+    if finished:
+        command = " ".join(["python train.py", "--seeds", *map(str, seeds), "--out", str(out), *flags])
+        text = aggregate(out, finished, command=command, flags=list(flags), failed=failed)
+        print(text)
+        print(f"wrote {out / REPORT_MD}, {out / REPORT_JSON} and {out / FIGURE}", flush=True)
+    for seed, why in failed.items():
+        print(f"seed {seed} failed: {why}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _finished(run: Path) -> dict | None:
+    """The run's summary.json if it is a finished one (written at the end of a training), else None."""
+    try:
+        data = json.loads((run / SUMMARY).read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and "best" in data.get("policies", {}) else None
+
+
+def _mismatch(there: Mapping, here: Mapping, defaults: Mapping) -> str | None:
+    """The settings in which a finished run (``there``) differs from ``here``, as text, or None."""
+    wrong = []
+    for key, value in here.items():
+        if key in _NOT_COMPARED:
+            continue
+        theirs = there[key] if key in there else defaults.get(key)  # a run older than the flag: its default
+        if theirs != value:
+            wrong.append(f"{key} {theirs!r} there, {value!r} here")
+    return "; ".join(wrong) or None
+
+
+def _run_serial(jobs: Mapping[int, tuple[list[str], Path]], _address: str | None) -> dict[int, str]:
+    """Run each seed's training in turn in a subprocess; the failed seeds and why. SIGTERM ends it as Ctrl-C does."""
+    failed = {}
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
+    try:
+        for i, (seed, (cmd, log)) in enumerate(jobs.items(), 1):
+            start = time.perf_counter()
+            try:
+                code = _run_logged(cmd, log)
+            except KeyboardInterrupt:
+                print(f"\nseed {seed}: interrupted", file=sys.stderr, flush=True)
+                raise
+            if code != 0:
+                failed[seed] = f"exit code {code}; see {log}"
+            print(f"[{i}/{len(jobs)}] seed {seed}: {'finished' if code == 0 else 'FAILED'} in "
+                  f"{(time.perf_counter() - start) / 60:.1f} min", flush=True)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    return failed
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _run_logged(cmd: list[str], log: Path) -> int:
+    """Run ``cmd`` with its output in ``log``; its exit code. Interrupted (KeyboardInterrupt), the child saves first.
+
+    A Ctrl-C reaches the child as well (one process group) and train.py saves its checkpoint before
+    exiting: this waits for that; an interruption of this process alone is passed on as SIGINT.
+    """
+    with open(log, "w") as fh:
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT)
+        try:
+            return proc.wait()
+        except KeyboardInterrupt:
+            try:
+                proc.wait(timeout=_GRACE_S)
+            except subprocess.TimeoutExpired:
+                proc.send_signal(signal.SIGINT)
+                proc.wait()
+            raise
+
+
+def _ray_job(cmd: list[str], log: str, cwd: str) -> int:
+    """One seed's training in a Ray worker (in ``cwd``, the driver's folder); its exit code."""
+    os.chdir(cwd)
+    return _run_logged(cmd, Path(log))
+
+
+def _run_ray(jobs: Mapping[int, tuple[list[str], Path]], address: str | None) -> dict[int, str]:
+    """Run each seed's training as a Ray task of one CPU; the failed seeds and why (as solvers.sweep does)."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--ray: Ray is not installed; pip install -e '.[ray]'") from None
+    if not jobs:
+        return {}
+    started = not ray.is_initialized()
+    if started:
+        if address:
+            ray.init(address=address)
+        else:
+            ray.init()
+    failed: dict[int, str] = {}
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0, runtime_env={"env_vars": _ONE_THREAD})(_ray_job)
+        pending = {remote.remote(cmd, str(log.resolve()), os.getcwd()): seed for seed, (cmd, log) in jobs.items()}
+        start, done = time.perf_counter(), 0
+        try:
+            while pending:
+                (ref,), _ = ray.wait(list(pending), num_returns=1)
+                seed = pending.pop(ref)
+                try:
+                    code = ray.get(ref)
+                    why = None if code == 0 else f"exit code {code}; see {jobs[seed][1]}"
+                except Exception as exc:  # noqa: BLE001 -- a worker that died (RayTaskError, WorkerCrashedError)
+                    why = f"worker failed: {type(exc).__name__}: {exc}"
+                done += 1
+                if why:
+                    failed[seed] = why
+                print(f"[{done}/{len(jobs)}] seed {seed}: {'FAILED' if why else 'finished'} after "
+                      f"{(time.perf_counter() - start) / 60:.1f} min", flush=True)
+        except KeyboardInterrupt:
+            for ref in pending:  # KeyboardInterrupt in each task: its training saves its checkpoint
+                ray.cancel(ref)
+            ray.wait(list(pending), num_returns=len(pending), timeout=60)
+            raise
+    finally:
+        if started:
+            ray.shutdown()
+    return failed
+
+
+def present_bcd_asse(scenario_path: str | None) -> float:
+    """The present solver's ASSE on a run's scenario (a suite's shipped result, the cache, or a solve)."""
+    from solvers import solve
+    from uav_secure_env.cli import load_scenario
+
+    return solve(load_scenario(scenario_path)).asse
+
+
+def describe_machine() -> str:
+    """``benchmarks/machine.py``'s description of this machine, with the torch and SB3 versions."""
+    import stable_baselines3
+    import torch
+
+    path = ROOT / "benchmarks" / "machine.py"
+    if path.is_file():
+        spec = importlib.util.spec_from_file_location("_benchmarks_machine", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module.describe(torch, stable_baselines3)
+    return (f"machine: {platform.processor() or platform.machine()}; {os.cpu_count()} logical CPUs\n"
+            f"python {platform.python_version()}, torch {torch.__version__}, "
+            f"stable_baselines3 {stable_baselines3.__version__}")
+
+
+def aggregate(out: Path, runs: Mapping[int, Path], *, command: str = "python train.py --seeds",
+              flags: Sequence[str] = (), failed: Mapping[int, str] | None = None, machine: str | None = None,
+              bcd_of: Callable[[str | None], float] | None = None) -> str:
+    """Write ``out/seeds.md``, ``out/seeds.json`` and ``out/learning_curves.png`` for the finished ``runs``.
+
+    ``runs`` maps each seed to its run folder (with ``summary.json`` and ``learning_curve.csv``), all of
+    one kind: trained on one scenario, or over the distribution and graded on a suite. ``bcd_of`` gives
+    the BCD ASSE to grade a scenario path's runs against (None: the paper's; default
+    :func:`present_bcd_asse`); ``machine`` defaults to :func:`describe_machine`. Returns the markdown.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    failed = dict(failed or {})
+    summaries = {s: json.loads((Path(run) / SUMMARY).read_text()) for s, run in sorted(runs.items())}
+    if not summaries:
+        raise ValueError("aggregate: no finished run")
+    kinds = {"suite" in d for d in summaries.values()}
+    if len(kinds) != 1:
+        raise ValueError("aggregate: the runs mix training on one scenario with training over the distribution")
+    machine = describe_machine() if machine is None else machine
+    seeds = list(summaries)
+    head = [f"# `{' '.join(['python train.py', *flags])}` over seeds {', '.join(map(str, seeds))}", "", machine, ""]
+    if kinds == {True}:
+        text, report, y = _suite_report(summaries, runs, head)
+        ylabel = f"{report['suite']} score (% of BCD, 0 if infeasible)"
+        curves = {s: _curve(Path(runs[s]), lambda row: float(row["score"])) for s in seeds}
+    else:
+        text, report, bcd = _paper_report(summaries, runs, head, bcd_of or present_bcd_asse)
+        ylabel = f"ASSE, % of BCD's {bcd:.4f} bps/Hz"
+        curves = {s: _curve(Path(runs[s]), lambda row: _paper_point(row, bcd)) for s in seeds}
+    for seed, why in failed.items():
+        text.append(f"seed {seed}: failed ({why}), not in the table")
+    text += ["", f"![learning curves over seeds]({FIGURE})"]
+    md = "\n".join(text) + "\n"
+    _plot(out / FIGURE, curves, ylabel, head[0][2:])
+    atomic_write_text(out / REPORT_MD, md)
+    atomic_write_text(out / REPORT_JSON, json.dumps(
+        {"machine": machine, "command": command, "train_flags": list(flags), **report,
+         "failed": {str(s): why for s, why in failed.items()}}, indent=2) + "\n")
+    return md
+
+
+def _pct(r: float | None) -> str:
+    return "n/a" if r is None else f"{100 * r:.1f}"
+
+
+def _steps(run: Path, summary: dict) -> int:
+    """The steps the run's final/ learnt from (its settings), else the run's step budget."""
+    try:
+        return int(json.loads((run / "final" / "settings.json").read_text())["num_timesteps"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return int(summary["args"]["total_timesteps"])
+
+
+def _paper_report(summaries: dict, runs: Mapping[int, Path], head: list[str], bcd_of) -> tuple[list, dict, float]:
+    scenarios = {d["args"].get("scenario") for d in summaries.values()}
+    if len(scenarios) != 1:
+        raise ValueError(f"aggregate: the runs were trained on different scenarios ({sorted(map(str, scenarios))})")
+    scenario = scenarios.pop()
+    bcd = float(bcd_of(scenario))
+    ratio = lambda asse: asse / bcd if bcd > 0 else None  # noqa: E731
+    rows = []
+    for seed, d in summaries.items():
+        best, final = d["policies"]["best"], d["policies"]["final"]
+        rows.append({"seed": seed, "run": str(runs[seed]), "best_asse": best["asse"], "best_ratio": ratio(best["asse"]),
+                     "best_feasible": bool(best["feasible"]), "best_violations": best["violations"],
+                     "final_asse": final["asse"], "final_ratio": ratio(final["asse"]),
+                     "final_feasible": bool(final["feasible"]), "final_violations": final["violations"],
+                     "scenario": scenario, "bcd_asse": bcd, "bcd_asse_at_training": d["policies"]["bcd"]["asse"],
+                     "train_min": d["train_s"] / 60, "steps": _steps(Path(runs[seed]), d)})
+    at_training = sorted({round(r["bcd_asse_at_training"], 4) for r in rows})
+    then = "" if at_training == [round(bcd, 4)] else \
+        f"; the runs trained against {', '.join(f'{b:.4f}' for b in at_training)}"
+    lines = head + [f"Graded against BCD's {bcd:.4f} bps/Hz on {scenario or 'the paper scenario'} (the present "
+                    f"solver{then}).", "",
+                    "| seed | best/ % of BCD | best/ feasible | final % of BCD | final feasible | training (min) "
+                    "| steps |",
+                    "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['seed']} | {_pct(r['best_ratio'])} | {r['best_feasible']} | {_pct(r['final_ratio'])} | "
+                     f"{r['final_feasible']} | {r['train_min']:.1f} | {r['steps']:,} |")
+    graded = [r["best_ratio"] for r in rows if r["best_feasible"] and r["best_ratio"] is not None]
+    summary = summarize(graded) if len(graded) >= 2 else None
+    lines.append("")
+    if summary is not None:
+        lines.append(f"best/ over {summary.n} feasible seeds of {len(rows)}: mean {_pct(summary.mean)} %, "
+                     f"min {_pct(summary.min)} %, max {_pct(summary.max)} %, IQM {_pct(summary.iqm)} % "
+                     f"(bootstrap 95 % CI {_pct(summary.iqm_ci_low)}-{_pct(summary.iqm_ci_high)} %)")
+    else:
+        lines.append(f"best/ feasible in {len(graded)} seed(s) of {len(rows)}: too few for statistics over seeds")
+    for r in rows:
+        if not r["best_feasible"]:
+            lines.append(f"seed {r['seed']}: no feasible evaluation; best/ violates {r['best_violations']}")
+    report = {"kind": "scenario", "scenario": scenario, "bcd_asse": bcd, "seeds": rows,
+              "summary_of": "best_ratio of the seeds whose best/ is feasible",
+              "summary": summary.to_dict() if summary else None}
+    return lines, report, bcd
+
+
+def _paper_point(row: dict, bcd: float) -> float:
+    """A paper-scenario evaluation's ASSE over the present BCD's (the curve's own ratio without an asse column)."""
+    if row.get("asse") not in (None, "") and bcd > 0:
+        return float(row["asse"]) / bcd
+    return float(row["ratio_to_bcd"])
+
+
+def _suite_report(summaries: dict, runs: Mapping[int, Path], head: list[str]) -> tuple[list, dict, None]:
+    suites = {d["suite"] for d in summaries.values()}
+    ids = {tuple(sorted(d["policies"]["best"]["ratios"])) for d in summaries.values()}
+    if len(suites) != 1 or len(ids) != 1:
+        raise ValueError(f"aggregate: the runs were graded on different suites ({sorted(suites)})")
+    suite, ids = suites.pop(), list(ids.pop())
+    rows = []
+    for seed, d in summaries.items():
+        best, final = d["policies"]["best"], d["policies"]["final"]
+        scores = {k: float(best["ratios"][k] or 0.0) if best["feasible_by_scenario"][k] else 0.0 for k in ids}
+        rows.append({"seed": seed, "run": str(runs[seed]), "suite": suite, "scenarios": len(ids),
+                     "best_feasible": int(best["feasible"]), "best_score": best["score"],
+                     "best_mean_ratio_feasible": best["mean_ratio_feasible"], "final_feasible": int(final["feasible"]),
+                     "final_score": final["score"], "final_mean_ratio_feasible": final["mean_ratio_feasible"],
+                     "train_min": d["train_s"] / 60, "steps": _steps(Path(runs[seed]), d), "best_scores": scores})
+    n = len(ids)
+    lines = head + [f"Graded on suite {suite} ({n} scenarios) against its BCD results; score: the mean ratio to BCD "
+                    "with 0 for an infeasible plan.", "",
+                    "| seed | best/ feasible | best/ score (% of BCD) | best/ mean % of BCD, feasible plans | "
+                    "final feasible | final score | training (min) | steps |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['seed']} | {r['best_feasible']}/{n} | {_pct(r['best_score'])} | "
+                     f"{_pct(r['best_mean_ratio_feasible'])} | {r['final_feasible']}/{n} | {_pct(r['final_score'])} | "
+                     f"{r['train_min']:.1f} | {r['steps']:,} |")
+    lines.append("")
+    summary = feasible = None
+    if len(rows) >= 2:
+        summary = summarize_tasks([[r["best_scores"][k] for k in ids] for r in rows])
+        counts = [r["best_feasible"] for r in rows]
+        feasible = {"mean": float(np.mean(counts)), "min": min(counts), "max": max(counts)}
+        lines.append(f"best/ over {len(rows)} seeds: feasible on {feasible['mean']:.1f} of {n} scenarios on average "
+                     f"(min {feasible['min']}, max {feasible['max']}); score mean {_pct(summary.mean)} %, "
+                     f"min {_pct(summary.min)} %, max {_pct(summary.max)} %; IQM of the {len(rows) * n} (seed, "
+                     f"scenario) scores {_pct(summary.iqm)} % (stratified bootstrap 95 % CI "
+                     f"{_pct(summary.iqm_ci_low)}-{_pct(summary.iqm_ci_high)} %)")
+    else:
+        lines.append("one seed: too few for statistics over seeds")
+    report = {"kind": "suite", "suite": suite, "scenario_ids": ids, "seeds": rows,
+              "summary_of": "best/ scores per (seed, scenario): the ratio to BCD, 0 for an infeasible plan; mean, "
+                            "min and max over the seeds' mean scores, IQM over all, stratified bootstrap CI",
+              "summary": summary.to_dict() if summary else None, "feasible": feasible}
+    return lines, report, None
+
+
+def _curve(run: Path, value: Callable[[dict], float]) -> tuple[np.ndarray, np.ndarray]:
+    """The run's learning curve (steps, value); of several rows at one step count the last (a resumed run's)."""
+    points: dict[int, float] = {}
+    try:
+        with open(run / "learning_curve.csv", newline="") as fh:
+            for row in csv.DictReader(fh):
+                try:
+                    points[int(row["timesteps"])] = value(row)
+                except (KeyError, TypeError, ValueError):
+                    continue
+    except OSError:
+        pass
+    steps = np.array(sorted(points), dtype=float)
+    return steps, np.array([points[int(s)] for s in steps], dtype=float)
+
+
+def _band(curves: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Steps and the [25, 50, 75] percentiles over seeds, on the steps of every curve within the common range."""
+    usable = [(x, y) for x, y in curves.values() if x.size and np.all(np.isfinite(y))]
+    if len(usable) < 2:
+        return None
+    lo, hi = max(x[0] for x, _ in usable), min(x[-1] for x, _ in usable)
+    grid = np.unique(np.concatenate([x for x, _ in usable]))
+    grid = grid[(grid >= lo) & (grid <= hi)]
+    if grid.size == 0:
+        return None
+    ys = np.array([np.interp(grid, x, y) for x, y in usable])
+    return grid, np.percentile(ys, [25, 50, 75], axis=0)
+
+
+def _plot(path: Path, curves: Mapping[int, tuple[np.ndarray, np.ndarray]], ylabel: str, title: str) -> None:
+    """Every seed's curve (thin) and the median with the interquartile band over seeds, written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
+    try:
+        for seed, (x, y) in curves.items():
+            if x.size:
+                ax.plot(x, 100 * y, lw=0.8, alpha=0.55, label=f"seed {seed}")
+        band = _band(curves)
+        if band is not None:
+            grid, (q1, med, q3) = band
+            ax.fill_between(grid, 100 * q1, 100 * q3, color="k", alpha=0.15, lw=0, label="interquartile range")
+            ax.plot(grid, 100 * med, color="k", lw=2.0, label="median over seeds")
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title if len(title) <= 70 else title[:67] + "...", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2 if len(curves) > 6 else 1, loc="best")
+        fig.tight_layout()
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        fig.savefig(tmp, format="png")
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
