@@ -269,7 +269,8 @@ def build_model(args: Args, scenario, run_dir: Path, randomizer: ScenarioRandomi
                             randomizer=randomizer, config=env_config)
         if (src / VECNORMALIZE_FILE).is_file():
             venv = load_vec_normalize(src, venv.venv)
-        model = load_model(src, args.algo, scenario, env=venv, tensorboard_log=str(run_dir / "tb"))
+        residual = env_config is not None and env_config.residual_to != "none"  # a longer observation
+        model = load_model(src, args.algo, scenario, residual, env=venv, tensorboard_log=str(run_dir / "tb"))
         return model, cfg
     venv = make_vec_env(scenario, args.n_envs, args.seed, gamma=cfg.gamma, vectorization=args.vec_env,
                         randomizer=randomizer, config=env_config)

@@ -1,14 +1,16 @@
 """Reinforcement-learning agents (PPO, SAC via Stable-Baselines3) for ``DualUAVSecure-v0``.
 
 ``train.py`` trains them; a saved agent is a folder (model, normalisation, scenario, settings)
-that :class:`TrainedAgent` loads and plays with SB3's ``predict`` interface.
+that :class:`TrainedAgent` loads and plays with SB3's ``predict`` interface (its deterministic actions
+through :class:`FastPolicy`, bit for bit SB3's, several times faster).
 """
 
 from .agent import AgentError, TrainedAgent, save_agent
 from .config import ALGORITHMS, PPOConfig, SACConfig, config_for
 from .evaluation import Episode, play
+from .fast_policy import FastPolicy
 from .factory import VECTORIZATIONS, make_env, make_vec_env
 from .sb3_vector import SB3VectorEnv
 
-__all__ = ["ALGORITHMS", "AgentError", "Episode", "PPOConfig", "SACConfig", "SB3VectorEnv", "TrainedAgent",
+__all__ = ["ALGORITHMS", "AgentError", "Episode", "FastPolicy", "PPOConfig", "SACConfig", "SB3VectorEnv", "TrainedAgent",
            "VECTORIZATIONS", "config_for", "make_env", "make_vec_env", "play", "save_agent"]

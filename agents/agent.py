@@ -162,7 +162,7 @@ def read_agent_folder(folder: str | os.PathLike) -> tuple[Path, dict[str, Any], 
     norm = None
     if (src / NORMALIZATION_FILE).exists():
         norm = _check_normalization(read_json(src / NORMALIZATION_FILE, "agent normalization", AgentError),
-                                    src / NORMALIZATION_FILE, scenario.n_gds)
+                                    src / NORMALIZATION_FILE, scenario.n_gds, _residual(settings))
     return src, settings, scenario, norm
 
 
@@ -177,12 +177,18 @@ def _check_env_config(value, path: Path) -> dict:
         raise AgentError(f"agent settings file {path}: env_config: {exc}") from None
 
 
-def observation_size(n_gds: int) -> int:
-    return observation_layout(n_gds)["rmin_progress"].stop
+def observation_size(n_gds: int, residual: bool = False) -> int:
+    """The observation size for K GDs (with the heuristic's entries of ``EnvConfig.residual_to``)."""
+    return max(s.stop for s in observation_layout(n_gds, residual).values())
 
 
-def _check_normalization(norm, path: Path, n_gds: int) -> dict:
-    size = observation_size(n_gds)
+def _residual(settings: dict) -> bool:
+    """Whether an agent folder's settings say it was trained with ``residual_to`` (its observation has the entries)."""
+    return (settings.get("env_config") or {}).get("residual_to", "none") != "none"
+
+
+def _check_normalization(norm, path: Path, n_gds: int, residual: bool = False) -> dict:
+    size = observation_size(n_gds, residual)
     if not isinstance(norm, dict):
         raise AgentError(f"agent normalization file {path}: expected a JSON object, got {type(norm).__name__}")
     missing = [k for k in ("mean", "var", "epsilon", "clip_obs") if k not in norm]
@@ -207,15 +213,16 @@ def _check_normalization(norm, path: Path, n_gds: int) -> dict:
     return norm
 
 
-def load_model(src: Path, algo: str, scenario: Scenario, **kwargs):
-    """SB3's ``load`` of ``src/model.zip`` as ``algo``, with a damaged or mismatched file as :class:`AgentError`."""
+def load_model(src: Path, algo: str, scenario: Scenario, residual: bool = False, **kwargs):
+    """SB3's ``load`` of ``src/model.zip`` as ``algo``, with a damaged or mismatched file as :class:`AgentError`
+    (``residual``: trained with ``EnvConfig.residual_to``, whose observation is longer)."""
     path = src / MODEL_FILE
     try:
         model = _MODELS[algo].load(path, device="cpu", **kwargs)
     except _LOAD_ERRORS as exc:
         raise AgentError(f"agent model {path}: cannot load it as a {algo.upper()} model "
                          f"({type(exc).__name__}: {_first_line(exc)})") from None
-    obs, act = observation_size(scenario.n_gds), action_size(scenario.n_gds)
+    obs, act = observation_size(scenario.n_gds, residual), action_size(scenario.n_gds)
     if model.observation_space.shape != (obs,) or model.action_space.shape != (act,):
         raise AgentError(f"agent model {path}: built for observations {model.observation_space.shape} and actions "
                          f"{model.action_space.shape}, but the scenario has K = {scenario.n_gds} GDs "
@@ -278,7 +285,7 @@ class TrainedAgent:
     def load(cls, folder: str | os.PathLike) -> "TrainedAgent":
         """Load a saved agent; a missing, damaged or mismatched file raises :class:`AgentError` naming it."""
         src, settings, scenario, norm = read_agent_folder(folder)
-        model = load_model(src, settings["algo"], scenario)
+        model = load_model(src, settings["algo"], scenario, _residual(settings))
         return cls(model, scenario, settings, norm, Path(folder))
 
     @property

@@ -27,7 +27,8 @@ that fails is reported and the others are still aggregated.
   mean, min and max of the seeds' feasible counts and scores, and the IQM of all (seed, scenario)
   scores with its stratified bootstrap 95 % interval (:func:`agents.stats.summarize_tasks`). These
   ratios are the runs' own, against the val suite's shipped BCD results (a summary keeps the ratios,
-  not the ASSE). The curve is the evaluations' val score.
+  not the ASSE). The curve is the evaluations' val score. Then the held-out grade: each seed's
+  ``best/`` played on the ``test`` suite, which training never draws (:func:`held_out_grades`).
 
 The same seed on the same machine and library build reproduces a run bit for bit; on another CPU
 torch and BLAS round differently in the last digits and PPO amplifies that into another policy,
@@ -137,7 +138,8 @@ def train_seeds(seeds: Sequence[int], flags: Sequence[str], out: Path, settings:
     finished = {s: run for s, run in runs.items() if s not in failed}
     if finished:
         command = " ".join(["python train.py", "--seeds", *map(str, seeds), "--out", str(out), *flags])
-        text = aggregate(out, finished, command=command, flags=list(flags), failed=failed)
+        text = aggregate(out, finished, command=command, flags=list(flags), failed=failed,
+                         held_out="test" if settings["randomize"] else None)
         print(text)
         print(f"wrote {out / REPORT_MD}, {out / REPORT_JSON} and {out / FIGURE}", flush=True)
     for seed, why in failed.items():
@@ -293,13 +295,16 @@ def describe_machine() -> str:
 
 def aggregate(out: Path, runs: Mapping[int, Path], *, command: str = "python train.py --seeds",
               flags: Sequence[str] = (), failed: Mapping[int, str] | None = None, machine: str | None = None,
-              bcd_of: Callable[[str | None], float] | None = None) -> str:
+              bcd_of: Callable[[str | None], float] | None = None, held_out: str | None = None) -> str:
     """Write ``out/seeds.md``, ``out/seeds.json`` and ``out/learning_curves.png`` for the finished ``runs``.
 
     ``runs`` maps each seed to its run folder (with ``summary.json`` and ``learning_curve.csv``), all of
     one kind: trained on one scenario, or over the distribution and graded on a suite. ``bcd_of`` gives
     the BCD ASSE to grade a scenario path's runs against (None: the paper's; default
-    :func:`present_bcd_asse`); ``machine`` defaults to :func:`describe_machine`. Returns the markdown.
+    :func:`present_bcd_asse`); ``machine`` defaults to :func:`describe_machine`. With ``held_out`` (a suite
+    name, ``"test"`` for ``train.py --seeds --randomize``), the distribution runs' ``best/`` agents are also
+    played on that suite and graded against its shipped BCD results (:func:`held_out_grades`): the
+    held-out grade, next to the val scores the runs were selected on. Returns the markdown.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -315,6 +320,9 @@ def aggregate(out: Path, runs: Mapping[int, Path], *, command: str = "python tra
     head = [f"# `{' '.join(['python train.py', *flags])}` over seeds {', '.join(map(str, seeds))}", "", machine, ""]
     if kinds == {True}:
         text, report, y = _suite_report(summaries, runs, head)
+        if held_out is not None:
+            lines, report["held_out"] = held_out_grades(runs, held_out)
+            text += [""] + lines
         ylabel = f"{report['suite']} score (% of BCD, 0 if infeasible)"
         curves = {s: _curve(Path(runs[s]), lambda row: float(row["score"])) for s in seeds}
     else:
@@ -439,6 +447,46 @@ def _suite_report(summaries: dict, runs: Mapping[int, Path], head: list[str]) ->
                             "min and max over the seeds' mean scores, IQM over all, stratified bootstrap CI",
               "summary": summary.to_dict() if summary else None, "feasible": feasible}
     return lines, report, None
+
+
+def held_out_grades(runs: Mapping[int, Path], suite_name: str) -> tuple[list[str], dict]:
+    """Each run's ``best/`` played on every scenario of ``suite_name`` against its shipped BCD results: per seed the
+    feasible count, the mean ratio over the feasible plans, the worst, the score (0 for an infeasible plan) and
+    the decision time; then the IQM of the (seed, scenario) scores with its stratified bootstrap 95 % CI."""
+    from solvers import solve
+    from uav_secure_env.suites import load_suite
+
+    from .agent import TrainedAgent
+    from .evaluation import grade_on_suite
+
+    suite = load_suite(suite_name)
+    bcd = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # the suite's shipped results
+    ids = sorted(bcd)
+    n = len(ids)
+    rows = []
+    for seed, run in sorted(runs.items()):
+        grade = grade_on_suite(TrainedAgent.load(Path(run) / "best"), suite.scenarios, bcd)
+        scores = {k: float(grade.ratios[k] or 0.0) if grade.feasible[k] else 0.0 for k in ids}
+        rows.append({"seed": seed, "feasible": grade.n_feasible, "score": grade.score,
+                     "mean_ratio_feasible": grade.mean_graded, "worst": list(grade.worst) if grade.worst else None,
+                     "scores": scores})
+    lines = [f"Held out: `best/` of each seed on suite {suite.name} ({n} scenarios, never drawn in training), against "
+             "its shipped BCD results.", "",
+             "| seed | feasible | mean % of BCD, feasible plans | worst feasible (scenario) | score (% of BCD) |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        worst = "n/a" if r["worst"] is None else f"{_pct(r['worst'][1])} ({r['worst'][0]})"
+        lines.append(f"| {r['seed']} | {r['feasible']}/{n} | {_pct(r['mean_ratio_feasible'])} | {worst} | "
+                     f"{_pct(r['score'])} |")
+    summary = None
+    if len(rows) >= 2:
+        summary = summarize_tasks([[r["scores"][k] for k in ids] for r in rows])
+        lines += ["", f"{suite.name} over {len(rows)} seeds: score mean {_pct(summary.mean)} %, min {_pct(summary.min)} "
+                      f"%, max {_pct(summary.max)} %; IQM of the {len(rows) * n} (seed, scenario) scores "
+                      f"{_pct(summary.iqm)} % (stratified bootstrap 95 % CI {_pct(summary.iqm_ci_low)}-"
+                      f"{_pct(summary.iqm_ci_high)} %)"]
+    return lines, {"suite": suite.name, "scenario_ids": ids, "seeds": rows,
+                   "summary": summary.to_dict() if summary else None}
 
 
 def _curve(run: Path, value: Callable[[dict], float]) -> tuple[np.ndarray, np.ndarray]:

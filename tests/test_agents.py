@@ -293,3 +293,41 @@ def test_randomized_training_is_graded_and_selected_on_the_val_suite(tmp_path):
     res = subprocess.run([sys.executable, "train.py", "--randomize", "--scenario", str(scen), "--quick"],
                          capture_output=True, text=True)
     assert res.returncode == 2 and res.stderr.strip().startswith("error: --randomize")
+
+
+#: The floor of the shipped generalist's mean ratio to BCD on the first 16 ``test`` scenarios: below each of
+#: the README's three seeds on them, with room for rounding across machines.
+GENERAL_FLOOR = 0.87
+
+
+def test_shipped_generalist_replays_its_val_grade_and_holds_on_held_out_scenarios():
+    """models/ppo-general, the best/ of `python train.py --randomize --enforce-budgets --gd-order x --residual-to
+    tour` (seed 0 of the README's generalist table), a correction to the loitering-tour heuristic.
+
+    It plays in the configuration it was trained in (settings.env_config); its grade on the 16 val scenarios
+    replays the evaluation that chose it as best/ to REPLAY_REL; on the first 16 held-out test scenarios
+    every plan is feasible, the mean ratio to BCD is at least GENERAL_FLOOR and above the heuristic's.
+    """
+    from pathlib import Path
+
+    from agents.evaluation import grade_on_suite
+    from solvers import solve
+    from uav_secure_env import score_plan
+    from uav_secure_env.policies import tour_plan
+    from uav_secure_env.suites import load_suite
+
+    agent = TrainedAgent.load(Path(__file__).parents[1] / "models" / "ppo-general")
+    config = agent.env_config
+    assert (config.enforce_budgets, config.gd_order, config.residual_to) == (True, "x", "tour")
+    val = load_suite("val")
+    grade = grade_on_suite(agent, val.scenarios, {k: solve(s).asse for k, s in val.scenarios.items()})
+    best = agent.settings["best_eval"]
+    assert grade.n_feasible == best["suite_feasible"] == len(val.scenarios)
+    assert grade.score == pytest.approx(best["score"], rel=REPLAY_REL)
+    test = dict(list(load_suite("test").scenarios.items())[:16])
+    bcd = {k: solve(s).asse for k, s in test.items()}
+    held_out = grade_on_suite(agent, test, bcd)
+    tour = np.mean([score_plan(s, tour_plan(s)).asse / bcd[k] for k, s in test.items()])
+    assert held_out.n_feasible == 16, held_out.feasible
+    assert held_out.mean_graded >= GENERAL_FLOOR
+    assert held_out.mean_graded > tour

@@ -202,3 +202,33 @@ def test_separation_removes_the_end_of_flight_breach():
     zu, zj = core.keep_apart(c, u, j, u_next, j_next, tuple(s.e_track[-1]), 1, [0.0, 0.0, 0.0, 0.0])
     assert math.hypot(10.0, zj - zu) >= 15.0 - 1e-9
     assert 30.0 <= zu <= 40.0 and 45.0 <= zj <= 60.0  # U can still land at 30 m, J at 50 m, in one move
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-150, 150), st.floats(-60, 60), st.floats(0, 2 * math.pi), st.floats(0.0, 1.0), st.integers(2, 30),
+       st.floats(0.0, 1.0))
+def test_the_projected_move_fits_and_lies_at_the_boundary(cx, cy, heading, speed, left, slack):
+    """Where the proposal breaks the budget, the move found fits it and lies within 1e-6 of the segment's length of
+    the boundary (the point 1e-6 further towards the proposal does not fit)."""
+    tx, ty, v_star = 200.0, 0.0, C.v_star_u
+    if math.hypot(tx - cx, ty - cy) > left * 25.0:
+        return
+    px, py = cx + 25.0 * speed * math.cos(heading), cy + 25.0 * speed * math.sin(heading)
+    if math.hypot(tx - px, ty - py) > left * 25.0:
+        return
+
+    def cost(x, y):
+        return (power(math.hypot(x - cx, y - cy) / DT)
+                + budgets.energy_to_go(math.hypot(tx - x, ty - y), left, DT, ROTOR, v_star))
+
+    sx, sy = budgets.safe_horizontal_step(cx, cy, tx, ty, px, py, left, DT, v_star)
+    least, proposed = cost(sx, sy), cost(px, py)
+    if proposed <= least * (1 + 1e-9):
+        return
+    energy = least + slack * (proposed - least) * 0.999  # between the safe point's cost and the proposal's
+    x, y = budgets.project_horizontal_energy(cx, cy, px, py, tx, ty, energy, left, DT, ROTOR, v_star)
+    assert cost(x, y) <= energy * (1 + 1e-12)  # (the test rounds hypot, the function sqrt: the last digit)
+    t = math.hypot(x - sx, y - sy) / max(math.hypot(px - sx, py - sy), 1e-300)  # from the safe point to the proposal
+    closer = t + 1e-6
+    if closer < 1.0:
+        assert cost(sx + closer * (px - sx), sy + closer * (py - sy)) > energy

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import uav_secure_env  # noqa: F401
-from uav_secure_env import Scenario, ScenarioRandomizer, score_plan
+from uav_secure_env import Scenario, ScenarioRandomizer, observation_layout, score_plan
 from uav_secure_env.policies import tour_plan
 
 PAPER = Scenario.paper_default()
@@ -54,3 +54,18 @@ def test_a_correction_moves_the_uav_and_overrules_the_schedule():
     np.testing.assert_allclose(env.unwrapped._u[:2], tour.u[0, :2] + v * PAPER.slot_s, rtol=0, atol=1e-9)
     with pytest.raises(ValueError, match="residual_to: fixed when the environment is made"):
         env.reset(options={"config": {"residual_to": "none"}})
+
+
+def test_the_observation_carries_the_heuristics_next_move_and_powers():
+    env = gym.make("DualUAVSecure-v0", config={"residual_to": "tour"})
+    lay = observation_layout(4, residual=True)
+    assert env.observation_space.shape == (lay["base_powers"].stop,) == (41,)
+    obs, _ = env.reset(seed=0)
+    tour = tour_plan(PAPER)
+    for n in range(3):
+        step = tour.u[n + 1] - tour.u[n]
+        np.testing.assert_allclose(obs[lay["base_u"]], [step[0] / 200.0, step[1] / 200.0, step[2] / 60.0], atol=1e-6)
+        np.testing.assert_allclose(obs[lay["base_powers"]], [2 * tour.p_gd[n] / PAPER.p_gd_max_w - 1,
+                                                             2 * tour.p_j[n] / PAPER.p_j_max_w - 1], atol=1e-6)
+        assert env.observation_space.contains(obs)
+        obs, *_ = env.step(np.zeros(13, dtype=np.float32))

@@ -293,3 +293,26 @@ def test_train_py_seeds_end_to_end(tmp_path, monkeypatch):
     before = data["seeds"]
     assert train.main(cmd[2:]) == 0
     assert json.loads((out / "seeds.json").read_text())["seeds"] == before
+
+
+def test_held_out_grades_play_each_seeds_best_agent_on_the_suite(tmp_path):
+    """The held-out table of a distribution aggregate: each run's best/ graded on a suite, as grade_on_suite does."""
+    import shutil
+
+    from agents import TrainedAgent
+    from agents.evaluation import grade_on_suite
+    from solvers import solve
+    from uav_secure_env.suites import load_suite
+
+    runs = {}
+    for seed in (0, 1):
+        runs[seed] = tmp_path / f"run{seed}"
+        shutil.copytree(Path(__file__).resolve().parents[1] / "models" / "ppo", runs[seed] / "best")
+    lines, report = seeds_mod.held_out_grades(runs, "val")
+    suite = load_suite("val")
+    expected = grade_on_suite(TrainedAgent.load(runs[0] / "best"), suite.scenarios,
+                              {k: solve(s).asse for k, s in suite.scenarios.items()})
+    assert [r["feasible"] for r in report["seeds"]] == [expected.n_feasible] * 2
+    assert report["seeds"][0]["score"] == expected.score
+    assert report["summary"]["iqm"] == pytest.approx(iqm([[v] for v in report["seeds"][0]["scores"].values()] * 2))
+    assert any(line.startswith("| 1 |") for line in lines)

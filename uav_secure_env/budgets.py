@@ -22,7 +22,8 @@ state that has ``E`` left can always be completed within the budget. The project
 invariant: a proposed next position ``q'`` (already within the speed and endpoint discs) stands if
 ``P(|q' - q| / dt) + E(|q^F - q'|, m)`` fits in what is left; otherwise it moves along the segment
 towards the safe point of :func:`safe_horizontal_step` (the least-energy move, which fits whenever
-the invariant held) to the first point found that fits, by :data:`BISECTION_STEPS` bisections. Both
+the invariant held) to the first point found that fits, by :data:`FALSE_POSITION_STEPS` steps of regula
+falsi that keep a point that fits. Both
 discs are convex, so the result keeps the speed and endpoint constraints. Where even the safe point
 does not fit (a scenario whose budget admits no flight, or a state reached without the projection),
 the safe point is taken: it spends the least.
@@ -57,13 +58,14 @@ import numpy as np
 from . import physics
 from .xp import namespace
 
-__all__ = ["BISECTION_STEPS", "minimum_power_speed", "horizontal_power_is_convex_above_minimum", "energy_to_go",
+__all__ = ["FALSE_POSITION_STEPS", "minimum_power_speed", "horizontal_power_is_convex_above_minimum", "energy_to_go",
            "safe_horizontal_step", "project_horizontal_energy", "vertical_energy_interval", "interference_scale",
            "vertical_interval", "separate_vertically"]
 
-#: Bisections of the segment from a proposal to the safe point: 2^-30 of its length (at most 2 V_xy dt,
-#: 50 m by default) is 5e-8 m.
-BISECTION_STEPS = 30
+#: Regula-falsi steps (Illinois variant) on the segment from a proposal to the safe point: the kept end fits the
+#: budget after any number of steps; 12 put it within about 1e-9 of the segment's length (50 m at most by default)
+#: of the boundary on the power curves of this model (tests/test_budgets.py measures it).
+FALSE_POSITION_STEPS = 12
 
 
 @lru_cache(maxsize=256)
@@ -161,11 +163,21 @@ def project_horizontal_energy(cx, cy, px, py, tx, ty, energy_left, intervals_lef
     if not xp.any(over):
         return px, py
     sx, sy = safe_horizontal_step(cx, cy, tx, ty, px, py, intervals_left, slot_s, v_star)
-    lo, hi = 0.0 * cx, 1.0 + 0.0 * cx  # fractions of the way from the proposal to the safe point
-    for _ in range(BISECTION_STEPS):
-        mid = (lo + hi) / 2.0
-        fits = cost(px + mid * (sx - px), py + mid * (sy - py)) <= energy_left
-        hi, lo = xp.where(fits, mid, hi), xp.where(fits, lo, mid)
+    # the excess f(t) = cost - energy_left along the segment, t = 0 at the proposal (f > 0) and 1 at the safe
+    # point; regula falsi with the Illinois step keeps a bracket [lo: f > 0, hi: f <= 0] and returns hi
+    lo, hi = 0.0 * cx, 1.0 + 0.0 * cx
+    f_lo = cost(px, py) - energy_left
+    f_hi = cost(sx, sy) - energy_left
+    side = 0.0 * cx  # which end the last steps kept: -1 lo, +1 hi (Illinois halves the kept end's value)
+    for _ in range(FALSE_POSITION_STEPS):
+        t = xp.where(f_lo - f_hi > 0.0, lo + (hi - lo) * f_lo / xp.maximum(f_lo - f_hi, 1e-300), (lo + hi) / 2.0)
+        t = xp.minimum(xp.maximum(t, lo + (hi - lo) * 1e-3), hi - (hi - lo) * 1e-3)  # strictly inside
+        f = cost(px + t * (sx - px), py + t * (sy - py)) - energy_left
+        fits = f <= 0.0
+        f_lo = xp.where(fits, xp.where(side < 0.0, f_lo / 2.0, f_lo), f)
+        f_hi = xp.where(fits, f, xp.where(side > 0.0, f_hi / 2.0, f_hi))
+        side = xp.where(fits, -1.0, 1.0)
+        lo, hi = xp.where(fits, lo, t), xp.where(fits, t, hi)
     x, y = px + hi * (sx - px), py + hi * (sy - py)
     # hi = 1 (the safe point) where nothing on the segment fits; exactly sx there (no rounding of p + (s - p))
     x, y = xp.where(hi >= 1.0, sx, x), xp.where(hi >= 1.0, sy, y)

@@ -18,10 +18,13 @@ from .scenario import Scenario
 __all__ = ["DualUAVSecureEnv", "observation_layout", "validated_action"]
 
 
-def observation_layout(n_gds: int) -> dict[str, slice]:
-    """Name -> slice of the observation vector for K GDs (see the class docstring)."""
+def observation_layout(n_gds: int, residual: bool = False) -> dict[str, slice]:
+    """Name -> slice of the observation vector for K GDs (see the class docstring); ``residual``: with the
+    heuristic's entries of ``EnvConfig.residual_to``."""
     sizes = [("time_left", 1), ("u", 3), ("j", 3), ("e_now", 3), ("e_next", 3), ("u_to_gd", 2 * n_gds),
              ("j_to_pu", 2), ("energy_left", 4), ("power_left", 2), ("rmin_progress", n_gds)]
+    if residual:
+        sizes += [("base_u", 3), ("base_j", 3), ("base_powers", 2)]
     layout, start = {}, 0
     for name, size in sizes:
         layout[name] = slice(start, start + size)
@@ -65,7 +68,7 @@ class DualUAVSecureEnv(gym.Env):
     (:func:`~uav_secure_env.core.residual_action`): zeros replay :func:`~uav_secure_env.policies.tour_plan`.
 
     ## Observation space
-    ``Box(float32)`` of size 21 + 3K (positions relative to the origin, divided by
+    ``Box(float32)`` of size 21 + 3K, 29 + 3K with ``residual_to`` (positions relative to the origin, divided by
     ``config.position_scale_m``; altitudes mapped so that [H_min, H_max] is [-1, 1]):
 
     | slice          | observation                                                        | range        |
@@ -78,6 +81,8 @@ class DualUAVSecureEnv(gym.Env):
     | energy_left    | fraction of U's and J's horizontal and vertical energy left        | [-1, 1]      |
     | power_left     | fraction of the GDs' and J's average-power budget left             | [0, 1]       |
     | rmin_progress  | each GD's secrecy SE so far divided by N R_min, capped at 1        | [0, 1]       |
+    | base_u, base_j | with ``residual_to``: the heuristic's next position minus the UAV's | scaled       |
+    | base_powers    | with ``residual_to``: the heuristic's GD and J power action entries  | [-1, 1]      |
 
     The GDs of ``u_to_gd`` and ``rmin_progress`` (and the scheduling scores of the action) come in
     ``config.gd_order``: the scenario's numbering by default, or by ascending x.
@@ -130,7 +135,7 @@ class DualUAVSecureEnv(gym.Env):
         self.config = _as_config(config, EnvConfig())
         self.randomizer = randomizer
         k = self.scenario.n_gds
-        self._layout = observation_layout(k)
+        self._layout = observation_layout(k, self.config.residual_to != "none")
         self.action_space = spaces.Box(-1.0, 1.0, (actions.action_size(k),), dtype=np.float32)
         self._position_bound = self._position_extent(self.scenario)
         if randomizer is not None:
@@ -173,11 +178,13 @@ class DualUAVSecureEnv(gym.Env):
 
     def _observation_bounds(self):
         lay = self._layout
-        size = lay["rmin_progress"].stop
+        size = max(s.stop for s in lay.values())
         low = np.full(size, -self._position_bound)
         high = np.full(size, self._position_bound)
-        for name, lo in (("time_left", 0.0), ("energy_left", -1.0), ("power_left", 0.0), ("rmin_progress", 0.0)):
-            low[lay[name]], high[lay[name]] = lo, 1.0
+        for name, lo in (("time_left", 0.0), ("energy_left", -1.0), ("power_left", 0.0), ("rmin_progress", 0.0),
+                         ("base_powers", -1.0)):
+            if name in lay:
+                low[lay[name]], high[lay[name]] = lo, 1.0
         return low.astype(np.float32), high.astype(np.float32)
 
     def _set_scenario(self, s: Scenario) -> None:
@@ -351,6 +358,11 @@ class DualUAVSecureEnv(gym.Env):
         for i in self._order:
             x = sse[i] / target if target > 0 else 1.0
             obs.append(1.0 if x > 1.0 else x)
+        if self._base is not None:  # the heuristic's next move and its powers (residual_to)
+            base, following = self._base, min(n + 1, n_slots - 1)
+            for pos, wp in ((u, base.u[following]), (j, base.j[following])):
+                obs += ((wp[0] - pos[0]) / scale, (wp[1] - pos[1]) / scale, (wp[2] - pos[2]) / z_half)
+            obs += (base.fixed[n, actions.IDX_P_GD], base.fixed[n, actions.IDX_P_J])
         return np.array(obs, dtype=np.float32)
 
     # ------------------------------------------------------------------ results and rendering

@@ -117,7 +117,8 @@ class DualUAVSecureParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
     power counts towards the interference at P that both share. Each agent's budgets are private,
     and so is the R_min progress, which only U's scheduling acts on. :meth:`state` is the single
     environment's full observation (``state_space`` is its ``observation_space``), for centralised
-    critics.
+    critics. With ``config.residual_to`` both agents' actions correct the heuristic's (as in the single
+    environment), and its entries (``base_u``, ``base_j``, ``base_powers``) are in the state only.
 
     ## Rewards
     Cooperative: both agents receive the team reward, the single environment's reward for the slot

@@ -89,7 +89,7 @@ class DualUAVSecureVectorEnv(VectorEnv):
         base = self._proto.scenario
         self._c = core.StepConstants.of(base)
         self._k = base.n_gds
-        self._layout = observation_layout(self._k)
+        self._layout = observation_layout(self._k, self.config.residual_to != "none")
         self._scenarios = [base] * self.num_envs
         b, n = self.num_envs, base.n_slots
         self._e_track = np.broadcast_to(base.e_track, (b, n, 3)).copy()
@@ -169,7 +169,7 @@ class DualUAVSecureVectorEnv(VectorEnv):
         z_mid, z_half = c.z_mid, c.z_half
         e_now = self._per_slot(self._e_track, n)
         e_next = self._per_slot(self._e_track, np.minimum(n + 1, n_slots - 1))
-        obs = np.empty((lay["rmin_progress"].stop, self.num_envs))
+        obs = np.empty((self.single_observation_space.shape[0], self.num_envs))
         obs[0] = (n_slots - 1 - n) / (n_slots - 1)
         for name, p in (("u", self._u), ("j", self._j), ("e_now", e_now), ("e_next", e_next)):
             start = lay[name].start
@@ -190,6 +190,15 @@ class DualUAVSecureVectorEnv(VectorEnv):
         obs[lay["power_left"]] = np.minimum(np.maximum(left, 0.0), 1.0).T
         target = n_slots * c.r_min
         obs[lay["rmin_progress"]] = np.minimum(gd_sse / target, 1.0).T if target > 0 else 1.0
+        if self._residual:  # the heuristic's next move and its powers, as the single environment's
+            following = np.minimum(n + 1, n_slots - 1)
+            for name, pos, base in (("base_u", self._u, self._base_u), ("base_j", self._j, self._base_j)):
+                wp, start = base[self._rows, following], lay[name].start
+                obs[start] = (wp[:, 0] - pos[:, 0]) / scale
+                obs[start + 1] = (wp[:, 1] - pos[:, 1]) / scale
+                obs[start + 2] = (wp[:, 2] - pos[:, 2]) / z_half
+            fixed = self._base_fixed[self._rows, n]
+            obs[lay["base_powers"]] = fixed[:, actions.IDX_P_GD:actions.IDX_P_J + 1].T
         # [B, D] in Fortran order: a transposed view of the float32 cast (a C-order copy would cost a
         # fifth of the step); np.ascontiguousarray gives C order where a consumer needs it
         return obs.astype(np.float32).T
