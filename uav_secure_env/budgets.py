@@ -43,9 +43,10 @@ constraint allows (:func:`separate_vertically`): the upper one climbs and the lo
 Unlike the budgets this is not guaranteed (the ranges may have no room, and a move now does not
 look ahead), so the distance penalty stays, and fires less often.
 
-**Margins.** The projections aim at the budget plus half of the scorer's allowance
-(:func:`~uav_secure_env.plan.tolerance`), so the plan's re-scoring, which rounds differently in the
-last digits, always calls it feasible; and they are the identity on plans within that.
+**Limits.** The projections keep the budgets and Gamma themselves, not the scorer's allowance
+(:func:`~uav_secure_env.plan.tolerance`), so a plan is feasible up to the last digit of rounding, as
+for the speed and average-power limits, under any independent re-scoring; they are the identity on
+plans within the limits.
 """
 
 from __future__ import annotations
@@ -194,7 +195,7 @@ def vertical_energy_interval(z, target_z, energy_left, weight: float, slot_s: fl
 
 def interference_scale(interference, gamma: float, limit: float):
     """The factor (at most 1) that scales both transmit powers so the interference stays at Gamma, where it
-    exceeds ``limit`` (Gamma plus half the scorer's allowance); 1 elsewhere."""
+    exceeds ``limit`` (Gamma); 1 elsewhere."""
     xp = namespace(interference)
     return xp.where(interference > limit, gamma / xp.maximum(interference, 1e-300), 1.0)
 

@@ -47,10 +47,10 @@ class StepConstants:
     energy_totals: tuple[float, ...]  # (N - 1) * budget: U hor, U ver, J hor, J ver (p01d, p01e)
     energy_allowed: tuple[float, ...]
     energy_norm: tuple[float, ...]  # (N - 1) * max(budget, 1 W): the unit of an overrun's penalty
-    energy_limits: tuple[float, ...]  # (N - 1) * (budget + half the allowance): what enforce_budgets aims at
+    energy_limits: tuple[float, ...]  # (N - 1) * budget: what enforce_budgets keeps (the budget, not its allowance)
     gamma: float
     tol_it: float
-    it_limit: float  # Gamma plus half the allowance: where enforce_budgets scales the powers down
+    it_limit: float  # Gamma itself: where enforce_budgets scales the powers down
     d_min: float
     tol_dist: float
     r_min: float
@@ -79,9 +79,9 @@ class StepConstants:
                    energy_totals=tuple((n - 1) * b for b in budget_w),
                    energy_allowed=tuple((n - 1) * (b + tolerance(b, "propulsion")) for b in budget_w),
                    energy_norm=tuple((n - 1) * max(b, 1.0) for b in budget_w),
-                   energy_limits=tuple((n - 1) * (b + tolerance(b, "propulsion") / 2.0) for b in budget_w),
+                   energy_limits=tuple((n - 1) * b for b in budget_w),
                    gamma=float(s.gamma_w), tol_it=tolerance(s.gamma_w, "interference"),
-                   it_limit=float(s.gamma_w) + tolerance(s.gamma_w, "interference") / 2.0, d_min=float(s.d_min_m),
+                   it_limit=float(s.gamma_w), d_min=float(s.d_min_m),
                    tol_dist=tolerance(s.d_min_m, "length"), r_min=float(s.r_min_bps_hz),
                    tol_rmin=tolerance(s.r_min_bps_hz, "rate"),
                    rotor_u=_rotor_tuple(s.rotor("u")), rotor_j=_rotor_tuple(s.rotor("j")),
