@@ -4,6 +4,8 @@
     python train.py --algo sac --seed 1  # SAC
     python train.py --quick              # about a minute, for trying things out
     python train.py --randomize          # over the scenario distribution, selected on the val suite
+    python train.py --randomize --enforce-budgets --gd-order x --residual-to tour --total-timesteps 6000000
+                                         # models/ppo-general: the generalist (README)
     python train.py --resume runs/ppo-seed0/checkpoints/latest
     python train.py --seeds 0 1 2 3 4    # five runs one after the other and their aggregate (agents/seeds.py)
 

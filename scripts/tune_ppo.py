@@ -40,15 +40,15 @@ VARIANTS = {
 class Grade(BaseCallback):
     """Best deterministic ASSE (and best feasible ASSE, with its step count) seen every ``freq`` steps."""
 
-    def __init__(self, scenario: Scenario, freq: int):
+    def __init__(self, scenario: Scenario, freq: int, algo: str = "ppo"):
         super().__init__()
-        self.scenario, self.freq, self.last = scenario, freq, 0
+        self.scenario, self.freq, self.last, self.algo = scenario, freq, 0, algo
         self.best, self.best_feasible, self.best_feasible_at = float("-inf"), float("-inf"), None
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self.last >= self.freq:
             self.last = self.num_timesteps
-            agent = TrainedAgent.from_training(self.model, self.model.get_env(), self.scenario, {"algo": "ppo"})
+            agent = TrainedAgent.from_training(self.model, self.model.get_env(), self.scenario, {"algo": self.algo})
             score = play(agent, self.scenario).score
             self.best = max(self.best, score.asse)
             if score.feasible and score.asse > self.best_feasible:
