@@ -173,6 +173,9 @@ def keep_apart(c: StepConstants, u, j, u_next, j_next, e_next, intervals_left, s
     Each altitude stays within what the speed, band, endpoint and vertical budget allow.
     """
     xp = namespace(u[0])
+    clear = c.d_min * c.d_min * (1.0 + 1e-9)  # pairs this far apart are left as they are, bit for bit
+    if not any(xp.any(_distance_sq(a, b) <= clear) for a, b in ((u_next, j_next), (u_next, e_next), (j_next, e_next))):
+        return u_next[2], j_next[2]
     ranges = []
     for uav, now, target, weight in (("u", u, c.u_end, c.weight_u), ("j", j, c.j_end, c.weight_j)):
         ranges.append(budgets.vertical_interval(now[2], target[2], energy_left(c, spent, uav)[1], weight, c.slot_s,
@@ -186,6 +189,11 @@ def keep_apart(c: StepConstants, u, j, u_next, j_next, e_next, intervals_left, s
                                            (e_next[2], e_next[2]))
         heights.append(z)
     return heights[0], heights[1]
+
+
+def _distance_sq(a, b):
+    dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return dx * dx + dy * dy + dz * dz
 
 
 @dataclass(frozen=True)
