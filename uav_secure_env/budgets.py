@@ -22,9 +22,9 @@ state that has ``E`` left can always be completed within the budget. The project
 invariant: a proposed next position ``q'`` (already within the speed and endpoint discs) stands if
 ``P(|q' - q| / dt) + E(|q^F - q'|, m)`` fits in what is left; otherwise it moves along the segment
 towards the safe point of :func:`safe_horizontal_step` (the least-energy move, which fits whenever
-the invariant held) to the first point found that fits, by :data:`FALSE_POSITION_STEPS` steps of regula
-falsi that keep a point that fits. Both
-discs are convex, so the result keeps the speed and endpoint constraints. Where even the safe point
+the invariant held) to the first point found that fits, by :data:`FALSE_POSITION_STEPS` steps of
+regula falsi that always keep a point that fits. Both discs are convex, so the result keeps the
+speed and endpoint constraints. Where even the safe point
 does not fit (a scenario whose budget admits no flight, or a state reached without the projection),
 the safe point is taken: it spends the least.
 
