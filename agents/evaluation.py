@@ -64,8 +64,13 @@ class SuiteGrade:
         return sum(self.feasible.values())
 
     @property
+    def scores(self) -> dict:
+        """Each scenario's score: the ratio of a feasible plan (0 where BCD's ASSE is zero), 0 for an infeasible one."""
+        return {k: float(r or 0.0) if self.feasible[k] else 0.0 for k, r in self.ratios.items()}
+
+    @property
     def score(self) -> float:
-        return sum((r or 0.0) if self.feasible[k] else 0.0 for k, r in self.ratios.items()) / max(len(self.ratios), 1)
+        return sum(self.scores.values()) / max(len(self.ratios), 1)
 
     @property
     def rank(self) -> tuple[int, float]:

@@ -183,12 +183,8 @@ class FastPolicy:
 def _layers(policy) -> tuple[str, list, nn.Linear, bool]:
     """``(algo, [(Linear, activation class)], head Linear, tanh-squashed)`` of a supported policy, or raise."""
     if type(policy) is ActorCriticPolicy:  # PPO's and A2C's MlpPolicy; subclasses may compute something else
-        if policy.use_sde:
-            raise UnsupportedPolicyError("FastPolicy: use_sde=True (gSDE) is not supported")
-        if type(policy.action_dist) is not DiagGaussianDistribution:
-            raise UnsupportedPolicyError(f"FastPolicy: action distribution {type(policy.action_dist).__name__}: "
-                                         "only DiagGaussianDistribution (continuous actions) is supported")
-        _check_extractor(policy.pi_features_extractor)
+        _check_sampling(policy, DiagGaussianDistribution, "action distribution", " (continuous actions)",
+                        policy.pi_features_extractor)
         if type(policy.mlp_extractor) is not MlpExtractor:
             raise UnsupportedPolicyError(f"FastPolicy: mlp_extractor {type(policy.mlp_extractor).__name__}: only "
                                          "SB3's MlpExtractor is supported")
@@ -199,19 +195,22 @@ def _layers(policy) -> tuple[str, list, nn.Linear, bool]:
         if type(actor) is not Actor:
             raise UnsupportedPolicyError(f"FastPolicy: SAC actor {type(actor).__name__}: only SB3's Actor is "
                                          "supported")
-        if actor.use_sde:
-            raise UnsupportedPolicyError("FastPolicy: use_sde=True (gSDE) is not supported")
-        if type(actor.action_dist) is not SquashedDiagGaussianDistribution:
-            raise UnsupportedPolicyError(f"FastPolicy: SAC action distribution {type(actor.action_dist).__name__}: "
-                                         "only SquashedDiagGaussianDistribution is supported")
-        _check_extractor(actor.features_extractor)
+        _check_sampling(actor, SquashedDiagGaussianDistribution, "SAC action distribution", "",
+                        actor.features_extractor)
         return "sac", _mlp(actor.latent_pi, "actor.latent_pi"), _linear(actor.mu, "actor.mu"), True
     raise UnsupportedPolicyError(f"FastPolicy: policy class {type(policy).__module__}.{type(policy).__name__}: "
                                  "only the MlpPolicy of PPO/A2C (ActorCriticPolicy) and of SAC (SACPolicy) is "
                                  "supported")
 
 
-def _check_extractor(extractor) -> None:
+def _check_sampling(owner, distribution: type, what: str, note: str, extractor) -> None:
+    """The deterministic action of ``owner`` (a policy or SAC's actor) is the mean of ``distribution``, without
+    gSDE, on the observation as a FlattenExtractor passes it; raise otherwise."""
+    if owner.use_sde:
+        raise UnsupportedPolicyError("FastPolicy: use_sde=True (gSDE) is not supported")
+    if type(owner.action_dist) is not distribution:
+        raise UnsupportedPolicyError(f"FastPolicy: {what} {type(owner.action_dist).__name__}: only "
+                                     f"{distribution.__name__}{note} is supported")
     if type(extractor) is not FlattenExtractor:
         raise UnsupportedPolicyError(f"FastPolicy: features extractor {type(extractor).__name__}: only "
                                      "FlattenExtractor is supported")

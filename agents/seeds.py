@@ -54,6 +54,7 @@ import numpy as np
 
 from uav_secure_env.scenario import atomic_write_text
 
+from .evaluation import SuiteGrade
 from .stats import summarize, summarize_tasks
 
 __all__ = ["REPORT_MD", "REPORT_JSON", "FIGURE", "TRAIN_SCRIPT", "aggregate", "default_out", "describe_machine",
@@ -414,7 +415,7 @@ def _suite_report(summaries: dict, runs: Mapping[int, Path], head: list[str]) ->
     rows = []
     for seed, d in summaries.items():
         best, final = d["policies"]["best"], d["policies"]["final"]
-        scores = {k: float(best["ratios"][k] or 0.0) if best["feasible_by_scenario"][k] else 0.0 for k in ids}
+        scores = SuiteGrade(best["ratios"], best["feasible_by_scenario"]).scores
         rows.append({"seed": seed, "run": str(runs[seed]), "suite": suite, "scenarios": len(ids),
                      "best_feasible": int(best["feasible"]), "best_score": best["score"],
                      "best_mean_ratio_feasible": best["mean_ratio_feasible"], "final_feasible": int(final["feasible"]),
@@ -466,7 +467,7 @@ def held_out_grades(runs: Mapping[int, Path], suite_name: str) -> tuple[list[str
     rows = []
     for seed, run in sorted(runs.items()):
         grade = grade_on_suite(TrainedAgent.load(Path(run) / "best"), suite.scenarios, bcd)
-        scores = {k: float(grade.ratios[k] or 0.0) if grade.feasible[k] else 0.0 for k in ids}
+        scores = grade.scores
         rows.append({"seed": seed, "feasible": grade.n_feasible, "score": grade.score,
                      "mean_ratio_feasible": grade.mean_graded, "worst": list(grade.worst) if grade.worst else None,
                      "scores": scores})

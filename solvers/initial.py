@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 
 from uav_secure_env import Plan, physics
-from uav_secure_env.policies import axis_order, cruise_track, it_safe_powers, nearest_gd_schedule, tour_track
+from uav_secure_env.policies import axis_order, cruise_track, plan_on_tracks, tour_track
 from uav_secure_env.scenario import Scenario, constant_speed_track
 
 __all__ = ["initial_plan", "tour_track", "tour_order", "cruise_track", "check_start", "hover_value", "SCHEMES",
@@ -140,6 +140,4 @@ def initial_plan(scenario: Scenario, scheme: str = "proposed", start: str = "str
     if scheme == "uj2d":
         u = _at_fixed_altitude(s, u, "u", s.h_min_m)
         j = _at_fixed_altitude(s, j, "j", min(s.h_min_m + 1.01 * s.d_min_m, s.h_max_m))
-    schedule = nearest_gd_schedule(s, u)
-    p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
-    return Plan(u=u, j=j, p_gd=p_gd, p_j=p_j, schedule=schedule)
+    return plan_on_tracks(s, u, j)

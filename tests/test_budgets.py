@@ -130,9 +130,9 @@ def test_the_projection_is_the_identity_on_a_feasible_plan():
 
 def test_interference_scaling_keeps_the_split_and_reaches_gamma():
     gamma = PAPER.gamma_w
-    scale = budgets.interference_scale(4 * gamma, gamma, gamma * (1 + 1e-12))
+    scale = budgets.interference_scale(4 * gamma, gamma)
     assert scale == pytest.approx(0.25, rel=1e-15)
-    assert budgets.interference_scale(0.5 * gamma, gamma, gamma) == 1.0
+    assert budgets.interference_scale(0.5 * gamma, gamma) == 1.0
     # through the environment's helper: J right above P at full power with D1 (next to P) at full power
     c = C
     p_gd, p_j = core.enforce_interference(c, 0.2, 0.1, *PAPER.pu_xy_m, 50.0, *PAPER.pu_xy_m,

@@ -193,11 +193,11 @@ def vertical_energy_interval(z, target_z, energy_left, weight: float, slot_s: fl
     return target_z - climb, z + climb
 
 
-def interference_scale(interference, gamma: float, limit: float):
+def interference_scale(interference, gamma: float):
     """The factor (at most 1) that scales both transmit powers so the interference stays at Gamma, where it
-    exceeds ``limit`` (Gamma); 1 elsewhere."""
+    exceeds Gamma; 1 elsewhere."""
     xp = namespace(interference)
-    return xp.where(interference > limit, gamma / xp.maximum(interference, 1e-300), 1.0)
+    return xp.where(interference > gamma, gamma / xp.maximum(interference, 1e-300), 1.0)
 
 
 def vertical_interval(z, target_z, energy_left, weight, slot_s: float, v_z_max: float, intervals_left, h_min: float,

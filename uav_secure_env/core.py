@@ -47,10 +47,8 @@ class StepConstants:
     energy_totals: tuple[float, ...]  # (N - 1) * budget: U hor, U ver, J hor, J ver (p01d, p01e)
     energy_allowed: tuple[float, ...]
     energy_norm: tuple[float, ...]  # (N - 1) * max(budget, 1 W): the unit of an overrun's penalty
-    energy_limits: tuple[float, ...]  # (N - 1) * budget: what enforce_budgets keeps (the budget, not its allowance)
     gamma: float
     tol_it: float
-    it_limit: float  # Gamma itself: where enforce_budgets scales the powers down
     d_min: float
     tol_dist: float
     r_min: float
@@ -79,9 +77,8 @@ class StepConstants:
                    energy_totals=tuple((n - 1) * b for b in budget_w),
                    energy_allowed=tuple((n - 1) * (b + tolerance(b, "propulsion")) for b in budget_w),
                    energy_norm=tuple((n - 1) * max(b, 1.0) for b in budget_w),
-                   energy_limits=tuple((n - 1) * b for b in budget_w),
                    gamma=float(s.gamma_w), tol_it=tolerance(s.gamma_w, "interference"),
-                   it_limit=float(s.gamma_w), d_min=float(s.d_min_m),
+                   d_min=float(s.d_min_m),
                    tol_dist=tolerance(s.d_min_m, "length"), r_min=float(s.r_min_bps_hz),
                    tol_rmin=tolerance(s.r_min_bps_hz, "rate"),
                    rotor_u=_rotor_tuple(s.rotor("u")), rotor_j=_rotor_tuple(s.rotor("j")),
@@ -154,15 +151,16 @@ def enforce_interference(c: StepConstants, p_gd, p_j, jx, jy, jz, pux, puy, gain
     xp = namespace(jx)
     dx, dy = jx - pux, jy - puy
     interference = physics._jammer_interference(xp, p_j, xp.sqrt(dx * dx + dy * dy), jz, c.channel) + p_gd * gain_kp
-    scale = budgets.interference_scale(interference, c.gamma, c.it_limit)
+    scale = budgets.interference_scale(interference, c.gamma)
     return p_gd * scale, p_j * scale
 
 
 def energy_left(c: StepConstants, spent, uav: str):
     """``(horizontal, vertical)`` energy (W x intervals) that ``uav`` may still spend under ``enforce_budgets``:
-    the limits minus ``spent`` (U hor, U ver, J hor, J ver; floats or ``[..., 4]`` arrays' columns)."""
+    the budgets themselves (``energy_totals``, not their allowance) minus ``spent`` (U hor, U ver, J hor, J ver;
+    floats or ``[..., 4]`` arrays' columns)."""
     i = 0 if uav == "u" else 2
-    return c.energy_limits[i] - spent[i], c.energy_limits[i + 1] - spent[i + 1]
+    return c.energy_totals[i] - spent[i], c.energy_totals[i + 1] - spent[i + 1]
 
 
 def keep_apart(c: StepConstants, u, j, u_next, j_next, e_next, intervals_left, spent):

@@ -11,7 +11,7 @@ from .plan import Plan
 from .scenario import Scenario, constant_speed_track
 
 __all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "tour_track", "cruise_track", "axis_order",
-           "nearest_gd_schedule", "it_safe_powers"]
+           "plan_on_tracks", "nearest_gd_schedule", "it_safe_powers"]
 
 
 class PlanPolicy:
@@ -67,6 +67,13 @@ def straight_line_plan(scenario: Scenario) -> Plan:
     n = s.n_slots
     u = constant_speed_track(s.u_start_m, s.u_end_m, n)
     j = constant_speed_track(s.j_start_m, s.j_end_m, n)
+    return plan_on_tracks(s, u, j)
+
+
+def plan_on_tracks(scenario: Scenario, u: np.ndarray, j: np.ndarray) -> Plan:
+    """The heuristic plans' powers and schedule on given tracks of U and J: each slot the GD nearest to U,
+    at ``P_K^ave`` and J at ``P_J^ave``, each reduced where the IT constraint needs it (:func:`it_safe_powers`)."""
+    s = scenario
     schedule = nearest_gd_schedule(s, u)
     p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
     return Plan(u=u, j=j, p_gd=p_gd, p_j=p_j, schedule=schedule)
@@ -104,6 +111,13 @@ def axis_order(scenario: Scenario) -> tuple[int, ...]:
     return tuple(int(i) for i in np.argsort((s.gd_xy - begin[:2]) @ (axis / max(np.linalg.norm(axis), 1e-12))))
 
 
+def _grid_least_power_speed(scenario: Scenario, uav: str) -> float:
+    """The least-power horizontal speed of ``uav`` on a grid of 2001 speeds over [0, V_xy] (the heuristics' v*;
+    :func:`uav_secure_env.budgets.minimum_power_speed` refines it for the projections)."""
+    v = np.linspace(0.0, scenario.v_xy_max_mps, 2001)
+    return float(v[np.argmin(physics.propulsion_power_horizontal(v, **scenario.rotor(uav)))])
+
+
 def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.ndarray | None:
     """U's ``[N, 3]`` GD tour with loitering: start -> every GD -> end, at a budget-feasible speed.
 
@@ -118,8 +132,7 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.n
     n_int = s.n_slots - 1
     gds = s.gd_xy[list(axis_order(s) if order is None else order)]
     rotor = s.rotor("u")
-    v = np.linspace(0.0, s.v_xy_max_mps, 2001)
-    v_loiter = float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor))])
+    v_loiter = _grid_least_power_speed(s, "u")
     half = 0.5 * v_loiter * s.slot_s
     p_loiter = float(physics.propulsion_power_horizontal(v_loiter, **rotor))
     speed_limit, power_limit = s.v_xy_max_mps * (1 - 1e-9), s.u_hor_budget_w * (1 - 1e-6)
@@ -190,8 +203,7 @@ def cruise_track(scenario: Scenario, uav: str) -> np.ndarray:
     budget = s.budgets(uav)[0]
     if physics.propulsion_power_horizontal(dist / (n_int * s.slot_s), **rotor) <= budget * (1 - 1e-6):
         return straight
-    v = np.linspace(0.0, s.v_xy_max_mps, 2001)
-    v_star = float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor))])
+    v_star = _grid_least_power_speed(s, uav)
     step = v_star * s.slot_s
     heading = (end[:2] - start[:2]) / max(dist, 1e-12)
     travel = int(np.clip(np.floor(dist / step), 1, n_int))
@@ -218,6 +230,4 @@ def tour_plan(scenario: Scenario) -> Plan:
     if u is None:
         u = cruise_track(s, "u")
     j = cruise_track(s, "j")
-    schedule = nearest_gd_schedule(s, u)
-    p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
-    return Plan(u=u, j=j, p_gd=p_gd, p_j=p_j, schedule=schedule)
+    return plan_on_tracks(s, u, j)

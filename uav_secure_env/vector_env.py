@@ -259,10 +259,10 @@ class DualUAVSecureVectorEnv(VectorEnv):
             self._reset_envs(resetting)
         stepping = ~resetting
         n = self._slot
+        slot = np.minimum(n, n_slots - 1)
         if self._residual:  # a correction to each environment's heuristic action
-            slot_now = np.minimum(self._slot, n_slots - 1)
-            following = np.minimum(self._slot + 1, n_slots - 1)
-            a = core.residual_action(c, np.minimum(np.maximum(a, -1.0), 1.0), self._base_fixed[self._rows, slot_now],
+            following = np.minimum(n + 1, n_slots - 1)
+            a = core.residual_action(c, np.minimum(np.maximum(a, -1.0), 1.0), self._base_fixed[self._rows, slot],
                                      self._u, self._j, self._base_u[self._rows, following],
                                      self._base_j[self._rows, following])
         v_u, v_j, p_gd, p_j, k = actions.decode_action(self._proto.scenario, a)
@@ -273,7 +273,6 @@ class DualUAVSecureVectorEnv(VectorEnv):
         p_gd = np.where(active, actions.cap_power(p_gd, self._spent[:, 0], c.power_totals[0]), 0.0)
         p_j = actions.cap_power(p_j, self._spent[:, 1], c.power_totals[1])
         u, j = self._u, self._j
-        slot = np.minimum(n, n_slots - 1)
         e_now = self._per_slot(self._e_track, slot)
         w = self._gd_xy[self._rows, k0]
         enforce = cfg.enforce_budgets
