@@ -11,9 +11,10 @@
 
 A run folder (``--out``, default ``runs/<algo>-seed<seed>``) receives: ``best/`` and ``final/``
 (saved agents: model, normalisation, scenario, settings), ``checkpoints/latest`` (overwritten
-every ``--checkpoint-freq`` steps and on Ctrl-C or SIGTERM), ``learning_curve.csv`` (deterministic
-ASSE against BCD over training), TensorBoard logs in ``tb/``, and ``report.md`` / ``summary.json``
-with the final comparison against BCD.
+every ``--checkpoint-freq`` steps and on Ctrl-C or SIGTERM, which end training at the next
+environment step; a second one forces it), ``learning_curve.csv`` (deterministic ASSE against BCD
+over training), TensorBoard logs in ``tb/``, and ``report.md`` / ``summary.json`` with the final
+comparison against BCD. ``kill -USR1 PID`` prints every thread's stack to stderr, for a run that seems stuck.
 
 With ``--randomize`` every environment draws a new scenario from ``ScenarioRandomizer()`` around the
 paper's default at each reset (never one of the held-out ``test`` suite's); the periodic evaluation
@@ -33,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import faulthandler
 import json
 import signal
 import sys
@@ -344,9 +346,22 @@ _received: list[int] = []
 
 
 def _interrupt(signum, frame) -> None:
-    """SIGINT (Ctrl-C) and SIGTERM end training the same way: the model is saved before exiting."""
+    """SIGINT (Ctrl-C) and SIGTERM end training the same way: the model is saved before exiting.
+
+    The first signal is only recorded, and :class:`_StopOnSignal` ends ``learn`` at the next environment
+    step: an exception raised at an arbitrary point could leave a lock of the progress bar, the TensorBoard
+    writer or torch held, and the process hanging at exit after its save. A second signal forces the stop.
+    """
     _received.append(signum)
-    raise KeyboardInterrupt
+    if len(_received) > 1:
+        raise KeyboardInterrupt
+
+
+class _StopOnSignal(BaseCallback):
+    """Ends ``learn`` (SB3 then closes the progress bar) at the first step after a signal arrived."""
+
+    def _on_step(self) -> bool:
+        return not _received
 
 
 class _SignalsDeferred:
@@ -371,6 +386,7 @@ def main(argv: list[str] | None = None) -> int:
                            force=args.force, use_ray=args.ray is not None, ray_address=args.ray or None)
     warnings.filterwarnings("ignore", message="rich is experimental")  # SB3's progress bar uses tqdm.rich
     torch.set_num_threads(args.torch_threads)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 PID`: every thread's stack, to stderr
     scenario = load_scenario(args.scenario)
     if args.randomize and scenario != Scenario.paper_default():
         raise ValueError("--randomize: trains over ScenarioRandomizer() around the paper's default scenario; "
@@ -402,20 +418,22 @@ def main(argv: list[str] | None = None) -> int:
     checkpoints = CheckpointEvery(run_dir / "checkpoints" / "latest", args.checkpoint_freq, scenario, settings)
     remaining = max(args.total_timesteps - int(model.num_timesteps), 0)
     start = time.perf_counter()
-    interrupted = False
+    _received.clear()
     previous = {s: signal.signal(s, _interrupt) for s in _SIGNALS}
     try:
-        model.learn(total_timesteps=remaining, callback=CallbackList([evaluator, checkpoints]), progress_bar=True,
-                    reset_num_timesteps=not args.resume, tb_log_name=args.algo)
-    except KeyboardInterrupt:
-        interrupted = True
+        model.learn(total_timesteps=remaining, callback=CallbackList([evaluator, checkpoints, _StopOnSignal()]),
+                    progress_bar=True, reset_num_timesteps=not args.resume, tb_log_name=args.algo)
+    except KeyboardInterrupt:  # a second signal
+        pass
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    interrupted = bool(_received)
+    if interrupted:
         # the steps of an unfinished rollout were never learnt from: count up to the last update only
         if checkpoints.aligned is not None:
             model.num_timesteps = checkpoints.aligned
         print("\ninterrupted: saving the model before exiting", file=sys.stderr)
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
     train_s = time.perf_counter() - start
     with _SignalsDeferred():
         save_checkpoint(model, run_dir / "checkpoints" / "latest", scenario, settings)

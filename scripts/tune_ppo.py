@@ -24,7 +24,7 @@ from agents.config import PREVIOUS_PPO_CHANGES, PPOConfig
 from agents.evaluation import play
 from agents.factory import make_vec_env
 from solvers import solve
-from uav_secure_env import Scenario
+from uav_secure_env import EnvConfig, Scenario
 
 VARIANTS = {
     "shipped": {},
@@ -38,17 +38,21 @@ VARIANTS = {
 
 
 class Grade(BaseCallback):
-    """Best deterministic ASSE (and best feasible ASSE, with its step count) seen every ``freq`` steps."""
+    """Best deterministic ASSE (and best feasible ASSE, with its step count) seen every ``freq`` steps.
 
-    def __init__(self, scenario: Scenario, freq: int, algo: str = "ppo"):
+    ``env_config`` is the environment configuration the model trains in (and is graded in).
+    """
+
+    def __init__(self, scenario: Scenario, freq: int, algo: str = "ppo", env_config: EnvConfig | None = None):
         super().__init__()
         self.scenario, self.freq, self.last, self.algo = scenario, freq, 0, algo
+        self.settings = {"algo": algo, "env_config": dataclasses.asdict(env_config or EnvConfig())}
         self.best, self.best_feasible, self.best_feasible_at = float("-inf"), float("-inf"), None
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self.last >= self.freq:
             self.last = self.num_timesteps
-            agent = TrainedAgent.from_training(self.model, self.model.get_env(), self.scenario, {"algo": self.algo})
+            agent = TrainedAgent.from_training(self.model, self.model.get_env(), self.scenario, self.settings)
             score = play(agent, self.scenario).score
             self.best = max(self.best, score.asse)
             if score.feasible and score.asse > self.best_feasible:

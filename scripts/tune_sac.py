@@ -31,13 +31,18 @@ from agents.config import SACConfig  # noqa: E402
 from agents.factory import make_vec_env  # noqa: E402
 from solvers import solve  # noqa: E402
 from tune_ppo import Grade  # noqa: E402
-from uav_secure_env import Scenario  # noqa: E402
+from uav_secure_env import EnvConfig, Scenario  # noqa: E402
 
-#: name -> (SACConfig changes, environments)
+#: the environment of the residual variants: actions correct the tour heuristic's plan, budgets enforced
+RESIDUAL = EnvConfig(enforce_budgets=True, residual_to="tour")
+
+#: name -> (SACConfig changes, environments, environment configuration)
 VARIANTS = {
-    "shipped": ({}, SACConfig.default_n_envs),  # 256x256, 4 environments, 1 update per vector step
-    "small_16x4": ({"net_arch": (64, 64), "gradient_steps": 4}, 16),  # 4 transitions per update, cheaper updates
-    "small_16x8": ({"net_arch": (64, 64), "gradient_steps": 8}, 16),  # 2 transitions per update
+    "shipped": ({}, SACConfig.default_n_envs, EnvConfig()),  # 256x256, 4 environments, 1 update per vector step
+    "small_16x4": ({"net_arch": (64, 64), "gradient_steps": 4}, 16, EnvConfig()),  # 4 transitions per update
+    "small_16x8": ({"net_arch": (64, 64), "gradient_steps": 8}, 16, EnvConfig()),  # 2 transitions per update
+    "residual_16x4": ({"net_arch": (64, 64), "gradient_steps": 4}, 16, RESIDUAL),  # small_16x4 on the tour
+    "residual_4x1": ({}, SACConfig.default_n_envs, RESIDUAL),  # the shipped SAC on the tour
 }
 
 
@@ -70,12 +75,12 @@ def main() -> None:
     print(f"{'variant':<12} {'seed':>4} {'best % of BCD':>14} {'best feasible %':>16} {'at step':>10} "
           f"{'steps':>10} {'updates':>10} {'minutes':>8}", flush=True)
     for name in args.variants:
-        changes, n_envs = VARIANTS[name]
+        changes, n_envs, env_config = VARIANTS[name]
         cfg = dataclasses.replace(SACConfig(), **changes)
         for seed in args.seeds:
-            venv = make_vec_env(scenario, n_envs, seed, gamma=cfg.gamma)
+            venv = make_vec_env(scenario, n_envs, seed, gamma=cfg.gamma, config=env_config)
             model = SAC("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **cfg.sb3_kwargs(n_envs))
-            grade = Grade(scenario, args.eval_freq, algo="sac")
+            grade = Grade(scenario, args.eval_freq, algo="sac", env_config=env_config)
             start = time.perf_counter()
             model.learn(total_timesteps=args.steps, callback=CallbackList([grade, WallClock(60 * args.minutes)]))
             found = grade.best_feasible > float("-inf")

@@ -1,6 +1,7 @@
 """Agents: save/load round trip, resume, learning on a small scenario, and train.py's run folder."""
 
 import json
+import signal
 
 import numpy as np
 import pytest
@@ -191,13 +192,26 @@ def test_shipped_sac_agent_replays_its_recorded_evaluation(scenario):
     assert episode.score.asse >= 0.8 * solve(scenario).asse
 
 
+def test_a_first_signal_stops_training_at_the_next_step_and_a_second_one_at_once():
+    """The first SIGINT/SIGTERM is recorded (no exception inside a library's lock); a second one raises."""
+    import train
+
+    stop = train._StopOnSignal()
+    train._received.clear()
+    assert stop._on_step()
+    train._interrupt(signal.SIGTERM, None)
+    assert not stop._on_step() and train._received == [signal.SIGTERM]
+    with pytest.raises(KeyboardInterrupt):
+        train._interrupt(signal.SIGINT, None)
+    train._received.clear()
+
+
 def test_killed_training_resumes_to_the_same_final_step_count(small, tmp_path):
     """SIGINT and SIGTERM mid-run: a loadable checkpoint, then --resume alone reaches the requested total.
 
     Both runs go in parallel to keep the test short; PPO updates every ``rollout_size`` (2,560) steps,
     so the total is five updates and the signal arrives after the first checkpoint.
     """
-    import signal
     import subprocess
     import sys
     import time
@@ -227,7 +241,13 @@ def test_killed_training_resumes_to_the_same_final_step_count(small, tmp_path):
         time.sleep(0.05)
     assert not pending, "no checkpoint appeared"
     for sig, (out, proc) in runs.items():
-        log, _ = proc.communicate(timeout=120)
+        try:
+            log, _ = proc.communicate(timeout=120)
+        except subprocess.TimeoutExpired:  # train.py dumps every thread's stack on SIGUSR1: show where it hangs
+            proc.send_signal(signal.SIGUSR1)
+            time.sleep(5)
+            proc.kill()
+            raise AssertionError(f"{sig.name}: no exit 120 s after the signal:\n{proc.communicate()[0][-8000:]}")
         assert proc.returncode == 128 + sig, log
         assert "Traceback" not in log and "--resume" in log, log
         latest = out / "checkpoints" / "latest"
