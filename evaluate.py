@@ -1,6 +1,6 @@
 """Evaluate policies on scenarios, or score one plan.
 
-    python evaluate.py [POLICY ...] [--scenario S.json ...] [--suite NAME|DIR] [--out DIR] [--seed N]
+    python evaluate.py [POLICY ...] [--scenario S.json ...] [--suite NAME|DIR] [--out DIR] [--seed N] [--animate]
     python evaluate.py score --plan P.json [--scenario S.json]
 
 A POLICY is a saved agent folder (from ``train.py``) or one of ``bcd``, ``fuoj``, ``ujnp``,
@@ -14,7 +14,9 @@ report folder (default ``runs/eval``) gets ``metrics.json`` (per scenario and po
 the scenarios), ``report.md``, PNG figures and every played episode as a plan JSON. A scenario that BCD
 cannot solve is reported in its rows and never ends the report.
 
-``score`` prints score_plan's JSON for a plan: the ASSE under "asse" (the paper's objective,
+``score`` prints score_plan's JSON for a plan, on the scenario saved in the plan file (every plan this
+project writes has it; ``--scenario`` that differs from it is an error), else on ``--scenario`` or the
+paper's default: the ASSE under "asse" (the paper's objective,
 p01a), "asse_exact" (full PLoS expected SE), each GD's average SSE, every constraint of P1 with
 its value, limit and slack, and the per-slot values.
 """
@@ -33,10 +35,23 @@ SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
 
 def score_main(argv: list[str]) -> int:
     parser = ArgumentParser(prog="python evaluate.py score", description="score a plan JSON with score_plan")
-    parser.add_argument("--plan", required=True, help="plan JSON with keys u, j, p_gd, p_j, schedule")
-    parser.add_argument("--scenario", help="scenario JSON (default: the paper's Table III)")
+    parser.add_argument("--plan", required=True, help="plan JSON with keys u, j, p_gd, p_j, schedule (and the "
+                        "scenario it was made for under 'scenario', as the plans this project writes have)")
+    parser.add_argument("--scenario", help="scenario JSON (default: the plan's own, else the paper's Table III); "
+                        "one that differs from the plan's own is an error")
     args = parser.parse_args(argv)
-    print_json(score_plan(load_scenario(args.scenario), Plan.load(args.plan)).to_dict())
+    plan, own = Plan.load_with_scenario(args.plan)
+    scenario = own
+    if args.scenario is not None:
+        scenario = load_scenario(args.scenario)
+        if own is not None and scenario != own:
+            differ = [k for k, v in own.to_dict().items() if scenario.to_dict()[k] != v]
+            raise ValueError(f"--scenario {args.scenario}: differs from the scenario saved in {args.plan} (in "
+                             f"{', '.join(differ)}); leave --scenario out to score the plan on its own scenario")
+    elif own is None:
+        print(f"note: {args.plan} holds no scenario; scored on the paper's default (Table III)", file=sys.stderr)
+        scenario = load_scenario(None)
+    print_json(score_plan(scenario, plan).to_dict())
     return 0
 
 
@@ -51,49 +66,55 @@ def report_main(argv: list[str]) -> int:
     parser.add_argument("--figures", choices=("auto", "all", "none"), default="auto",
                         help="per-scenario figures: all, none, or auto (all up to 8 scenarios; default)")
     parser.add_argument("--seed", type=int, default=0, help="reset seed of every episode (default: 0)")
+    parser.add_argument("--animate", action="store_true",
+                        help="write a GIF per policy and scenario into OUT/animations (U, J, E, GDs and P slot by slot)")
     args = parser.parse_args(argv)
     from agents.agent import is_partial_folder
-    from agents.report import resolve_policy, write_report
+    from agents.report import describe_violation, distinct_names, ranked, resolve_policy, slug, write_report
 
     names = args.policies
     if not names:  # the shipped agents, skipping the temporary folders of an unfinished save
         shipped = sorted(str(p) for p in SHIPPED_MODELS.glob("*")
                          if (p / "model.zip").is_file() and not is_partial_folder(p))
         names = shipped + ["bcd"]
-    specs = [resolve_policy(name) for name in names]
-    if len({s.name for s in specs}) != len(specs):
-        raise ValueError(f"POLICY: each policy may be given once, got {names}")
+    specs = distinct_names([resolve_policy(name) for name in names])
     tags = [Path(p).stem for p in args.scenario or []]
-    if len(set(tags)) != len(tags):
-        raise ValueError(f"--scenario: the report names each scenario by its file name, so they must differ; got "
-                         f"{args.scenario}")
+    if len({slug(t) for t in tags}) != len(tags):  # the output folders and figures are named by the slug
+        raise ValueError(f"--scenario: the report names each scenario's outputs by its file name (spaces and "
+                         f"punctuation as _), so those must differ; got {args.scenario}")
     scenarios = {Path(p).stem: load_scenario(p) for p in args.scenario or []}
     if args.suite is not None:
         from uav_secure_env.suites import load_suite
 
         suite = load_suite(args.suite)
-        clash = sorted(set(scenarios) & set(suite.scenarios))
+        clash = sorted({slug(t) for t in scenarios} & {slug(t) for t in suite.scenarios})
         if clash:
             raise ValueError(f"--scenario: {clash} also name scenarios of suite {suite.name}; rename the files")
         scenarios.update(suite.scenarios)
     if not scenarios:
         scenarios = {"default": load_scenario(None)}
     figures = args.figures == "all" or (args.figures == "auto" and len(scenarios) <= 8)
-    metrics = write_report(args.out, scenarios, specs, seed=args.seed, figures=figures)
+    metrics = write_report(args.out, scenarios, specs, seed=args.seed, figures=figures, animate=args.animate)
     if len(metrics) <= 8:
         for tag, data in metrics.items():
             bcd = "failed" if data["bcd_asse"] is None else f"{data['bcd_asse']:.4f} bps/Hz"
             print(f"scenario {tag} (BCD ASSE {bcd})")
-            for name, m in data["policies"].items():
+            for name in ranked(data["policies"]):
+                m = data["policies"][name]
                 if m["status"] != "ok":
                     print(f"  {name:<16} failed: {m['message']}")
-                    continue
-                pct = "  n/a" if m["ratio_to_bcd"] is None else f"{100 * m['ratio_to_bcd']:5.1f}"
-                print(f"  {name:<16} ASSE {m['asse']:.4f}  {pct} % of BCD  feasible {m['feasible']}")
-    from agents.report import summarize_policies
+                elif not m["feasible"]:
+                    print(f"  {name:<16} ASSE {m['asse']:.4f}  INFEASIBLE: {describe_violation(m['worst_violation'])}"
+                          + (f" and {len(m['violations']) - 1} more" if len(m["violations"]) > 1 else ""))
+                else:
+                    pct = "  n/a" if m["ratio_to_bcd"] is None else f"{100 * m['ratio_to_bcd']:5.1f}"
+                    print(f"  {name:<16} ASSE {m['asse']:.4f}  {pct} % of BCD")
+    from agents.report import ranked_overall, summarize_policies
 
     print(f"over {len(metrics)} scenario(s):")
-    for name, m in summarize_policies(metrics).items():
+    summary = summarize_policies(metrics)
+    for name in ranked_overall(summary):
+        m = summary[name]
         mean = "n/a" if m["mean_ratio"] is None else f"{100 * m['mean_ratio']:.1f} %"
         worst = "" if m["worst"] is None else f", worst {100 * m['worst']['ratio']:.1f} % ({m['worst']['scenario']})"
         print(f"  {name:<16} feasible {m['feasible']}/{m['scenarios']}, failed {m['failed']}, mean {mean} of BCD"

@@ -9,7 +9,7 @@
     python train.py --resume runs/ppo-seed0/checkpoints/latest
     python train.py --seeds 0 1 2 3 4    # five runs one after the other and their aggregate (agents/seeds.py)
 
-A run folder (``--out``, default ``runs/<algo>-seed<seed>``) receives: ``best/`` and ``final/``
+A run folder (``--out``, default ``runs/<algo>[-general][-quick]-seed<seed>``) receives: ``best/`` and ``final/``
 (saved agents: model, normalisation, scenario, settings), ``checkpoints/latest`` (overwritten
 every ``--checkpoint-freq`` steps and on Ctrl-C or SIGTERM, which end training at the next
 environment step; a second one forces it), ``learning_curve.csv`` (deterministic ASSE against BCD
@@ -48,13 +48,13 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.agent import (SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, TrainedAgent, load_model,
-                          load_vec_normalize, read_agent_folder, save_agent)
+from agents.agent import (SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, load_model, load_vec_normalize,
+                          read_agent_folder, save_agent)
 from agents.callbacks import BCDEvalCallback, SuiteEvalCallback
 from agents.config import ALGORITHMS, config_for
-from agents.evaluation import grade_on_suite, play
 from agents.factory import VECTORIZATIONS, make_vec_env
-from solvers import BCDPolicy, solve
+from agents.report import resolve_policy, summarize_policies, summary_table, write_report
+from solvers import solve
 from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer
 from uav_secure_env.cli import ArgumentParser, load_scenario, run_cli
 from uav_secure_env.config import GD_ORDERS, RESIDUAL_BASES
@@ -80,7 +80,7 @@ class Args:
     scenario: str | None = None
     """scenario JSON (default: the paper's Table III)"""
     out: str | None = None
-    """run folder (default: runs/<algo>-seed<seed>)"""
+    """run folder (default: runs/<algo>[-general][-quick]-seed<seed>)"""
     resume: str | None = None
     """agent or checkpoint folder to continue from (its step count carries on)"""
     quick: bool = False
@@ -284,55 +284,38 @@ def build_model(args: Args, scenario, run_dir: Path, randomizer: ScenarioRandomi
     return model, cfg
 
 
-def report(run_dir: Path, scenario, bcd, agents: dict[str, TrainedAgent], args: Args, train_s: float) -> str:
-    """The comparison table against BCD; written to report.md and summary.json."""
-    rows = {"bcd": play(BCDPolicy(bcd), scenario)}
-    rows.update({name: play(agent, scenario) for name, agent in agents.items()})
-    lines = [f"# {args.algo.upper()} against BCD", "",
-             f"Scenario: {args.scenario or 'paper default'}; seed {args.seed}; {_duration(train_s)} of training.", "",
-             "| policy | ASSE (bps/Hz) | % of BCD | exact-SE ASSE | % of BCD (exact) | feasible | violations |",
-             "|---|---|---|---|---|---|---|"]
-    summary = {}
-    for name, ep in rows.items():
-        ratio = ep.score.asse / bcd.asse if bcd.asse > 0 else None  # None (JSON null): BCD's ASSE is zero
-        ratio_exact = ep.score.asse_exact / bcd.asse_exact if bcd.asse_exact > 0 else None
-        viol = ", ".join(f"{k} {v:.3g}" for k, v in ep.score.violations.items()) or "none"
-        pct = lambda r: "n/a" if r is None else f"{100 * r:.1f}"  # noqa: E731
-        lines.append(f"| {name} | {ep.score.asse:.4f} | {pct(ratio)} | {ep.score.asse_exact:.4f} | "
-                     f"{pct(ratio_exact)} | {ep.score.feasible} | {viol} |")
-        summary[name] = {"asse": ep.score.asse, "asse_exact": ep.score.asse_exact, "ratio_to_bcd": ratio,
-                         "ratio_to_bcd_exact": ratio_exact, "feasible": ep.score.feasible,
-                         "violations": ep.score.violations, "return": ep.episode_return}
-    text = "\n".join(lines) + "\n"
+def report(run_dir: Path, scenarios: dict[str, Scenario], args: Args, train_s: float, suite: str | None = None) -> str:
+    """best/ and final/ against BCD through evaluate.py's report writer (:func:`agents.report.write_report`: the same
+    grading rules, tables and figures) into ``run_dir/eval``; ``report.md`` gets the training's header and the
+    summary, ``summary.json`` the per-policy figures that ``--seeds`` aggregates."""
+    specs = [dataclasses.replace(resolve_policy(str(run_dir / name)), name=name) for name in ("best", "final")]
+    metrics = write_report(run_dir / "eval", scenarios, specs + [resolve_policy("bcd")], seed=0,
+                           figures=len(scenarios) <= 8)
+    overall = summarize_policies(metrics)
+    if suite is None:
+        graded = f"on {args.scenario or 'the paper default scenario'}"
+        ((tag, data),) = metrics.items()
+        policies = {name: {"asse": m["asse"], "asse_exact": m["asse_exact"], "ratio_to_bcd": m["ratio_to_bcd"],
+                           "ratio_to_bcd_exact": m["ratio_to_bcd_exact"], "feasible": m["feasible"],
+                           "violations": {v["constraint"]: v["excess"] for v in m["violations"]}, "return": m["return"]}
+                    for name, m in data["policies"].items()}
+    else:
+        graded = (f"over the scenario distribution, graded on suite {suite} ({len(scenarios)} scenarios); grade it on "
+                  f"the held-out suite with `python evaluate.py {run_dir / 'best'} bcd --suite test`")
+        policies = {name: {"feasible": overall[name]["feasible"], "scenarios": len(scenarios),
+                           "score": overall[name]["score"], "mean_ratio_feasible": overall[name]["mean_ratio"],
+                           "ratios": {tag: data["policies"][name]["ratio_to_bcd"] for tag, data in metrics.items()},
+                           "feasible_by_scenario": {tag: data["policies"][name]["feasible"]
+                                                    for tag, data in metrics.items()}}
+                    for name in ("best", "final")}
+    text = "\n".join([f"# {args.algo.upper()} against BCD", "",
+                      f"Trained {graded}; seed {args.seed}; {_duration(train_s)} of training. The full report (per "
+                      f"scenario, figures, plans) is {run_dir / 'eval' / 'report.md'}.", "",
+                      summary_table(overall)]) + "\n"
     atomic_write_text(run_dir / "report.md", text)
     atomic_write_text(run_dir / "summary.json", json.dumps({"args": dataclasses.asdict(args), "train_s": train_s,
-                                                            "policies": summary}, indent=2) + "\n")
-    return text
-
-
-def report_suite(run_dir: Path, suite, bcd_asse: dict[str, float], agents: dict[str, TrainedAgent], args: Args,
-                 train_s: float) -> str:
-    """best/ and final/ over every scenario of the validation suite; written to report.md and summary.json."""
-    n = len(suite.entries)
-    lines = [f"# {args.algo.upper()} over the scenario distribution, graded on suite {suite.name} ({n} scenarios)",
-             "", f"Seed {args.seed}; {_duration(train_s)} of training. Score: the mean ratio to each scenario's "
-             "BCD with 0 for an infeasible plan. Grade on the held-out suite with "
-             f"`python evaluate.py {run_dir / 'best'} bcd --suite test`.", "",
-             "| policy | feasible | score (% of BCD) | mean % of BCD, feasible plans | worst feasible (scenario) |",
-             "|---|---|---|---|---|"]
-    summary = {}
-    for name, agent in agents.items():
-        grade = grade_on_suite(agent, suite.scenarios, bcd_asse)
-        pct = lambda r: "n/a" if r is None else f"{100 * r:.1f}"  # noqa: E731
-        worst = "n/a" if grade.worst is None else f"{pct(grade.worst[1])} ({grade.worst[0]})"
-        lines.append(f"| {name} | {grade.n_feasible}/{n} | {pct(grade.score)} | {pct(grade.mean_graded)} | {worst} |")
-        summary[name] = {"feasible": grade.n_feasible, "scenarios": n, "score": grade.score,
-                         "mean_ratio_feasible": grade.mean_graded, "ratios": grade.ratios,
-                         "feasible_by_scenario": grade.feasible}
-    text = "\n".join(lines) + "\n"
-    atomic_write_text(run_dir / "report.md", text)
-    atomic_write_text(run_dir / "summary.json", json.dumps({"args": dataclasses.asdict(args), "train_s": train_s,
-                                                            "suite": suite.name, "policies": summary}, indent=2) + "\n")
+                                                            **({"suite": suite} if suite else {}),
+                                                            "policies": policies}, indent=2) + "\n")
     return text
 
 
@@ -375,6 +358,12 @@ class _SignalsDeferred:
             signal.signal(s, handler)
 
 
+def _register_stack_dump() -> None:
+    """``kill -USR1 PID`` prints every thread's stack to the process's stderr (POSIX; a diagnostic only)."""
+    if hasattr(signal, "SIGUSR1") and sys.__stderr__ is not None:
+        faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if args.seeds is not None:  # one run per seed, then their aggregate
@@ -386,12 +375,12 @@ def main(argv: list[str] | None = None) -> int:
                            force=args.force, use_ray=args.ray is not None, ray_address=args.ray or None)
     warnings.filterwarnings("ignore", message="rich is experimental")  # SB3's progress bar uses tqdm.rich
     torch.set_num_threads(args.torch_threads)
-    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 PID`: every thread's stack, to stderr
+    _register_stack_dump()
     scenario = load_scenario(args.scenario)
     if args.randomize and scenario != Scenario.paper_default():
         raise ValueError("--randomize: trains over ScenarioRandomizer() around the paper's default scenario; "
                          "leave --scenario out")
-    kind = "general-" if args.randomize else ""
+    kind = ("general-" if args.randomize else "") + ("quick-" if args.quick else "")  # never over a full run's
     run_dir = Path(args.out or f"runs/{args.algo}-{kind}seed{args.seed}")
     run_dir.mkdir(parents=True, exist_ok=True)
     env_config = EnvConfig(enforce_budgets=args.enforce_budgets, gd_order=args.gd_order, residual_to=args.residual_to)
@@ -445,11 +434,10 @@ def main(argv: list[str] | None = None) -> int:
               f"`python train.py --resume {run_dir / 'checkpoints' / 'latest'}`", flush=True)
         return 128 + (_received[-1] if _received else signal.SIGINT)
     evaluator.evaluate()  # a last point on the learning curve (and best/ if it is the best)
-    agents = {"final": TrainedAgent.load(run_dir / "final"), "best": TrainedAgent.load(run_dir / "best")}
     if suite is not None:
-        print(report_suite(run_dir, suite, bcd_val, agents, args, train_s))
+        print(report(run_dir, suite.scenarios, args, train_s, suite.name))
     else:
-        print(report(run_dir, scenario, bcd, agents, args, train_s))
+        print(report(run_dir, {Path(args.scenario).stem if args.scenario else "paper": scenario}, args, train_s))
     print(f"wrote {run_dir / 'report.md'}; {model.num_timesteps:,} steps in {_duration(train_s)} "
           f"({model.num_timesteps / max(train_s, 1e-9):,.0f} steps/s)")
     return 0

@@ -32,6 +32,7 @@ NORMALIZATION_FILE = "normalization.json"  # observation statistics used by pred
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # SB3's full VecNormalize state, for --resume
 SCENARIO_FILE = "scenario.json"
 SETTINGS_FILE = "settings.json"
+NORMALIZED_KEY = "normalized"  # settings.json: whether the agent was trained on normalised observations
 AGENT_FILES = (MODEL_FILE, NORMALIZATION_FILE, VECNORMALIZE_FILE, SCENARIO_FILE, SETTINGS_FILE)
 #: A save goes to ``<folder>.tmp`` and is swapped in through ``<folder>.old``; neither is ever loaded as is.
 TMP_SUFFIX, OLD_SUFFIX = ".tmp", ".old"
@@ -84,6 +85,7 @@ def save_agent(folder: str | os.PathLike, model, vec_normalize: VecNormalize | N
         (tmp / NORMALIZATION_FILE).write_text(json.dumps(norm) + "\n")
         vec_normalize.save(tmp / VECNORMALIZE_FILE)
     (tmp / SCENARIO_FILE).write_text(scenario.to_json() + "\n")
+    settings = {**settings, NORMALIZED_KEY: vec_normalize is not None}  # a lost normalization.json is then an error
     (tmp / SETTINGS_FILE).write_text(json.dumps(settings, indent=2, default=str) + "\n")
     if folder.is_dir():
         for item in folder.iterdir():
@@ -159,8 +161,19 @@ def read_agent_folder(folder: str | os.PathLike) -> tuple[Path, dict[str, Any], 
         raise AgentError(str(exc)) from None  # names the file, the field and its range
     if "env_config" in settings:
         settings = {**settings, "env_config": _check_env_config(settings["env_config"], src / SETTINGS_FILE)}
+    # folders saved before the key: trained normalised where SB3's VecNormalize state was saved beside it
+    normalized = settings.get(NORMALIZED_KEY, (src / VECNORMALIZE_FILE).exists())
+    if normalized is not True and normalized is not False:
+        raise AgentError(f"agent settings file {src / SETTINGS_FILE}: {NORMALIZED_KEY} must be true or false, got "
+                         f"{normalized!r}")
+    if normalized and not (src / NORMALIZATION_FILE).exists():
+        raise AgentError(f"agent folder {folder}: {NORMALIZATION_FILE} is missing; the agent was trained on normalised "
+                         f"observations and plays wrongly without its statistics (copy the folder whole)")
+    if not normalized and (src / NORMALIZATION_FILE).exists():
+        raise AgentError(f"agent folder {folder}: {NORMALIZATION_FILE} is present but settings.{NORMALIZED_KEY} is "
+                         "false; remove one of them")
     norm = None
-    if (src / NORMALIZATION_FILE).exists():
+    if normalized:
         norm = _check_normalization(read_json(src / NORMALIZATION_FILE, "agent normalization", AgentError),
                                     src / NORMALIZATION_FILE, scenario.n_gds, _residual(settings))
     return src, settings, scenario, norm
@@ -307,6 +320,11 @@ class TrainedAgent:
             return fast(self.normalize(observation)), state
         return self.model.predict(self.normalize(observation), state=state, episode_start=episode_start,
                                   deterministic=deterministic)
+
+    def warm_up(self, observation) -> None:
+        """One deterministic call, untimed, so that the first timed decision holds no one-off set-up (the fast
+        path's construction, torch's first call); it changes no state."""
+        self.predict(observation, deterministic=True)
 
     def _fast_policy(self):
         """The FastPolicy of ``model.policy`` for ``fast_backend``, or None (no backend, or not supported)."""

@@ -29,10 +29,13 @@ def play(policy, scenario: Scenario, seed: int = 0) -> Episode:
     The environment is deterministic for a seed, so one episode grades a deterministic policy. It
     has the policy's ``env_config`` where the policy has one (a trained agent plays in the
     configuration it was trained in, e.g. with ``enforce_budgets``), else the default.
-    ``decision_s`` is the total time spent in ``predict``.
+    ``decision_s`` is the total time spent in ``predict``, after an untimed ``warm_up(obs)`` call where the
+    policy has one (a trained agent's one-off set-up is not a decision).
     """
     env = gym.make("DualUAVSecure-v0", scenario=scenario, config=getattr(policy, "env_config", None))
     obs, _ = env.reset(seed=seed)
+    if hasattr(policy, "warm_up"):
+        policy.warm_up(obs)
     total, decide, done = 0.0, 0.0, False
     while not done:
         start = time.perf_counter()

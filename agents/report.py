@@ -17,6 +17,7 @@ the other policies of that scenario are reported without a ratio to BCD; it neve
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import time
@@ -28,18 +29,37 @@ import numpy as np
 
 from uav_secure_env import PlanPolicy, Scenario, straight_line_plan
 from uav_secure_env.policies import tour_plan
-from uav_secure_env.rendering import draw_scene
+from uav_secure_env.provenance import provenance
 from uav_secure_env.scenario import atomic_write_text
 
 from .agent import TrainedAgent, is_partial_folder
 from .callbacks import LEARNING_CURVE_FILE
 from .evaluation import Episode, SuiteGrade, play
+from .figures import scenario_figures, suite_figure
 
-__all__ = ["PolicySpec", "resolve_policy", "write_report", "summarize_policies", "SOLVER_POLICIES", "NAMED_POLICIES"]
+__all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies", "summary_table",
+           "SOLVER_POLICIES", "NAMED_POLICIES", "NAMED_PREFIX"]
 
 SOLVER_POLICIES = ("bcd", "fuoj", "ujnp", "uj2d")
 NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "tour", "random")
 _SCHEME = {"bcd": "proposed", "fuoj": "fuoj", "ujnp": "ujnp", "uj2d": "uj2d"}
+
+#: what each named policy is (the report's "Policies" section; the README's table says the same)
+POLICY_DESCRIPTIONS = {
+    "bcd": "the paper's proposed scheme: BCD with SCA (Algorithm 1) over U's and J's 3D trajectories, the GDs' and "
+           "J's powers and the schedule; the reference of every % of BCD",
+    "fuoj": "the paper's Benchmark I: U's trajectory fixed (at the initial one), J's trajectory, all powers and the "
+            "schedule optimised by the same BCD",
+    "ujnp": "the paper's Benchmark II: both 3D trajectories and the schedule optimised, the powers fixed at their "
+            "averages P_K^ave and P_J^ave",
+    "uj2d": "the paper's Benchmark III: both UAVs at the minimum altitude H_min, their 2D trajectories, the powers "
+            "and the schedule optimised",
+    "heuristic": "straight lines from start to end at constant speed, the nearest GD scheduled, average powers "
+                 "reduced for the IT limit (straight_line_plan; no solver, ignores E)",
+    "tour": "the loitering GD tour (tour_plan: U visits and loiters at every GD, J cruises, the nearest GD "
+            "scheduled, IT-safe average powers; no solver), the base of the residual agents",
+    "random": "uniform random actions (a floor)",
+}
 
 
 class RandomPolicy:
@@ -63,11 +83,29 @@ class PolicySpec:
     build: Callable[[Scenario], tuple[Any, float]]  # -> (policy, seconds spent planning before the episode)
     folder: Path | None = None
     n_gds: int | None = None  # the K an agent was trained for (None: any scenario)
+    description: str = ""  # what the policy is (and for an agent, what it was trained on)
+
+
+#: the prefix that names a policy where a folder of the same name exists (``named:bcd`` beside ``./bcd``)
+NAMED_PREFIX = "named:"
 
 
 def resolve_policy(text: str) -> PolicySpec:
     """``bcd``, ``fuoj``, ``ujnp``, ``uj2d``, ``heuristic`` (straight line), ``tour`` (the loitering GD tour of
-    :func:`~uav_secure_env.policies.tour_plan`), ``random``, or a saved agent folder."""
+    :func:`~uav_secure_env.policies.tour_plan`), ``random``, or a saved agent folder.
+
+    A path stays a path: text with a ``/`` (``./bcd``, ``runs/a/best``) is always a folder. A bare name that is
+    both a named policy and a folder here is an error that says how to write each (``./bcd``, ``named:bcd``).
+    """
+    if text.startswith(NAMED_PREFIX):
+        text = text[len(NAMED_PREFIX):]
+        if text not in NAMED_POLICIES:
+            raise ValueError(f"policy {NAMED_PREFIX}{text}: {text!r} is not one of {list(NAMED_POLICIES)}")
+    elif text in NAMED_POLICIES and Path(text).exists():
+        raise ValueError(f"policy {text!r}: names both the policy {text} and the folder ./{text}; write ./{text} "
+                         f"for the folder or {NAMED_PREFIX}{text} for the policy")
+    elif text not in NAMED_POLICIES:
+        return _agent_spec(text)
     if text in SOLVER_POLICIES:
         def build(scenario: Scenario, scheme=_SCHEME[text]):
             from solvers import BCDPolicy, SolverSettings, solve
@@ -75,24 +113,28 @@ def resolve_policy(text: str) -> PolicySpec:
             result = solve(scenario, SolverSettings(scheme=scheme))  # a suite's scenario: its shipped result
             return BCDPolicy(result), float(result.timings["total_s"])
 
-        return PolicySpec(text, build)
+        return PolicySpec(text, build, description=POLICY_DESCRIPTIONS[text])
     if text == "heuristic":
-        return PolicySpec(text, lambda s: (PlanPolicy(s, straight_line_plan(s)), 0.0))
+        return PolicySpec(text, lambda s: (PlanPolicy(s, straight_line_plan(s)), 0.0),
+                          description=POLICY_DESCRIPTIONS[text])
     if text == "tour":  # the loitering GD tour, built in milliseconds (the residual agents' base)
         def build_tour(scenario: Scenario):
             start = time.perf_counter()
             plan = tour_plan(scenario)
             return PlanPolicy(scenario, plan), time.perf_counter() - start
 
-        return PolicySpec(text, build_tour)
-    if text == "random":
-        return PolicySpec(text, lambda s: (RandomPolicy(s), 0.0))
+        return PolicySpec(text, build_tour, description=POLICY_DESCRIPTIONS[text])
+    return PolicySpec(text, lambda s: (RandomPolicy(s), 0.0), description=POLICY_DESCRIPTIONS[text])
+
+
+def _agent_spec(text: str) -> PolicySpec:
+    """A saved agent folder as a policy, named after the folder (``ppo:best`` for a run's best/ or final/)."""
     folder = Path(text)
     if not folder.is_dir() and not is_partial_folder(folder):
         raise ValueError(f"policy {text!r}: not a folder and not one of {list(NAMED_POLICIES)}")
     agent = TrainedAgent.load(folder)
-    name = f"{agent.settings.get('algo', 'agent')}:{folder.name}" if folder.name in ("best", "final", "latest") \
-        else folder.name
+    generic = folder.name in ("best", "final", "latest") or folder.name in NAMED_POLICIES  # never the reference's name
+    name = f"{agent.settings.get('algo', 'agent')}:{folder.name}" if generic else folder.name
 
     def build(scenario: Scenario, a=agent):
         if scenario.n_gds != a.scenario.n_gds:
@@ -100,7 +142,49 @@ def resolve_policy(text: str) -> PolicySpec:
                              f"{scenario.n_gds}; an agent plays only scenarios with its K")
         return a, 0.0
 
-    return PolicySpec(name, build, folder, agent.scenario.n_gds)
+    return PolicySpec(name, build, folder, agent.scenario.n_gds, _training(agent, folder))
+
+
+def _training(agent: TrainedAgent, folder: Path) -> str:
+    """What an agent folder holds: algorithm, steps, the scenarios it was trained on and its environment settings."""
+    from uav_secure_env import EnvConfig
+    from uav_secure_env.randomizer import fingerprint
+
+    s = agent.settings
+    steps = s.get("num_timesteps")
+    if s.get("randomize"):
+        trained_on = "the scenario distribution ScenarioRandomizer() (selected on the val suite)"
+    elif agent.scenario == Scenario.paper_default():
+        trained_on = "the paper's default scenario (Table III)"
+    else:
+        k, layout = agent.scenario.n_gds, fingerprint(agent.scenario)
+        trained_on = f"one scenario (its scenario.json: K = {k}, layout {layout})"
+    config = agent.env_config or EnvConfig()
+    changed = {k: v for k, v in dataclasses.asdict(config).items() if v != getattr(EnvConfig(), k)}
+    env = ", ".join(f"{k}={v}" for k, v in changed.items()) or "the default"
+    count = "" if not isinstance(steps, int) else f", {steps:,} steps"
+    return f"agent {folder}: {str(s.get('algo', '?')).upper()}{count}, trained on {trained_on}; environment: {env}"
+
+
+def distinct_names(specs: list[PolicySpec]) -> list[PolicySpec]:
+    """The policies under names that differ: agents of one name (``runs/a/best``, ``runs/b/best``) are named by as
+    many parent folders as it takes (``ppo:a/best``, ``ppo:b/best``); the same policy given twice is an error."""
+    folders = [None if s.folder is None else s.folder.resolve() for s in specs]
+    keys = [s.name if f is None else f for s, f in zip(specs, folders)]
+    twice = next((k for k in keys if keys.count(k) > 1), None)
+    if twice is not None:
+        raise ValueError(f"POLICY: {twice} is given twice")
+    out = list(specs)
+    for depth in range(2, max((len(f.parts) for f in folders if f is not None), default=1) + 1):
+        names = [s.name for s in out]
+        if len(set(names)) == len(names):
+            break
+        for i, spec in enumerate(specs):
+            if folders[i] is not None and names.count(names[i]) > 1:
+                head = spec.name.rpartition(":")[0]
+                tail = "/".join(folders[i].parts[-depth:])
+                out[i] = dataclasses.replace(spec, name=f"{head}:{tail}" if head else tail)
+    return out
 
 
 def _energy(scenario: Scenario, score) -> dict[str, dict[str, float]]:
@@ -114,80 +198,84 @@ def _ratio(value: float, reference: float) -> float | None:
     return value / reference if reference > 0 else None
 
 
-def _metrics(scenario: Scenario, ep: Episode, planning_s: float, bcd: Episode | None) -> dict[str, Any]:
+def violations(score) -> list[dict[str, Any]]:
+    """Every violated constraint of a plan, worst first: by the excess as a fraction of the limit (the start and
+    end points, whose limit is 0 m, first)."""
+    rows = [{"constraint": name, "equation": c.equation, "sense": c.sense, "value": c.value, "limit": c.limit,
+             "unit": c.unit, "excess": c.excess, "excess_fraction": c.excess_fraction}
+            for name, c in score.constraints.items() if not c.satisfied]
+    return sorted(rows, key=lambda r: -(float("inf") if r["excess_fraction"] is None else r["excess_fraction"]))
+
+
+def describe_violation(v: dict[str, Any]) -> str:
+    """One violation in words and units: ``interference 4.47e-11 W > 3.16e-11 W (41.4 % over)``, ``r_min 0.15
+    bps/Hz < 0.3 bps/Hz (48.5 % short)``."""
+    past, word = (">", "over") if v["sense"] == "<=" else ("<", "short")
+    share = "" if v["excess_fraction"] is None else f" ({100 * v['excess_fraction']:.1f} % {word})"
+    return f"{v['constraint']} {v['value']:.4g} {v['unit']} {past} {v['limit']:.4g} {v['unit']}{share}"
+
+
+def _metrics(scenario: Scenario, ep: Episode, planning_s: float, bcd: Episode | None,
+             planning_source: str = "solved") -> dict[str, Any]:
+    """One policy on one scenario. A ratio to BCD is only given to a feasible plan, against a feasible BCD plan.
+
+    ``planning_source`` says whether a solver's plan was solved now or reused ("cache", "shipped"), in which case
+    ``planning_s`` is the time of the solve that made it, not time spent in this run.
+    """
     s = ep.score
-    worst = {name: max(0.0, -c.slack) for name, c in s.constraints.items()}
+    graded = bcd is not None and s.feasible and bcd.score.feasible
+    found = violations(s)
     return {"status": "ok", "asse": s.asse, "asse_exact": s.asse_exact, "return": ep.episode_return,
             "feasible": s.feasible,
-            "ratio_to_bcd": None if bcd is None else _ratio(s.asse, bcd.score.asse),
-            "ratio_to_bcd_exact": None if bcd is None else _ratio(s.asse_exact, bcd.score.asse_exact),
-            "gd_sse": s.gd_sse.tolist(), "r_min": scenario.r_min_bps_hz, "violations": s.violations,
-            "worst_violation": worst, "energy": _energy(scenario, s),
-            "decision_s": planning_s + ep.decision_s, "planning_s": planning_s, "predict_s": ep.decision_s}
+            "ratio_to_bcd": _ratio(s.asse, bcd.score.asse) if graded else None,
+            "ratio_to_bcd_exact": _ratio(s.asse_exact, bcd.score.asse_exact) if graded else None,
+            "gd_sse": s.gd_sse.tolist(), "r_min": scenario.r_min_bps_hz, "violations": found,
+            "worst_violation": found[0] if found else None, "energy": _energy(scenario, s),
+            "decision_s": planning_s + ep.decision_s, "planning_s": planning_s, "planning_source": planning_source,
+            "predict_s": ep.decision_s}
+
+
+def ranked(rows: dict[str, dict[str, Any]]) -> list[str]:
+    """Policy names in report order: feasible plans by ASSE (best first), then infeasible ones (least violated
+    first), then the policies that failed to plan."""
+    def key(name):
+        m = rows[name]
+        if m["status"] != "ok":
+            return (2, 0.0)
+        if m["feasible"]:
+            return (0, -m["asse"])
+        worst = m["worst_violation"]["excess_fraction"]
+        return (1, float("inf") if worst is None else worst)
+
+    return sorted(rows, key=key)
 
 
 def _table(scenario_name: str, rows: dict[str, dict[str, Any]]) -> str:
     lines = [f"## Scenario `{scenario_name}`", "",
-             "| policy | ASSE (bps/Hz) | % of BCD | exact-SE ASSE | % of BCD (exact) | per-GD SSE (R_min) | feasible | "
-             "worst violations | energy used / budget (W): U hor, U ver, J hor, J ver | decision time (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for name, m in rows.items():
+             "Feasible plans first, by ASSE; then infeasible plans, which get no % of BCD, with their worst "
+             "violation; propulsion is the average power over the flight against its budget.", "",
+             "| rank | policy | ASSE (bps/Hz) | % of BCD | exact-SE ASSE | % of BCD (exact) "
+             "| per-GD SSE (R_min), bps/Hz "
+             "| feasible | worst violation | average propulsion power / budget (W): U hor, U ver, J hor, J ver "
+             "| decision time (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for rank, name in enumerate(ranked(rows), 1):
+        m = rows[name]
         if m["status"] != "ok":
-            lines.append(f"| {name} | failed: {m['message']} |" + " |" * 8)
+            lines.append(f"| - | {name} | failed: {m['message']} |" + " |" * 8)
             continue
         pct, pct_x = (("n/a" if r is None else f"{100 * r:.1f}") for r in (m["ratio_to_bcd"], m["ratio_to_bcd_exact"]))
         gds = ", ".join(f"{v:.2f}" for v in m["gd_sse"]) + f" ({m['r_min']})"
-        viol = ", ".join(f"{k} {v:.3g}" for k, v in m["violations"].items()) or "none"
+        worst = "none" if m["worst_violation"] is None else describe_violation(m["worst_violation"])
+        if len(m["violations"]) > 1:
+            worst += f" and {len(m['violations']) - 1} more"
         energy = ", ".join(f"{e['used_w']:.1f}/{e['budget_w']:.0f}" for e in m["energy"].values())
-        lines.append(f"| {name} | {m['asse']:.4f} | {pct} | {m['asse_exact']:.4f} | {pct_x} | {gds} | {m['feasible']} "
-                     f"| {viol} | {energy} | {m['decision_s']:.3f} |")
+        source = m.get("planning_source", "solved")
+        reused = "" if source == "solved" else f" ({source} result; the time of its solve)"
+        decision = f"{m['decision_s']:.3f}{reused}"
+        lines.append(f"| {rank} | {name} | {m['asse']:.4f} | {pct} | {m['asse_exact']:.4f} | {pct_x} | {gds} "
+                     f"| {m['feasible']} | {worst} | {energy} | {decision} |")
     return "\n".join(lines)
-
-
-def _figures(out: Path, tag: str, scenario: Scenario, episodes: dict[str, Episode]) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    files = []
-    t = np.arange(1, scenario.n_slots + 1) * scenario.slot_s
-    gd, e = scenario.gd_xy, scenario.e_track
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    # top view and 3D view
-    fig = plt.figure(figsize=(13, 5.5))
-    top = fig.add_subplot(1, 2, 1)
-    view = fig.add_subplot(1, 2, 2, projection="3d")
-    draw_scene(top, scenario, "Top view (U solid, J dotted)")
-    view.scatter(gd[:, 0], gd[:, 1], 0, marker="^", c="tab:green")
-    view.scatter(*scenario.pu_xy, 0, marker="*", c="tab:purple", s=80)
-    view.plot(e[:, 0], e[:, 1], e[:, 2], "--", c="tab:red", lw=1)
-    for i, (name, ep) in enumerate(episodes.items()):
-        col = colors[i % len(colors)]
-        for pos, style, who in ((ep.plan.u, "-", "U"), (ep.plan.j, ":", "J")):
-            top.plot(pos[:, 0], pos[:, 1], style, c=col, lw=1.3, label=f"{name} {who}")
-            view.plot(pos[:, 0], pos[:, 1], pos[:, 2], style, c=col, lw=1.1)
-    top.legend(fontsize=7, loc="best")
-    view.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title="3D view")
-    files.append(_save(fig, out / f"{tag}_trajectories.png"))
-    # altitude, powers, SSE over time
-    fig, axes = plt.subplots(2, 2, figsize=(13, 8), sharex=True)
-    for i, (name, ep) in enumerate(episodes.items()):
-        col = colors[i % len(colors)]
-        axes[0, 0].plot(t, ep.plan.u[:, 2], "-", c=col, label=f"{name} U")
-        axes[0, 0].plot(t, ep.plan.j[:, 2], ":", c=col, label=f"{name} J")
-        axes[0, 1].step(t, np.where(ep.plan.schedule >= 0, ep.plan.p_gd, 0.0), where="mid", c=col, label=name)
-        axes[1, 0].step(t, ep.plan.p_j, where="mid", c=col, label=name)
-        axes[1, 1].plot(t, ep.score.slots["sse"], "-o", ms=2.5, c=col, label=name)
-    axes[0, 0].set(ylabel="altitude (m)", title="Altitude (U solid, J dotted)")
-    axes[0, 1].set(ylabel="power (W)", title="Scheduled GD's transmit power")
-    axes[1, 0].set(xlabel="time (s)", ylabel="power (W)", title="J's jamming power")
-    axes[1, 1].set(xlabel="time (s)", ylabel="SSE (bps/Hz)", title="Per-slot secrecy SE (paper's bound)")
-    for ax in axes.flat:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    files.append(_save(fig, out / f"{tag}_time_series.png"))
-    return files
 
 
 def _learning_curve(out: Path, spec: PolicySpec) -> str | None:
@@ -217,7 +305,7 @@ def _learning_curve(out: Path, spec: PolicySpec) -> str | None:
     ax.set(xlabel="environment steps", ylabel="ASSE (% of BCD)", title=f"Learning curve: {spec.name}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, out / f"learning_curve_{_slug(spec.name)}.png")
+    return _save(fig, out / f"learning_curve_{slug(spec.name)}.png")
 
 
 def _read_curve(curve: Path) -> list[dict[str, Any]]:
@@ -250,7 +338,8 @@ def _save(fig, path: Path) -> str:
     return path.name
 
 
-def _slug(text: str) -> str:
+def slug(text: str) -> str:
+    """A name for files and folders: letters, digits, - and _ kept, anything else as _."""
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in text)
 
 
@@ -262,39 +351,73 @@ def _failed(message: str) -> dict[str, Any]:
 def summarize_policies(metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """Per policy over the scenarios: played, failed, feasible, and the ratio to BCD of the feasible plans.
 
-    A ratio is only given to a feasible plan on a scenario BCD solved: ``mean_ratio`` and ``worst`` (the
-    lowest ratio, with its scenario) are over those; the infeasible ones are counted apart.
+    A ratio is only given to a feasible plan on a scenario BCD solved: ``mean_ratio``, ``median_ratio``,
+    ``iqm_ratio`` (interquartile mean) and ``worst`` (the lowest ratio, with its scenario) are over those; the
+    infeasible ones are counted apart. ``score`` is the mean over every scenario with 0 for an infeasible plan
+    (model selection's score, :class:`~agents.evaluation.SuiteGrade`).
     """
+    from .stats import iqm
+
     names = list(dict.fromkeys(name for data in metrics.values() for name in data["policies"]))
     out = {}
     for name in names:
         rows = {tag: data["policies"][name] for tag, data in metrics.items() if name in data["policies"]}
         grade = SuiteGrade({tag: m["ratio_to_bcd"] for tag, m in rows.items()},
                            {tag: bool(m["feasible"]) for tag, m in rows.items()})
+        graded = list(grade.graded.values())
         out[name] = {"scenarios": len(rows), "failed": sum(m["status"] != "ok" for m in rows.values()),
-                     "feasible": grade.n_feasible, "graded": len(grade.graded), "mean_ratio": grade.mean_graded,
+                     "feasible": grade.n_feasible, "feasible_fraction": grade.n_feasible / max(len(rows), 1),
+                     "graded": len(graded), "mean_ratio": grade.mean_graded,
+                     "median_ratio": float(np.median(graded)) if graded else None,
+                     "iqm_ratio": float(iqm(np.asarray(graded))) if graded else None, "score": grade.score,
                      "worst": None if grade.worst is None else {"scenario": grade.worst[0], "ratio": grade.worst[1]}}
     return out
 
 
-def _summary_table(summary: dict[str, dict[str, Any]]) -> str:
+def ranked_overall(summary: dict[str, dict[str, Any]]) -> list[str]:
+    """Policy names in summary order: more feasible plans first, then the higher score (as model selection)."""
+    return sorted(summary, key=lambda n: (-summary[n]["feasible"], -summary[n]["score"]))
+
+
+def summary_table(summary: dict[str, dict[str, Any]]) -> str:
     lines = ["## Summary over the scenarios", "",
              "Ratios to BCD are over the feasible plans on scenarios BCD solved (a grade is only given to a "
-             "feasible plan).", "",
-             "| policy | scenarios | feasible | failed | mean % of BCD | worst % of BCD (scenario) |",
-             "|---|---|---|---|---|---|"]
-    for name, m in summary.items():
-        mean = "n/a" if m["mean_ratio"] is None else f"{100 * m['mean_ratio']:.1f}"
+             "feasible plan); IQM is their interquartile mean; score is the mean over every scenario with 0 for an "
+             "infeasible plan. Policies in order of feasible plans, then score.", "",
+             "| policy | scenarios | feasible | failed | mean % of BCD | median | IQM | worst % of BCD (scenario) | "
+             "score (%) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    pct = lambda v: "n/a" if v is None else f"{100 * v:.1f}"  # noqa: E731
+    for name in ranked_overall(summary):
+        m = summary[name]
         worst = "n/a" if m["worst"] is None else f"{100 * m['worst']['ratio']:.1f} ({m['worst']['scenario']})"
-        lines.append(f"| {name} | {m['scenarios']} | {m['feasible']} | {m['failed']} | {mean} | {worst} |")
+        lines.append(f"| {name} | {m['scenarios']} | {m['feasible']} ({pct(m['feasible_fraction'])} %) | "
+                     f"{m['failed']} | {pct(m['mean_ratio'])} | {pct(m['median_ratio'])} | {pct(m['iqm_ratio'])} | "
+                     f"{worst} | {pct(m['score'])} |")
     return "\n".join(lines)
 
 
+def _policies_section(specs: list[PolicySpec]) -> str:
+    lines = ["## Policies", ""] + [f"- **{s.name}**: {s.description or 'a policy'}" for s in specs]
+    return "\n".join(lines)
+
+
+def _provenance_section(info: dict[str, Any]) -> str:
+    v = ", ".join(f"{k} {val}" for k, val in info["versions"].items())
+    m = info["machine"]
+    return "\n".join(["## Provenance", "",
+                      f"Made {info['date_utc']} from commit {info['commit']} on {m['cpu']} ({m['logical_cpus']} "
+                      f"logical CPUs, {m['system']}); {v}. Floats through torch, BLAS or a solver differ in their "
+                      "last digits between machines: bit-exact figures are a same-machine, same-build promise only."])
+
+
 def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: list[PolicySpec],
-                 seed: int = 0, figures: bool = True) -> dict[str, Any]:
+                 seed: int = 0, figures: bool = True, animate: bool = False) -> dict[str, Any]:
     """Evaluate every policy on every scenario and write the report folder; returns the metrics.
 
-    ``figures=False`` skips the per-scenario figures (for suites of many scenarios).
+    ``figures=False`` skips the per-scenario figures (for suites of many scenarios; the figure of the ratios'
+    distribution over several scenarios is always drawn); ``animate`` writes a GIF per policy and scenario
+    into ``animations/``.
     """
     from solvers.bcd import SolverError
 
@@ -307,9 +430,12 @@ def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: 
     out.mkdir(parents=True, exist_ok=True)
     metrics: dict[str, Any] = {}
     sections, pictures = [], []
+    emphasis = [s.name for s in specs if s.folder is not None] + ["bcd"]  # the agents against BCD
+    animations: list[str] = []
     for tag, scenario in scenarios.items():
         episodes: dict[str, Episode] = {}
         planning: dict[str, float] = {}
+        sources: dict[str, str] = {}
         failures: dict[str, str] = {}
         for spec in specs:
             start = time.perf_counter()
@@ -319,6 +445,7 @@ def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: 
                 failures[spec.name] = str(exc)
                 continue
             planning[spec.name] = planning_s if planning_s else time.perf_counter() - start
+            sources[spec.name] = getattr(getattr(policy, "result", None), "source", "solved")  # a reused solve?
             episodes[spec.name] = play(policy, scenario, seed=seed)
         bcd_ep, bcd_failure = episodes.get("bcd"), failures.get("bcd")
         if bcd_ep is None and bcd_failure is None:  # BCD is the reference even when not one of the policies
@@ -329,25 +456,45 @@ def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: 
         rows = {}
         for spec in specs:
             rows[spec.name] = (_failed(failures[spec.name]) if spec.name in failures
-                               else _metrics(scenario, episodes[spec.name], planning[spec.name], bcd_ep))
+                               else _metrics(scenario, episodes[spec.name], planning[spec.name], bcd_ep,
+                                             sources[spec.name]))
         metrics[tag] = {"bcd_asse": None if bcd_ep is None else bcd_ep.score.asse, "policies": rows,
                         **({"bcd_failed": bcd_failure} if bcd_ep is None else {})}
         for name, ep in episodes.items():
-            ep.plan.save(out / "plans" / _slug(tag) / f"{_slug(name)}.json")
+            ep.plan.save(out / "plans" / slug(tag) / f"{slug(name)}.json", scenario)
         if figures and episodes:
-            pictures += _figures(out, _slug(tag), scenario, episodes)
+            pictures += scenario_figures(out, slug(tag), scenario, episodes, emphasis)
+        if animate:
+            from .animation import animate as write_animation
+
+            for name, ep in episodes.items():
+                path = write_animation(out / "animations" / f"{slug(tag)}_{slug(name)}.gif", scenario, ep,
+                                       f"{name} on {tag}")
+                animations.append(str(path.relative_to(out)))
         sections.append(_table(tag, rows))
     for spec in specs:
         name = _learning_curve(out, spec)
         if name:
             pictures.append(name)
     summary = summarize_policies(metrics)
+    if len(metrics) > 1:  # the distribution over the scenarios, whatever ``figures`` says
+        names = list(summary)
+        pictures.insert(0, suite_figure(
+            out, {n: {t: d["policies"][n]["ratio_to_bcd"] for t, d in metrics.items() if n in d["policies"]}
+                  for n in names},
+            {n: {t: bool(d["policies"][n]["feasible"]) for t, d in metrics.items() if n in d["policies"]}
+             for n in names}))
+    info = provenance()
     text = "\n".join(["# Evaluation report", "",
                       "One deterministic episode per policy and scenario, graded by `score_plan`; plans are in "
-                      "`plans/` (re-score with `python evaluate.py score --plan ...`).", "",
-                      _summary_table(summary), ""]
-                     + [s + "\n" for s in sections] + ["## Figures", ""] + [f"![{f}]({f})" for f in pictures])
+                      "`plans/`, each with its scenario (re-score with `python evaluate.py score --plan ...`).", "",
+                      summary_table(summary), "", _policies_section(specs), ""]
+                     + [s + "\n" for s in sections] + ["## Figures", ""] + [f"![{f}]({f})" for f in pictures]
+                     + ([] if not animations else ["", "## Animations", ""] + [f"- [{a}]({a})" for a in animations])
+                     + ["", _provenance_section(info)])
     atomic_write_text(out / "report.md", text + "\n")
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(out / "provenance.json", json.dumps(
+        {**info, "policies": {s.name: s.description for s in specs}}, indent=2) + "\n")
     return metrics

@@ -360,13 +360,14 @@ def _paper_report(summaries: dict, runs: Mapping[int, Path], head: list[str], bc
         raise ValueError(f"aggregate: the runs were trained on different scenarios ({sorted(map(str, scenarios))})")
     scenario = scenarios.pop()
     bcd = float(bcd_of(scenario))
-    ratio = lambda asse: asse / bcd if bcd > 0 else None  # noqa: E731
+    # a grade is only given to a feasible plan: an infeasible one is reported with its violations
+    ratio = lambda p: p["asse"] / bcd if bcd > 0 and p["feasible"] else None  # noqa: E731
     rows = []
     for seed, d in summaries.items():
         best, final = d["policies"]["best"], d["policies"]["final"]
-        rows.append({"seed": seed, "run": str(runs[seed]), "best_asse": best["asse"], "best_ratio": ratio(best["asse"]),
+        rows.append({"seed": seed, "run": str(runs[seed]), "best_asse": best["asse"], "best_ratio": ratio(best),
                      "best_feasible": bool(best["feasible"]), "best_violations": best["violations"],
-                     "final_asse": final["asse"], "final_ratio": ratio(final["asse"]),
+                     "final_asse": final["asse"], "final_ratio": ratio(final),
                      "final_feasible": bool(final["feasible"]), "final_violations": final["violations"],
                      "scenario": scenario, "bcd_asse": bcd, "bcd_asse_at_training": d["policies"]["bcd"]["asse"],
                      "train_min": d["train_s"] / 60, "steps": _steps(Path(runs[seed]), d)})

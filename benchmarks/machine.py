@@ -5,15 +5,12 @@ from __future__ import annotations
 import os
 import platform
 
+from uav_secure_env.provenance import cpu_model
+
 
 def describe(*modules) -> str:
     """``machine: <CPU>; <n> logical CPUs (<m> usable); load average ...`` plus the versions of ``modules``."""
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            model = next(line.split(":", 1)[1].strip() for line in fh if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    model = cpu_model()
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
     versions = ", ".join(f"{m.__name__} {getattr(m, '__version__', '?')}" for m in modules)

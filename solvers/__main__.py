@@ -60,9 +60,12 @@ def solve_main(args: argparse.Namespace) -> int:
     """``solve``: one scenario, one result JSON."""
     result = solve(load_scenario(args.scenario), _settings(args), use_cache=not args.no_cache)
     result.save(args.out)
-    t = result.timings
+    took = f"{result.timings['total_s']:.1f} s"
+    if result.source != "solved":  # the time is that of the solve that made the reused result
+        took = f"{result.source} result of a {took} solve" + (" (--no-cache solves again)" if result.source == "cache"
+                                                                else "")
     print(f"{args.scheme}: ASSE {result.asse:.4f} bps/Hz (exact expected SE {result.asse_exact:.4f}), "
-          f"feasible {result.feasible}, {result.iterations} iterations, {t['total_s']:.1f} s -> {args.out}")
+          f"feasible {result.feasible}, {result.iterations} iterations, {took} -> {args.out}")
     return 0 if result.feasible else 1
 
 

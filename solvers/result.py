@@ -8,7 +8,8 @@ import math
 import os
 import platform
 import time
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,9 @@ class SolveResult:
     settings: SolverSettings
     versions: dict
     cache_key: str
+    #: where this object came from: "solved" (this call), "cache" (the result cache) or "shipped" (a suite's
+    #: result); not saved, so ``timings`` of a reused result are those of the solve that made it
+    source: str = field(default="solved", compare=False)
 
     @property
     def iterations(self) -> int:
@@ -163,7 +167,7 @@ def solve(scenario: Scenario | None = None, settings: SolverSettings | None = No
         try:
             cached = SolveResult.load(path)
             if abs(score_plan(scenario, cached.plan).asse - cached.asse) <= 1e-12 * max(1.0, abs(cached.asse)):
-                return cached
+                return dataclasses.replace(cached, source="cache")
         except (ValueError, KeyError, TypeError):
             pass  # an unreadable or stale entry is solved again and overwritten
     if use_cache and start_plan is None:
@@ -171,7 +175,7 @@ def solve(scenario: Scenario | None = None, settings: SolverSettings | None = No
 
         shipped = shipped_result(scenario, settings)  # a suite's scenario: the result shipped with it
         if shipped is not None:
-            return shipped
+            return dataclasses.replace(shipped, source="shipped")
     start = time.perf_counter()
     solver = BCDSolver(scenario, settings)
     plan, history, starts = solver.solve(start_plan)

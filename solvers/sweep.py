@@ -55,10 +55,7 @@ def solve_job(scenario: Scenario, settings: SolverSettings, use_cache: bool, cac
         return {"status": "error", "message": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(limit=3), "wall_s": time.perf_counter() - start}
     wall = time.perf_counter() - start
-    # solve() does not say whether a stored result (the cache, a suite's shipped one) answered; a return much
-    # faster than the recorded solve time does.
-    cached = bool(wall < 0.5 * float(result.timings.get("total_s", 0.0)))
-    return {"status": "ok", "result": result.to_dict(), "wall_s": wall, "cached": cached}
+    return {"status": "ok", "result": result.to_dict(), "wall_s": wall, "cached": result.source != "solved"}
 
 
 def backend_name(jobs: int, use_ray: bool, n_tasks: int) -> str:

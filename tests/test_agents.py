@@ -42,6 +42,12 @@ def test_run_folder_and_report(run):
     assert "| bcd |" in text and "| best |" in text and "% of BCD" in text
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["policies"]["bcd"]["ratio_to_bcd"] == pytest.approx(1.0)
+    # the end of training grades with evaluate.py's writer: its report and metrics are the summary's source
+    metrics = json.loads((folder / "eval" / "metrics.json").read_text())["scenario"]["policies"]
+    for name in ("best", "final", "bcd"):
+        assert summary["policies"][name]["asse"] == metrics[name]["asse"]
+        assert summary["policies"][name]["feasible"] == metrics[name]["feasible"]
+    assert "## Provenance" in (folder / "eval" / "report.md").read_text()
     curve = (folder / "learning_curve.csv").read_text().splitlines()
     assert curve[0].startswith("timesteps,") and len(curve) >= 4
 
@@ -124,8 +130,8 @@ def test_evaluate_report_has_every_section(run, tmp_path):
             assert key in m
     assert metrics["policies"]["bcd"]["ratio_to_bcd"] == pytest.approx(1.0)
     text = (out / "report.md").read_text()
-    for heading in ("% of BCD", "exact-SE ASSE", "per-GD SSE", "worst violations", "energy used / budget",
-                    "decision time"):
+    for heading in ("% of BCD", "exact-SE ASSE", "per-GD SSE", "worst violation", "average propulsion power / budget",
+                    "decision time", "## Policies", "## Provenance"):
         assert heading in text
     for png in (f"{scen.stem}_trajectories.png", f"{scen.stem}_time_series.png"):
         assert (out / png).stat().st_size > 10_000

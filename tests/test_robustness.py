@@ -324,7 +324,9 @@ def test_agent_folder_for_another_k_is_named(agent_folder, tmp_path):
     from agents import AgentError, TrainedAgent
 
     folder = _copy(agent_folder[0], tmp_path / "agent")
-    (folder / "normalization.json").unlink()
+    (folder / "normalization.json").unlink()  # past the statistics' own size check, to the network's
+    settings = json.loads((folder / "settings.json").read_text())
+    (folder / "settings.json").write_text(json.dumps({**settings, "normalized": False}))
     (folder / "scenario.json").write_text(Scenario.paper_default().to_json())
     with pytest.raises(AgentError, match="a folder trained for another K"):
         TrainedAgent.load(folder)

@@ -115,7 +115,10 @@ def test_paper_scenario_aggregate_by_hand(tmp_path):
         best = summaries[row["seed"]]["policies"]["best"]
         assert (row["best_asse"], row["best_feasible"], row["best_violations"]) == \
                (best["asse"], best["feasible"], best["violations"])
-        assert row["best_ratio"] == pytest.approx(best["asse"] / 10.0, rel=1e-12)
+        if best["feasible"]:
+            assert row["best_ratio"] == pytest.approx(best["asse"] / 10.0, rel=1e-12)
+        else:  # no grade for an infeasible plan
+            assert row["best_ratio"] is None
         assert row["train_min"] == pytest.approx(summaries[row["seed"]]["train_s"] / 60, rel=1e-12)
         assert row["steps"] == 7680 and row["bcd_asse"] == 10.0 and row["bcd_asse_at_training"] == 9.0
     assert "| 2 | 95.0 | True | 95.0 | True | 2.3 | 7,680 |" in md
@@ -284,7 +287,10 @@ def test_train_py_seeds_end_to_end(tmp_path, monkeypatch):
         for name in ("best", "final"):
             policy = summary["policies"][name]
             assert (row[f"{name}_asse"], row[f"{name}_feasible"]) == (policy["asse"], policy["feasible"])
-            assert row[f"{name}_ratio"] == pytest.approx(policy["ratio_to_bcd"], rel=1e-12)  # the same BCD
+            if policy["feasible"]:  # the same BCD
+                assert row[f"{name}_ratio"] == pytest.approx(policy["ratio_to_bcd"], rel=1e-12)
+            else:  # no grade for an infeasible plan
+                assert row[f"{name}_ratio"] is None and policy["ratio_to_bcd"] is None
         assert row["train_min"] == summary["train_s"] / 60 and row["steps"] == 2560
     assert [r["seed"] for r in data["seeds"]] == [0, 1]
     assert (out / "seeds.md").is_file() and (out / "learning_curves.png").read_bytes()[:8] == PNG

@@ -50,7 +50,7 @@ def _demo(args) -> int:
     played = env.unwrapped.episode_plan()
     score = score_plan(scenario, played)
     out.mkdir(parents=True, exist_ok=True)
-    played.save(out / "plan.json")
+    played.save(out / "plan.json", scenario)  # with its scenario: `evaluate.py score` scores it on that
     atomic_write_text(out / "score.json", json.dumps(score.to_dict(), indent=2) + "\n")
     from PIL import Image  # matplotlib depends on Pillow
 

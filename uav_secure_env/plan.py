@@ -18,12 +18,14 @@ from typing import Any
 import numpy as np
 
 from . import physics
-from .scenario import Scenario, _contains_bool, atomic_write_text, read_json
+from .scenario import Scenario, ScenarioError, _contains_bool, atomic_write_text, read_json
 
 __all__ = ["Plan", "PlanError", "Constraint", "PlanScore", "score_plan", "propulsion_profile", "tolerance",
            "TOLERANCES"]
 
 PLAN_KEYS = ("u", "j", "p_gd", "p_j", "schedule")
+#: the optional key of a plan JSON holding the scenario the plan was made for (Scenario.to_dict)
+SCENARIO_KEY = "scenario"
 
 #: Absolute tolerances by kind of constraint; see :func:`tolerance`.
 TOLERANCES = {"length": 1e-6, "speed": 1e-6, "propulsion": 1e-9, "power": 1e-12, "interference": 0.0, "rate": 1e-9}
@@ -116,23 +118,38 @@ class Plan:
         if not isinstance(data, dict):
             raise PlanError(f"plan: expected a JSON object with keys {list(PLAN_KEYS)}, got {type(data).__name__}")
         missing = [k for k in PLAN_KEYS if k not in data]
-        extra = sorted(set(data) - set(PLAN_KEYS))
+        extra = sorted(set(data) - set(PLAN_KEYS) - {SCENARIO_KEY})
         if missing or extra:
-            raise PlanError(f"plan: expected exactly the keys {list(PLAN_KEYS)}; missing {missing}, unknown {extra}")
+            raise PlanError(f"plan: expected the keys {list(PLAN_KEYS)} (and optionally {SCENARIO_KEY!r}); missing "
+                            f"{missing}, unknown {extra}")
         return cls(**{k: data[k] for k in PLAN_KEYS})
 
-    def save(self, path: str | os.PathLike) -> None:
-        """Write the plan JSON atomically."""
-        atomic_write_text(path, json.dumps(self.to_dict()) + "\n")
+    def save(self, path: str | os.PathLike, scenario: Scenario | None = None) -> None:
+        """Write the plan JSON atomically, with the ``scenario`` it was made for under ``"scenario"`` if given
+        (``evaluate.py score`` then scores it on that scenario)."""
+        data = self.to_dict()
+        if scenario is not None:
+            self.check_against(scenario)
+            data[SCENARIO_KEY] = scenario.to_dict()
+        atomic_write_text(path, json.dumps(data) + "\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Plan":
         """Read a plan JSON; a bad file raises :class:`PlanError` with the path and the field."""
+        return cls.load_with_scenario(path)[0]
+
+    @classmethod
+    def load_with_scenario(cls, path: str | os.PathLike) -> tuple["Plan", Scenario | None]:
+        """Read a plan JSON and the scenario saved with it (None for a plan file without one)."""
         data = read_json(path, "plan", PlanError)
         try:
-            return cls.from_dict(data)
-        except PlanError as exc:
+            plan = cls.from_dict(data)
+            scenario = None if SCENARIO_KEY not in data else Scenario.from_dict(data[SCENARIO_KEY])
+            if scenario is not None:
+                plan.check_against(scenario)
+        except (PlanError, ScenarioError) as exc:
             raise PlanError(f"plan file {path}: {exc}") from None
+        return plan, scenario
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Plan) and all(np.array_equal(getattr(self, k), getattr(other, k)) for k in PLAN_KEYS)
@@ -161,12 +178,18 @@ def _array(name: str, value, ndim: int) -> np.ndarray:
     return arr
 
 
+#: the unit of a constraint's value and limit, by the kind of quantity it bounds
+CONSTRAINT_UNITS = {"speed": "m/s", "length": "m", "propulsion": "W", "power": "W", "interference": "W",
+                    "rate": "bps/Hz"}
+
+
 @dataclass(frozen=True)
 class Constraint:
     """One constraint of P1 evaluated on a plan: ``value <= limit`` or ``value >= limit``.
 
     ``slack`` is ``limit - value`` for ``<=`` and ``value - limit`` for ``>=``; it is negative when
-    violated. ``satisfied`` allows ``tolerance`` (floating-point rounding).
+    violated. ``satisfied`` allows ``tolerance`` (floating-point rounding). ``unit`` is that of value and
+    limit (a propulsion constraint's value is the average power over the flight, in W).
     """
 
     name: str
@@ -175,6 +198,7 @@ class Constraint:
     value: float
     limit: float
     tolerance: float
+    unit: str = ""
 
     @property
     def slack(self) -> float:
@@ -184,9 +208,19 @@ class Constraint:
     def satisfied(self) -> bool:
         return self.slack >= -self.tolerance
 
+    @property
+    def excess(self) -> float:
+        """How far the value is past the limit (0 where it is within), in ``unit``."""
+        return max(0.0, -self.slack)
+
+    @property
+    def excess_fraction(self) -> float | None:
+        """``excess`` as a fraction of the limit (None for a limit of 0, such as the start and end points)."""
+        return self.excess / abs(self.limit) if self.limit != 0.0 else None
+
     def to_dict(self) -> dict[str, Any]:
         return {"equation": self.equation, "sense": self.sense, "value": self.value, "limit": self.limit,
-                "slack": self.slack, "satisfied": self.satisfied}
+                "unit": self.unit, "slack": self.slack, "satisfied": self.satisfied}
 
 
 def propulsion_profile(scenario: Scenario, positions: np.ndarray, uav: str) -> tuple[np.ndarray, np.ndarray]:
@@ -247,7 +281,8 @@ def score_plan(scenario: Scenario, plan: Plan) -> PlanScore:
     c: dict[str, Constraint] = {}
 
     def add(name, eq, sense, value, limit, kind):
-        c[name] = Constraint(name, eq, sense, float(value), float(limit), tolerance(limit, kind))
+        c[name] = Constraint(name, eq, sense, float(value), float(limit), tolerance(limit, kind),
+                             CONSTRAINT_UNITS[kind])
 
     for uav, pos in (("u", plan.u), ("j", plan.j)):
         step = np.diff(pos, axis=0)
