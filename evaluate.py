@@ -28,17 +28,20 @@ import sys
 from pathlib import Path
 
 from uav_secure_env import Plan, score_plan
-from uav_secure_env.cli import ArgumentParser, load_scenario, print_json, run_cli
+from uav_secure_env.cli import (ArgumentParser, check_outputs, load_scenario, path_arg, print_json, run_cli,
+                                seed_arg)
 
 SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
 
 
 def score_main(argv: list[str]) -> int:
     parser = ArgumentParser(prog="python evaluate.py score", description="score a plan JSON with score_plan")
-    parser.add_argument("--plan", required=True, help="plan JSON with keys u, j, p_gd, p_j, schedule (and the "
-                        "scenario it was made for under 'scenario', as the plans this project writes have)")
-    parser.add_argument("--scenario", help="scenario JSON (default: the plan's own, else the paper's Table III); "
-                        "one that differs from the plan's own is an error")
+    parser.add_argument("--plan", type=path_arg, required=True,
+                        help="plan JSON with keys u, j, p_gd, p_j, schedule (and the scenario it was made for under "
+                        "'scenario', as the plans this project writes have)")
+    parser.add_argument("--scenario", type=path_arg,
+                        help="scenario JSON (default: the plan's own, else the paper's Table III); one that differs "
+                        "from the plan's own is an error")
     args = parser.parse_args(argv)
     plan, own = Plan.load_with_scenario(args.plan)
     scenario = own
@@ -59,15 +62,15 @@ def report_main(argv: list[str]) -> int:
     parser = ArgumentParser(prog="python evaluate.py", description=__doc__,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("policies", nargs="*", metavar="POLICY", help="agent folder or a named policy")
-    parser.add_argument("--scenario", action="append", default=None,
+    parser.add_argument("--scenario", type=path_arg, action="append", default=None,
                         help="scenario JSON; repeat for several (default: the paper's Table III)")
-    parser.add_argument("--suite", help="a suite name (paper, test, val) or a folder of scenario JSONs")
-    parser.add_argument("--out", default="runs/eval", help="report folder (default: runs/eval)")
+    parser.add_argument("--suite", type=path_arg, help="a suite name (paper, test, val) or a folder of scenario JSONs")
+    parser.add_argument("--out", type=path_arg, default="runs/eval", help="report folder (default: runs/eval)")
     parser.add_argument("--figures", choices=("auto", "all", "none"), default="auto",
                         help="per-scenario figures: all, none, or auto (all up to 8 scenarios; default)")
-    parser.add_argument("--seed", type=int, default=0, help="reset seed of every episode (default: 0)")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="reset seed of every episode (default: 0)")
     parser.add_argument("--animate", action="store_true",
-                        help="write a GIF per policy and scenario into OUT/animations (U, J, E, GDs and P slot by slot)")
+                        help="write a GIF per policy and scenario into OUT/animations (U, J, E, GDs, P slot by slot)")
     args = parser.parse_args(argv)
     from agents.agent import is_partial_folder
     from agents.report import describe_violation, distinct_names, ranked, resolve_policy, slug, write_report
@@ -78,6 +81,11 @@ def report_main(argv: list[str]) -> int:
                          if (p / "model.zip").is_file() and not is_partial_folder(p))
         names = shipped + ["bcd"]
     specs = distinct_names([resolve_policy(name) for name in names])
+    written = ("report.md", "metrics.json", "summary.json", "provenance.json")
+    check_outputs({"--out": args.out, **{f"--out ({name})": str(Path(args.out) / name) for name in written}},
+                  {**{f"POLICY {s.folder}": str(s.folder) for s in specs if s.folder is not None},
+                   **{f"--scenario {p}": p for p in args.scenario or []},
+                   "--suite": args.suite if args.suite and Path(args.suite).exists() else None})
     tags = [Path(p).stem for p in args.scenario or []]
     if len({slug(t) for t in tags}) != len(tags):  # the output folders and figures are named by the slug
         raise ValueError(f"--scenario: the report names each scenario's outputs by its file name (spaces and "

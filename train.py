@@ -43,23 +43,36 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
-from stable_baselines3 import PPO, SAC
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.agent import (SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, load_model, load_vec_normalize,
-                          read_agent_folder, save_agent)
-from agents.callbacks import BCDEvalCallback, SuiteEvalCallback
-from agents.config import ALGORITHMS, config_for
-from agents.factory import VECTORIZATIONS, make_vec_env
-from agents.report import resolve_policy, summarize_policies, summary_table, write_report
-from solvers import solve
-from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer
-from uav_secure_env.cli import ArgumentParser, load_scenario, run_cli
-from uav_secure_env.config import GD_ORDERS, RESIDUAL_BASES
-from uav_secure_env.suites import held_out_fingerprints, load_suite
-from uav_secure_env.scenario import atomic_write_text
+def _interrupted_while_loading(signum, frame):
+    """Ctrl-C while torch and SB3 load: one line and exit code 130, as run_cli does later, not a traceback."""
+    sys.stderr.write("\ninterrupted\n")
+    raise SystemExit(130)
+
+
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, _interrupted_while_loading)
+
+import torch  # noqa: E402
+from stable_baselines3 import PPO, SAC  # noqa: E402
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList  # noqa: E402
+from stable_baselines3.common.vec_env import VecNormalize  # noqa: E402
+
+from agents.agent import (SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, load_model,  # noqa: E402
+                          load_vec_normalize, read_agent_folder, save_agent)
+from agents.callbacks import BCDEvalCallback, SuiteEvalCallback  # noqa: E402
+from agents.config import ALGORITHMS, config_for  # noqa: E402
+from agents.factory import VECTORIZATIONS, make_vec_env  # noqa: E402
+from agents.report import resolve_policy, summarize_policies, summary_table, write_report  # noqa: E402
+from solvers import solve  # noqa: E402
+from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer  # noqa: E402
+from uav_secure_env.cli import ArgumentParser, load_scenario, run_cli  # noqa: E402
+from uav_secure_env.config import GD_ORDERS, RESIDUAL_BASES  # noqa: E402
+from uav_secure_env.suites import held_out_fingerprints, load_suite  # noqa: E402
+from uav_secure_env.scenario import atomic_write_text  # noqa: E402
+
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # loaded: Ctrl-C is a KeyboardInterrupt again
 
 
 @dataclass
@@ -149,6 +162,9 @@ def _given_flags(argv: list[str] | None = None) -> dict:
 
 def parse_args(argv: list[str] | None = None) -> Args:
     given = _given_flags(argv)
+    for name in ("scenario", "out", "resume"):  # an unset shell variable is an error, never "not given"
+        if isinstance(given.get(name), str) and not given[name].strip():
+            raise ValueError(f"--{name}: must be a path, got an empty string")
     _check_seeds(given)
     values = {f.name: f.default for f in dataclasses.fields(Args)}
     if given.get("resume"):
@@ -292,6 +308,7 @@ def report(run_dir: Path, scenarios: dict[str, Scenario], args: Args, train_s: f
     metrics = write_report(run_dir / "eval", scenarios, specs + [resolve_policy("bcd")], seed=0,
                            figures=len(scenarios) <= 8)
     overall = summarize_policies(metrics)
+    hint = ""
     if suite is None:
         graded = f"on {args.scenario or 'the paper default scenario'}"
         ((tag, data),) = metrics.items()
@@ -300,8 +317,8 @@ def report(run_dir: Path, scenarios: dict[str, Scenario], args: Args, train_s: f
                            "violations": {v["constraint"]: v["excess"] for v in m["violations"]}, "return": m["return"]}
                     for name, m in data["policies"].items()}
     else:
-        graded = (f"over the scenario distribution, graded on suite {suite} ({len(scenarios)} scenarios); grade it on "
-                  f"the held-out suite with `python evaluate.py {run_dir / 'best'} bcd --suite test`")
+        graded = f"over the scenario distribution, graded on suite {suite} ({len(scenarios)} scenarios)"
+        hint = f" Grade it on the held-out suite with `python evaluate.py {run_dir / 'best'} bcd --suite test`."
         policies = {name: {"feasible": overall[name]["feasible"], "scenarios": len(scenarios),
                            "score": overall[name]["score"], "mean_ratio_feasible": overall[name]["mean_ratio"],
                            "ratios": {tag: data["policies"][name]["ratio_to_bcd"] for tag, data in metrics.items()},
@@ -309,8 +326,8 @@ def report(run_dir: Path, scenarios: dict[str, Scenario], args: Args, train_s: f
                                                     for tag, data in metrics.items()}}
                     for name in ("best", "final")}
     text = "\n".join([f"# {args.algo.upper()} against BCD", "",
-                      f"Trained {graded}; seed {args.seed}; {_duration(train_s)} of training. The full report (per "
-                      f"scenario, figures, plans) is {run_dir / 'eval' / 'report.md'}.", "",
+                      f"Trained {graded}; seed {args.seed}; {_duration(train_s)} of training.{hint} The full report "
+                      f"(per scenario, figures, plans) is {run_dir / 'eval' / 'report.md'}.", "",
                       summary_table(overall)]) + "\n"
     atomic_write_text(run_dir / "report.md", text)
     atomic_write_text(run_dir / "summary.json", json.dumps({"args": dataclasses.asdict(args), "train_s": train_s,
@@ -405,7 +422,8 @@ def main(argv: list[str] | None = None) -> int:
                                     restore_best=bool(args.resume))
     model, _ = build_model(args, scenario, run_dir, randomizer, env_config)
     checkpoints = CheckpointEvery(run_dir / "checkpoints" / "latest", args.checkpoint_freq, scenario, settings)
-    remaining = max(args.total_timesteps - int(model.num_timesteps), 0)
+    first_step = int(model.num_timesteps)  # > 0 for a resumed run
+    remaining = max(args.total_timesteps - first_step, 0)
     start = time.perf_counter()
     _received.clear()
     previous = {s: signal.signal(s, _interrupt) for s in _SIGNALS}
@@ -438,8 +456,10 @@ def main(argv: list[str] | None = None) -> int:
         print(report(run_dir, suite.scenarios, args, train_s, suite.name))
     else:
         print(report(run_dir, {Path(args.scenario).stem if args.scenario else "paper": scenario}, args, train_s))
-    print(f"wrote {run_dir / 'report.md'}; {model.num_timesteps:,} steps in {_duration(train_s)} "
-          f"({model.num_timesteps / max(train_s, 1e-9):,.0f} steps/s)")
+    done = int(model.num_timesteps) - first_step  # this run's steps, not those of the run it resumed
+    earlier = f" (of {int(model.num_timesteps):,} in all)" if first_step else ""
+    print(f"wrote {run_dir / 'report.md'}; {done:,} steps{earlier} in {_duration(train_s)}"
+          + (f" ({done / train_s:,.0f} steps/s)" if done and train_s > 0 else ""))
     return 0
 
 

@@ -153,7 +153,7 @@ def read_agent_folder(folder: str | os.PathLike) -> tuple[Path, dict[str, Any], 
         raise AgentError(f"agent settings file {src / SETTINGS_FILE}: expected a JSON object, got "
                          f"{type(settings).__name__}")
     algo = settings.get("algo")
-    if algo not in _MODELS:
+    if not isinstance(algo, str) or algo not in _MODELS:
         raise AgentError(f"agent folder {folder}: settings.algo must be one of {sorted(_MODELS)}, got {algo!r}")
     try:
         scenario = Scenario.load(src / SCENARIO_FILE)
@@ -208,10 +208,11 @@ def _check_normalization(norm, path: Path, n_gds: int, residual: bool = False) -
     if missing:
         raise AgentError(f"agent normalization file {path}: missing keys {missing}")
     for key in ("mean", "var"):
-        try:
-            arr = np.asarray(norm[key], dtype=float)
-        except (TypeError, ValueError):
-            raise AgentError(f"agent normalization file {path}: {key} must be a list of numbers") from None
+        values = norm[key]
+        if not isinstance(values, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                   for v in values):  # "1.5" would pass np.asarray(dtype=float)
+            raise AgentError(f"agent normalization file {path}: {key} must be a list of numbers")
+        arr = np.asarray(values, dtype=float)
         if arr.shape != (size,):
             raise AgentError(f"agent normalization file {path}: {key} must have {size} entries, the observation "
                              f"size for K = {n_gds} GDs in scenario.json; got shape {list(arr.shape)} (a folder "

@@ -50,7 +50,8 @@ class _GradingCallback(BaseCallback):
 
     def _init_callback(self) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        _prepare_curve(self.curve, fresh=self._fresh, fields=self.fields)
+        _prepare_curve(self.curve, fresh=self._fresh, fields=self.fields,
+                       resumed_at=None if self._fresh else int(self.num_timesteps))
         self._last = self.num_timesteps
 
     def _vec_normalize(self) -> VecNormalize | None:
@@ -148,14 +149,34 @@ def _saved_rank(folder: Path, rank_of: Callable[[dict], tuple], lowest: tuple) -
         return lowest
 
 
-def _prepare_curve(curve: Path, fresh: bool, fields: tuple[str, ...] = _FIELDS) -> None:
-    """Create the CSV with its header (atomically; anew for a ``fresh`` run), or cut a partial last line."""
+def _prepare_curve(curve: Path, fresh: bool, fields: tuple[str, ...] = _FIELDS, resumed_at: int | None = None) -> None:
+    """Create the CSV with its header (atomically; anew for a ``fresh`` run), or cut a partial last line.
+
+    A run resumed at step ``resumed_at`` also drops the rows of later steps: they graded a policy that the
+    interrupted run never saved (its checkpoint is at the last update), and the resumed run grades those steps
+    again, so each step keeps one row.
+    """
     data = b"" if fresh or not curve.exists() else curve.read_bytes()
     if b"\n" not in data:  # new, empty, or cut inside the header
         atomic_write_text(curve, ",".join(fields) + "\n")
-    elif not data.endswith(b"\n"):
+        return
+    lines = data[: data.rfind(b"\n") + 1].decode("utf-8", errors="replace").splitlines(keepends=True)
+    if resumed_at is not None:
+        kept = [lines[0]] + [line for line in lines[1:] if not _later(line, resumed_at)]
+        if len(kept) < len(lines):
+            atomic_write_text(curve, "".join(kept))
+            return
+    if not data.endswith(b"\n"):
         with open(curve, "r+b") as fh:
             fh.truncate(data.rfind(b"\n") + 1)
+
+
+def _later(line: str, step: int) -> bool:
+    """Whether a learning-curve row is of a step after ``step`` (a malformed row is kept, as the reader skips it)."""
+    try:
+        return int(line.split(",", 1)[0]) > step
+    except ValueError:
+        return False
 
 
 def _append_row(curve: Path, values: list) -> None:

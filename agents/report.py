@@ -16,6 +16,7 @@ the other policies of that scenario are reported without a ratio to BCD; it neve
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -411,16 +412,56 @@ def _provenance_section(info: dict[str, Any]) -> str:
                       "last digits between machines: bit-exact figures are a same-machine, same-build promise only."])
 
 
+#: the file that marks a report folder being written (it holds the writer's process id)
+LOCK_FILE = ".writing.lock"
+
+
+@contextlib.contextmanager
+def _writing(out: Path):
+    """Hold ``out`` for one writer: a second run on the same folder is refused while the first is alive (a lock
+    left by a killed run, whose process is gone, is taken over), so two reports never mix in one folder."""
+    lock = out / LOCK_FILE
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            break
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or "0")
+            except (OSError, ValueError):
+                pid = 0
+            if pid and pid != os.getpid() and _alive(pid):
+                raise ValueError(f"--out {out}: another run (process {pid}) is writing a report there; wait for it "
+                                 f"or choose another --out") from None
+            lock.unlink(missing_ok=True)  # stale: its writer is gone
+    else:
+        raise ValueError(f"--out {out}: could not take {LOCK_FILE} (another run keeps taking it)")
+    try:
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    return True
+
+
 def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: list[PolicySpec],
                  seed: int = 0, figures: bool = True, animate: bool = False) -> dict[str, Any]:
     """Evaluate every policy on every scenario and write the report folder; returns the metrics.
 
     ``figures=False`` skips the per-scenario figures (for suites of many scenarios; the figure of the ratios'
     distribution over several scenarios is always drawn); ``animate`` writes a GIF per policy and scenario
-    into ``animations/``.
+    into ``animations/``. One run writes a folder at a time (``.writing.lock``; a second is refused).
     """
-    from solvers.bcd import SolverError
-
     for spec in specs:  # before any work: an agent plays only scenarios with the K it was trained for
         for tag, scenario in scenarios.items():
             if spec.n_gds is not None and spec.n_gds != scenario.n_gds:
@@ -428,6 +469,15 @@ def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: 
                                  f"{tag} has K = {scenario.n_gds}; an agent plays only scenarios with its K")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    with _writing(out):
+        return _write_report(out, scenarios, specs, seed, figures, animate)
+
+
+def _write_report(out: Path, scenarios: dict[str, Scenario], specs: list[PolicySpec], seed: int, figures: bool,
+                  animate: bool) -> dict[str, Any]:
+    """:func:`write_report`'s work, with ``out`` held."""
+    from solvers.bcd import SolverError
+
     metrics: dict[str, Any] = {}
     sections, pictures = [], []
     emphasis = [s.name for s in specs if s.folder is not None] + ["bcd"]  # the agents against BCD

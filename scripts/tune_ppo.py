@@ -47,6 +47,8 @@ class Grade(BaseCallback):
         super().__init__()
         self.scenario, self.freq, self.last, self.algo = scenario, freq, 0, algo
         self.settings = {"algo": algo, "env_config": dataclasses.asdict(env_config or EnvConfig())}
+        self.history: list[tuple[int, float, float, bool]] = []  # (steps, seconds since the start, ASSE, feasible)
+        self._start = time.perf_counter()
         self.best, self.best_feasible, self.best_feasible_at = float("-inf"), float("-inf"), None
 
     def _on_step(self) -> bool:
@@ -54,6 +56,7 @@ class Grade(BaseCallback):
             self.last = self.num_timesteps
             agent = TrainedAgent.from_training(self.model, self.model.get_env(), self.scenario, self.settings)
             score = play(agent, self.scenario).score
+            self.history.append((self.num_timesteps, time.perf_counter() - self._start, score.asse, score.feasible))
             self.best = max(self.best, score.asse)
             if score.feasible and score.asse > self.best_feasible:
                 self.best_feasible, self.best_feasible_at = score.asse, self.num_timesteps

@@ -32,6 +32,7 @@ from agents.factory import make_vec_env  # noqa: E402
 from solvers import solve  # noqa: E402
 from tune_ppo import Grade  # noqa: E402
 from uav_secure_env import EnvConfig, Scenario  # noqa: E402
+from uav_secure_env.scenario import atomic_write_text  # noqa: E402
 
 #: the environment of the residual variants: actions correct the tour heuristic's plan, budgets enforced
 RESIDUAL = EnvConfig(enforce_budgets=True, residual_to="tour")
@@ -65,6 +66,8 @@ def main() -> None:
     parser.add_argument("--eval-freq", type=int, default=20_000, help="steps between gradings (default: 20000)")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS),
                         help="variants to run (default: all)")
+    parser.add_argument("--curves", help="folder for each run's gradings, <variant>-seed<seed>.csv (steps, minutes, "
+                        "%% of BCD, feasible)")
     args = parser.parse_args()
     if args.minutes <= 0 or args.steps < 1 or args.eval_freq < 1:
         parser.error("--minutes, --steps and --eval-freq must be positive")
@@ -83,6 +86,10 @@ def main() -> None:
             grade = Grade(scenario, args.eval_freq, algo="sac", env_config=env_config)
             start = time.perf_counter()
             model.learn(total_timesteps=args.steps, callback=CallbackList([grade, WallClock(60 * args.minutes)]))
+            if args.curves:
+                rows = [f"{s},{t / 60:.2f},{100 * a / bcd:.2f},{f}" for s, t, a, f in grade.history]
+                atomic_write_text(Path(args.curves) / f"{name}-seed{seed}.csv",
+                                  "\n".join(["steps,minutes,pct_of_bcd,feasible", *rows]) + "\n")
             found = grade.best_feasible > float("-inf")
             feasible = f"{100 * grade.best_feasible / bcd:.1f}" if found else "none"
             at = f"{grade.best_feasible_at:,}" if found else "-"

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from uav_secure_env.cli import ArgumentParser, load_scenario, run_cli
+from uav_secure_env.cli import ArgumentParser, check_outputs, load_scenario, path_arg, run_cli
 from uav_secure_env.scenario import atomic_write_text
 from uav_secure_env.suites import Suite, load_suite
 
@@ -58,6 +58,7 @@ def _settings(args: argparse.Namespace) -> SolverSettings:
 
 def solve_main(args: argparse.Namespace) -> int:
     """``solve``: one scenario, one result JSON."""
+    check_outputs({"--out": args.out}, {"--scenario": args.scenario})
     result = solve(load_scenario(args.scenario), _settings(args), use_cache=not args.no_cache)
     result.save(args.out)
     took = f"{result.timings['total_s']:.1f} s"
@@ -147,14 +148,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("solve", help="solve one scenario and write the result JSON")
-    p.add_argument("--scenario", help="scenario JSON (default: the paper's Table III)")
-    p.add_argument("--out", required=True, help="result JSON to write (plan under 'plan', ASSE under 'asse')")
+    p.add_argument("--scenario", type=path_arg, help="scenario JSON (default: the paper's Table III)")
+    p.add_argument("--out", type=path_arg, required=True,
+                   help="result JSON to write (plan under 'plan', ASSE under 'asse'); not the scenario's file")
     _add_settings(p)
     p.set_defaults(run=solve_main)
     p = sub.add_parser("suite", help="solve every scenario of a suite; write one result JSON each and index.json")
     p.add_argument("suite", metavar="NAME|DIR",
                    help="a shipped suite's name, or a folder (suite.json or scenario JSONs)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (not the suite's own)")
+    p.add_argument("--out", type=path_arg, required=True, metavar="DIR", help="output folder (not the suite's own)")
     p.add_argument("--jobs", type=_positive_int, default=1, metavar="N",
                    help="worker processes (default: 1, in this process); with --ray: a local Ray instance's CPUs")
     p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",

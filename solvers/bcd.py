@@ -18,6 +18,7 @@ import numpy as np
 
 from uav_secure_env import Plan, PlanScore, Scenario, score_plan
 from uav_secure_env.plan import PlanError
+from uav_secure_env.scenario import MAX_SLOTS
 from uav_secure_env.units import watt_to_dbw
 
 from .convex import solve_problem
@@ -41,6 +42,11 @@ STOP_REASONS = ("converged", "iteration cap", "left after the race", "phase 1 st
 #: Phase 1 stalls when an iteration cuts the R_min shortfall by less than this fraction, its penalty
 #: weight is at its largest and no rejected trust-region block can shrink its radius and retry.
 PHASE1_MIN_PROGRESS = 1e-3
+
+
+#: Most slots the solver takes (the environment takes up to ``uav_secure_env.scenario.MAX_SLOTS``): its
+#: subproblems' matrices grow as N^2, and N = 10,000 failed on one 11.9 GiB allocation, so 1,000 stays near 0.1 GiB.
+MAX_SOLVER_SLOTS = 1_000
 
 
 class SolverError(RuntimeError, ValueError):
@@ -226,6 +232,10 @@ class BCDSolver:
     """
 
     def __init__(self, scenario: Scenario, settings: SolverSettings | None = None):
+        if scenario.n_slots > MAX_SOLVER_SLOTS:
+            raise SolverError(f"scenario.duration_s: {scenario.duration_s:g} s is N = {scenario.n_slots} slots; the "
+                              f"solver handles at most {MAX_SOLVER_SLOTS} (its subproblems grow as N^2: N = 10,000 "
+                              f"asked for one 11.9 GiB allocation); the environment plays up to {MAX_SLOTS} slots")
         self.scenario = scenario
         self.settings = settings or SolverSettings()
         start = time.perf_counter()

@@ -268,6 +268,8 @@ def test_killed_training_resumes_to_the_same_final_step_count(small, tmp_path):
         log, _ = proc.communicate(timeout=300)
         assert proc.returncode == 0, log
         out = runs[sig][0]
+        steps = [int(line.split(",")[0]) for line in (out / "learning_curve.csv").read_text().splitlines()[1:]]
+        assert steps == sorted(set(steps)), steps  # one row per step: the unsaved steps' rows were dropped
         for sub in ("final", "checkpoints/latest"):  # the same folder: --resume carries on the run's settings
             assert json.loads((out / sub / "settings.json").read_text())["num_timesteps"] == total
             assert TrainedAgent.load(out / sub).model.num_timesteps == total

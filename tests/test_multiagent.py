@@ -202,7 +202,7 @@ def test_bad_input_raises_value_error_naming_the_agent(small):
         ({**good, "J": np.zeros((1, 4))}, r"actions\['J'\]: expected shape \(4,\), got \(1, 4\)"),
         ({**good, "J": np.array([0.0, np.nan, 0.0, 0.0])}, r"actions\['J'\]: must be finite"),
         ({**good, "U": np.r_[np.inf, np.zeros(6)]}, r"actions\['U'\]: must be finite"),
-        ({**good, "U": "fast"}, r"actions\['U'\]: expected 7 numbers"),
+        ({**good, "U": "fast"}, r"actions\['U'\]: expected real numbers, got strings"),
         ([good["U"], good["J"]], r"expected a dict"),
     ]
     for actions, message in cases:

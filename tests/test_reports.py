@@ -161,3 +161,24 @@ def test_a_plan_saved_with_a_scenario_of_another_size_is_refused(small, scenario
     path.write_text(json.dumps(data))
     with pytest.raises(Exception, match=f"plan file {path}: plan: has 16 slots"):
         Plan.load_with_scenario(path)
+
+
+def test_play_warms_a_policy_up_outside_the_timed_decisions(small):
+    """SAC's (or any agent's) one-off set-up on its first call is not counted as decision time."""
+    class Slow:
+        def __init__(self):
+            self.inner, self.warmed = PlanPolicy(small, straight_line_plan(small)), []
+
+        def warm_up(self, obs):
+            self.warmed.append(obs.copy())
+            import time
+            time.sleep(0.3)  # what a first call may cost
+
+        def predict(self, obs, deterministic=True):
+            return self.inner.predict(obs, deterministic=deterministic)
+
+    policy = Slow()
+    episode = play(policy, small)
+    assert len(policy.warmed) == 1 and episode.decision_s < 0.3
+    assert episode.plan == play(PlanPolicy(small, straight_line_plan(small)), small).plan
+

@@ -98,6 +98,7 @@ def test_result_json_and_cache(small, results, tmp_path):
     again = solve(small, SolverSettings(scheme="proposed", max_iterations=8), cache_dir=cache)
     assert again.asse == result.asse and again.cache_key == result.cache_key
     assert again.timings == result.timings  # served from the cache, not re-solved
+    assert (result.source, again.source) == ("solved", "cache")  # and it says so
 
 
 def test_cli_solve(small, tmp_path):
@@ -106,6 +107,7 @@ def test_cli_solve(small, tmp_path):
     res = subprocess.run([sys.executable, "-m", "solvers", "solve", "--scenario", str(scen), "--scheme", "uj2d",
                           "--out", str(out), "--max-iterations", "2", "--no-cache"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+    assert "result of a" not in res.stdout  # solved now, not a reused result
     data = json.loads(out.read_text())
     assert data["asse"] == pytest.approx(score_plan(small, uav_secure_env.Plan.from_dict(data["plan"])).asse)
     scored = subprocess.run([sys.executable, "evaluate.py", "score", "--plan", str(tmp_path / "p.json"),

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from solvers import SolveResult, SolverSettings, cache_key
+from solvers import SolveResult, SolverSettings, cache_key, solve
 from solvers.result import SOLVER_REVISION
 from solvers.shipped import RESCORE_REL, shipped_index, shipped_result
 from uav_secure_env import Scenario, ScenarioRandomizer, score_plan
@@ -70,6 +70,7 @@ def test_every_scenario_has_a_shipped_bcd_result_that_rescores(name):
 
 def test_shipped_results_are_found_by_cache_key(scenario):
     assert shipped_result(scenario, SolverSettings()) is not None
+    assert solve(scenario).source == "shipped"  # its time is that of the solve that made it, and it says so
     assert shipped_result(scenario.replace(r_e_m=11.0), SolverSettings()) is None  # not a suite scenario
     assert len(shipped_index()) >= 80
 

@@ -18,7 +18,10 @@ import gymnasium as gym
 import numpy as np
 
 from . import PlanPolicy, score_plan, straight_line_plan
-from .cli import ArgumentParser, load_scenario, print_json, run_cli
+from .cli import ArgumentParser, check_outputs, load_scenario, path_arg, print_json, run_cli, seed_arg
+
+#: what ``demo`` writes into its --out folder
+DEMO_FILES = ("plan.json", "score.json", "episode.png")
 from .scenario import Scenario, atomic_write_text
 
 
@@ -32,6 +35,8 @@ def _describe() -> str:
 
 
 def _demo(args) -> int:
+    check_outputs({"--out": args.out, **{f"--out ({name})": str(Path(args.out) / name) for name in DEMO_FILES}},
+                  {"--scenario": args.scenario})
     scenario = load_scenario(args.scenario)
     out = Path(args.out)
     env = gym.make("DualUAVSecure-v0", scenario=scenario, render_mode="rgb_array")
@@ -74,12 +79,13 @@ def main() -> int:
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("scenario", help="print the scenario as JSON")
-    p.add_argument("--scenario", help="scenario JSON to validate and print (default: the paper's Table III)")
+    p.add_argument("--scenario", type=path_arg,
+                   help="scenario JSON to validate and print (default: the paper's Table III)")
     p.add_argument("--describe", action="store_true", help="print the parameter table (Markdown) instead")
     p = sub.add_parser("demo", help="play the straight-line heuristic and score it")
-    p.add_argument("--scenario", help="scenario JSON (default: the paper's Table III)")
-    p.add_argument("--out", default="runs/demo", help="output folder (default: runs/demo)")
-    p.add_argument("--seed", type=int, default=0, help="reset seed (default: 0)")
+    p.add_argument("--scenario", type=path_arg, help="scenario JSON (default: the paper's Table III)")
+    p.add_argument("--out", type=path_arg, default="runs/demo", help="output folder (default: runs/demo)")
+    p.add_argument("--seed", type=seed_arg, default=0, help="reset seed (default: 0)")
     args = parser.parse_args()
     if args.command == "scenario":
         if args.describe:

@@ -26,6 +26,9 @@ def gd_order(gd_xy, order: str) -> list[int]:
     return sorted(range(k), key=lambda i: (float(gd_xy[i][0]), float(gd_xy[i][1]), i))
 
 
+#: The smallest ``EnvConfig.position_scale_m``: positions of up to 1e6 m over it stay far inside float32.
+MIN_POSITION_SCALE_M = 1e-3
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Settings of :class:`~uav_secure_env.env.DualUAVSecureEnv` (the physics lives in the Scenario).
@@ -91,8 +94,9 @@ class EnvConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"config.{f.name}: expected a finite number, got {value!r}")
             object.__setattr__(self, f.name, float(value))
-            if f.name == "position_scale_m" and value <= 0:
-                raise ValueError(f"config.position_scale_m: must be > 0; got {value}")
+            if f.name == "position_scale_m" and value < MIN_POSITION_SCALE_M:
+                raise ValueError(f"config.position_scale_m: must be >= {MIN_POSITION_SCALE_M:g} m (smaller scales "
+                                 f"overflow the float32 observation); got {value}")
             if f.name != "position_scale_m" and value < 0:
                 raise ValueError(f"config.{f.name}: must be >= 0; got {value}")
 

@@ -133,6 +133,8 @@ class DualUAVSecureEnv(gym.Env):
         self.render_mode = render_mode
         self.scenario = Scenario.paper_default() if scenario is None else _as_scenario(scenario)
         self.config = _as_config(config, EnvConfig())
+        if randomizer is not None and not isinstance(randomizer, ScenarioRandomizer):
+            raise ValueError(f"randomizer: expected a ScenarioRandomizer or None, got {type(randomizer).__name__}")
         self.randomizer = randomizer
         k = self.scenario.n_gds
         self._layout = observation_layout(k, self.config.residual_to != "none")
@@ -229,6 +231,11 @@ class DualUAVSecureEnv(gym.Env):
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options: expected a dict with the keys 'scenario' and/or 'config', or None; got "
+                             f"{type(options).__name__}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValueError(f"seed: expected an integer >= 0 or None, got {seed!r}")
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = sorted(set(options) - {"scenario", "config"})
@@ -419,17 +426,27 @@ def _as_config(value, base: EnvConfig) -> EnvConfig:
     raise ValueError(f"config: expected an EnvConfig or a dict of its fields, got {type(value).__name__}")
 
 
+def real_numbers(values, name: str) -> np.ndarray:
+    """``values`` as a float array if they are real numbers (ints or floats); booleans, complex numbers, strings
+    and other objects are a ValueError naming ``name``, never silently converted (True as 1, "0.5" as 0.5, the
+    imaginary part dropped). The one rule for actions, everywhere."""
+    if isinstance(values, np.ndarray) and values.dtype.kind == "f":
+        return values
+    try:
+        a = np.asarray(values)
+    except (TypeError, ValueError) as exc:  # ragged nesting
+        raise ValueError(f"{name}: expected numbers, got {values!r:.80} ({exc})") from None
+    if a.dtype.kind not in "iuf":
+        kind = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}.get(a.dtype.kind,
+                                                                                       f"{a.dtype} values")
+        raise ValueError(f"{name}: expected real numbers, got {kind} ({values!r:.80})")
+    return a.astype(float)
+
+
 def validated_action(action, shape: tuple[int, ...]) -> list[float]:
-    """The action as a list of floats clipped to [-1, 1]; a wrong shape or a non-finite entry is a ValueError."""
-    if isinstance(action, np.ndarray) and action.dtype.kind == "f":
-        a = action
-    elif isinstance(action, (bool, np.bool_)) or (isinstance(action, np.ndarray) and action.dtype.kind == "b"):
-        raise ValueError(f"action: expected {shape[0]} numbers in [-1, 1], got booleans")
-    else:
-        try:
-            a = np.asarray(action, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action: expected {shape[0]} numbers, got {action!r:.80} ({exc})") from None
+    """The action as a list of floats clipped to [-1, 1]; a wrong shape, a non-number (:func:`real_numbers`) or a
+    non-finite entry is a ValueError."""
+    a = real_numbers(action, "action")
     if a.shape != shape:
         raise ValueError(f"action: expected shape {shape}, got {a.shape}")
     values = a.tolist()

@@ -219,6 +219,10 @@ class DualUAVSecureParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------ PettingZoo API
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options: expected a dict or None, got {type(options).__name__}")
+        # keys other than 'scenario' and 'config' are ignored, not refused as by the single env: PettingZoo's own
+        # api tests reset with options={"options": 1} and expect no error
         passed = {key: value for key, value in (options or {}).items() if key in ("scenario", "config")}
         obs, info = self.env.reset(seed=seed, options=passed or None)
         self.agents = list(self.possible_agents)

@@ -166,9 +166,12 @@ def _array(name: str, value, ndim: int) -> np.ndarray:
     if isinstance(value, (str, bytes, dict)) or _contains_bool(value):
         raise PlanError(f"plan.{name}: expected a {ndim}-D array of numbers")
     try:
-        arr = np.array(value, dtype=float)
+        raw = np.asarray(value)  # not dtype=float: that would read "0.1" as 0.1
     except (TypeError, ValueError, OverflowError):
         raise PlanError(f"plan.{name}: expected a {ndim}-D array of numbers") from None
+    if raw.dtype.kind not in "iuf":  # strings, complex numbers, objects: numbers only, as for schedule
+        raise PlanError(f"plan.{name}: expected a {ndim}-D array of numbers")
+    arr = np.array(raw, dtype=float)
     if arr.ndim != ndim:
         raise PlanError(f"plan.{name}: expected a {ndim}-D array, got {arr.ndim}-D")
     if not np.all(np.isfinite(arr)):

@@ -11,7 +11,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import actions, core, physics
 from .config import EnvConfig, gd_order
-from .env import DualUAVSecureEnv, observation_layout
+from .env import DualUAVSecureEnv, observation_layout, real_numbers
 from .randomizer import ScenarioRandomizer
 from .scenario import Scenario
 
@@ -213,6 +213,8 @@ class DualUAVSecureVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ VectorEnv API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         """Reset every environment (or those in ``options["reset_mask"]``); ``seed`` seeds env i with seed + i."""
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options: expected a dict (the key 'reset_mask') or None, got {type(options).__name__}")
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if options:
@@ -225,9 +227,17 @@ class DualUAVSecureVectorEnv(VectorEnv):
                 raise ValueError(f"options['reset_mask']: must be a bool array of shape ({self.num_envs},), got "
                                  f"dtype {mask.dtype} and shape {mask.shape}")
         if seed is not None:
-            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
+            single = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+            if not single and not isinstance(seed, (list, tuple)):
+                raise ValueError(f"seed: expected an integer >= 0, a list of {self.num_envs} of them (or None), or "
+                                 f"None; got {type(seed).__name__}")
+            seeds = [seed + i for i in range(self.num_envs)] if single else list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed: expected an int or {self.num_envs} seeds, got {len(seeds)}")
+            bad = [s for s in seeds if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))
+                                                          or s < 0)]
+            if bad:
+                raise ValueError(f"seed: every seed must be an integer >= 0 or None, got {bad[0]!r}")
             for i in np.flatnonzero(mask):
                 if seeds[i] is not None:
                     self._rngs[i] = seeding.np_random(int(seeds[i]))[0]
@@ -241,7 +251,7 @@ class DualUAVSecureVectorEnv(VectorEnv):
     def step(self, actions_batch):
         if self._needs_reset:
             raise RuntimeError("step() called before reset()")
-        a = np.asarray(actions_batch, dtype=float)
+        a = real_numbers(actions_batch, "actions")
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions: expected shape {self.action_space.shape}, got {a.shape}")
         bad = ~np.isfinite(a.sum(axis=1))  # finite entries sum to a finite number (rare overflows: checked below)
