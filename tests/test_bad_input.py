@@ -215,3 +215,27 @@ def test_ctrl_c_while_train_py_loads_its_libraries_is_one_line():
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err and err.strip() == "interrupted", err
+
+
+def test_an_interference_limit_too_large_to_matter_is_refused_by_validation(scenario):
+    """`gamma_w: 1e308` solved but printed about 100 lines of RuntimeWarning from ratios to Gamma."""
+    from uav_secure_env.scenario import MAX_GAMMA_W, ScenarioError
+
+    with pytest.raises(ScenarioError, match="scenario.gamma_w: must be <= 1000 W \\(30 dBW\\)"):
+        scenario.replace(gamma_w=1e308)
+    assert scenario.replace(gamma_w=MAX_GAMMA_W).gamma_w == MAX_GAMMA_W
+
+
+def test_score_plan_and_the_randomizer_name_arguments_of_the_wrong_type(scenario):
+    import numpy as np
+
+    from uav_secure_env import ScenarioRandomizer, score_plan, straight_line_plan
+
+    with pytest.raises(ValueError, match="scenario: expected a Scenario, got str"):
+        score_plan("x", straight_line_plan(scenario))
+    with pytest.raises(ValueError, match="plan: expected a Plan"):
+        score_plan(scenario, straight_line_plan(scenario).to_dict())
+    with pytest.raises(ValueError, match="base: expected a Scenario"):
+        ScenarioRandomizer().sample("x", np.random.default_rng(0))
+    with pytest.raises(ValueError, match="rng: expected a numpy.random.Generator"):
+        ScenarioRandomizer().sample(scenario, 0)

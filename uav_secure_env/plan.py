@@ -269,6 +269,10 @@ def score_plan(scenario: Scenario, plan: Plan) -> PlanScore:
     (expectedRkU) instead of the LoS-only bound. Constraints are reported, not enforced: an
     infeasible plan still gets its objective, with ``feasible`` False and its ``violations``.
     """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+    if not isinstance(plan, Plan):
+        raise ValueError(f"plan: expected a Plan (Plan.from_dict or Plan.load for JSON), got {type(plan).__name__}")
     plan.check_against(scenario)
     s = scenario
     n = s.n_slots

@@ -103,6 +103,11 @@ class ScenarioRandomizer:
 
     def sample(self, base: Scenario, rng: np.random.Generator) -> Scenario:
         """A valid scenario drawn with ``rng``; raises ScenarioError after ``max_tries`` rejections."""
+        if not isinstance(base, Scenario):
+            raise ValueError(f"base: expected a Scenario, got {type(base).__name__}")
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng: expected a numpy.random.Generator (np.random.default_rng(seed)), got "
+                             f"{type(rng).__name__}")
         last = None
         for _ in range(self.max_tries):
             changes = {}

@@ -50,6 +50,10 @@ class ScenarioError(ValueError):
     """An impossible or malformed scenario; the message names the field and the allowed range."""
 
 
+#: Largest interference limit Gamma (W): 30 dBW, orders of magnitude above what the GDs' and J's powers cause at P
+#: (the paper's is -105 dBW); beyond it a limit changes no plan and only overflows ratios to Gamma.
+MAX_GAMMA_W = 1e3
+
 #: Most slots a scenario may have (N = T / delta_t); the registered TimeLimit is far above any N.
 MAX_SLOTS = 100_000
 #: Largest |coordinate|, altitude, distance or reach in metres (observations are float32).
@@ -456,6 +460,9 @@ def _validate(s: Scenario) -> None:
     ratio = s.duration_s / s.slot_s
     _require(math.isfinite(ratio) and abs(ratio - round(ratio)) < 1e-9 * max(ratio, 1.0) and round(ratio) >= 2,
              "duration_s", f"an integer multiple >= 2 of slot_s ({s.slot_s} s)", s.duration_s)
+    _require(s.gamma_w <= MAX_GAMMA_W, "gamma_w", f"<= {MAX_GAMMA_W:g} W ({units.watt_to_dbw(MAX_GAMMA_W):g} dBW): "
+             "far above any interference the GDs and J can cause, so a larger limit changes nothing and only "
+             "overflows the solver's terms", s.gamma_w)
     _require(s.n_slots <= MAX_SLOTS, "duration_s", f"at most {MAX_SLOTS} slots of slot_s ({s.slot_s} s), i.e. "
              f"<= {MAX_SLOTS * s.slot_s:.6g} s", f"{s.duration_s} (N = {s.n_slots})")
     for name in ("u_start_m", "u_end_m", "j_start_m", "j_end_m", "e_start_m", "e_end_m", "gd_xy_m", "pu_xy_m"):
