@@ -65,6 +65,8 @@ def save_agent(folder: str | os.PathLike, model, vec_normalize: VecNormalize | N
     reads the complete copy, the next save finishes an interrupted swap); files in an existing folder that are not
     part of an agent (a learning curve, a report) are carried over.
     """
+    if not isinstance(folder, (str, os.PathLike)):
+        raise AgentError(f"agent folder: expected a path, got {type(folder).__name__}")
     folder = Path(folder)
     if is_partial_folder(folder):
         raise AgentError(f"agent folder {folder}: names ending in {TMP_SUFFIX} or {OLD_SUFFIX} are reserved for "
@@ -128,6 +130,8 @@ def agent_source(folder: str | os.PathLike) -> Path:
     Read-only: if a save was interrupted between its renames (``folder`` missing, ``folder.old``
     present) the completed new copy ``folder.tmp`` is read, or else the old one.
     """
+    if not isinstance(folder, (str, os.PathLike)):
+        raise AgentError(f"agent folder: expected a path, got {type(folder).__name__}")
     folder = Path(folder)
     if is_partial_folder(folder):
         raise AgentError(f"agent folder {folder}: a temporary folder of an unfinished save; load "

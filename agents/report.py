@@ -38,8 +38,9 @@ from .callbacks import LEARNING_CURVE_FILE
 from .evaluation import Episode, SuiteGrade, play
 from .figures import scenario_figures, suite_figure
 
-__all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies", "summary_table",
-           "SOLVER_POLICIES", "NAMED_POLICIES", "NAMED_PREFIX"]
+__all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies",
+           "summary_table", "ranked", "ranked_overall", "violations", "describe_violation", "SOLVER_POLICIES",
+           "NAMED_POLICIES", "NAMED_PREFIX", "POLICY_DESCRIPTIONS", "LOCK_FILE"]
 
 SOLVER_POLICIES = ("bcd", "fuoj", "ujnp", "uj2d")
 NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "tour", "random")
@@ -279,14 +280,15 @@ def _table(scenario_name: str, rows: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _learning_curve(out: Path, spec: PolicySpec) -> str | None:
+def _curve_of(spec: PolicySpec) -> Path | None:
+    """An agent folder's learning curve: inside it (a shipped agent), or next to it (a run's best/ and final/)."""
     if spec.folder is None:
         return None
-    # a shipped agent keeps its curve inside its folder; a run's best/ or final/ next to it
-    curve = next((c for c in (spec.folder / LEARNING_CURVE_FILE, spec.folder.parent / LEARNING_CURVE_FILE)
-                  if c.is_file()), None)
-    if curve is None:
-        return None
+    return next((c for c in (spec.folder / LEARNING_CURVE_FILE, spec.folder.parent / LEARNING_CURVE_FILE)
+                 if c.is_file()), None)
+
+
+def _learning_curve(out: Path, spec: PolicySpec, curve: Path) -> str | None:
     rows = _read_curve(curve)
     if not rows:
         return None
@@ -522,10 +524,14 @@ def _write_report(out: Path, scenarios: dict[str, Scenario], specs: list[PolicyS
                                        f"{name} on {tag}")
                 animations.append(str(path.relative_to(out)))
         sections.append(_table(tag, rows))
-    for spec in specs:
-        name = _learning_curve(out, spec)
-        if name:
-            pictures.append(name)
+    drawn = set()
+    for spec in specs:  # one figure per curve: a run's best/ and final/ share theirs
+        curve = _curve_of(spec)
+        if curve is not None and curve.resolve() not in drawn:
+            drawn.add(curve.resolve())
+            name = _learning_curve(out, spec, curve)
+            if name:
+                pictures.append(name)
     summary = summarize_policies(metrics)
     if len(metrics) > 1:  # the distribution over the scenarios, whatever ``figures`` says
         names = list(summary)

@@ -15,21 +15,37 @@ was solved to a feasible plan, 1 otherwise. Bad arguments or input: one ``error:
 
 from __future__ import annotations
 
-import argparse
-import json
-import time
-from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
+import signal
+import sys
 
-from uav_secure_env.cli import ArgumentParser, check_outputs, load_scenario, path_arg, run_cli
-from uav_secure_env.scenario import atomic_write_text
-from uav_secure_env.suites import Suite, load_suite
 
-from .bcd import SolverSettings
-from .initial import SCHEMES
-from .result import SolveResult, cache_key, default_cache_dir, solve
-from .sweep import Outcome, backend_name, solve_many
+def _interrupted_while_loading(signum, frame):
+    """Ctrl-C while numpy, gymnasium and cvxpy load: one line and exit code 130, as run_cli does later."""
+    sys.stderr.write("\ninterrupted\n")
+    raise SystemExit(130)
+
+
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, _interrupted_while_loading)
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+from uav_secure_env.cli import ArgumentParser, check_outputs, load_scenario, path_arg, run_cli  # noqa: E402
+from uav_secure_env.scenario import atomic_write_text  # noqa: E402
+from uav_secure_env.suites import Suite, load_suite  # noqa: E402
+
+from .bcd import SolverSettings  # noqa: E402
+from .initial import SCHEMES  # noqa: E402
+from .result import SolveResult, cache_key, default_cache_dir, solve  # noqa: E402
+from .sweep import Outcome, backend_name, solve_many  # noqa: E402
+
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # loaded: Ctrl-C is a KeyboardInterrupt again
 
 #: The file of ``suite``'s output folder that is not a scenario's.
 INDEX = "index.json"

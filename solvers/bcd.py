@@ -9,6 +9,7 @@ Algorithm 1 and the best ones continue to convergence; the best feasible plan wi
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -140,13 +141,16 @@ class SolverSettings:
             except ValueError as exc:
                 raise ValueError(f"settings.starts: {exc}") from None
         for name in ("max_iterations", "race_iterations", "race_keep", "phase1_iterations"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"settings.{name}: must be >= 1, got {getattr(self, name)}")
-        if not self.epsilon >= 0:
-            raise ValueError(f"settings.epsilon: must be >= 0, got {self.epsilon}")
-        for name in ("horizontal_trust_m", "vertical_trust_m", "min_trust_m"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"settings.{name}: must be > 0, got {getattr(self, name)}")
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"settings.{name}: must be an integer >= 1, got {value!r}")
+        for name, low in (("epsilon", None), ("horizontal_trust_m", 0.0), ("vertical_trust_m", 0.0),
+                          ("min_trust_m", 0.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not math.isfinite(value) \
+                    or (value <= 0 if low is not None else value < 0):
+                raise ValueError(f"settings.{name}: must be a finite number {'> 0' if low is not None else '>= 0'}, "
+                                 f"got {value!r}")
         object.__setattr__(self, "solvers", tuple(self.solvers))
 
     def to_dict(self) -> dict[str, Any]:

@@ -157,9 +157,15 @@ def solve(scenario: Scenario | None = None, settings: SolverSettings | None = No
     subproblem solve never ends the run: its block keeps the best plan so far and the status of each
     attempt is recorded (``failed_solves``).
     """
-    scenario = scenario or Scenario.paper_default()
-    settings = settings or SolverSettings()
+    scenario = Scenario.paper_default() if scenario is None else scenario
+    settings = SolverSettings() if settings is None else settings
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario: expected a Scenario or None, got {type(scenario).__name__}")
+    if not isinstance(settings, SolverSettings):
+        raise ValueError(f"settings: expected a SolverSettings or None, got {type(settings).__name__}")
     if start_plan is not None:
+        if not isinstance(start_plan, Plan):
+            raise ValueError(f"start_plan: expected a Plan or None, got {type(start_plan).__name__}")
         start_plan.check_against(scenario)
     key = cache_key(scenario, settings, start_plan)
     path = Path(cache_dir or default_cache_dir()) / f"{key}.json"

@@ -239,3 +239,74 @@ def test_score_plan_and_the_randomizer_name_arguments_of_the_wrong_type(scenario
         ScenarioRandomizer().sample("x", np.random.default_rng(0))
     with pytest.raises(ValueError, match="rng: expected a numpy.random.Generator"):
         ScenarioRandomizer().sample(scenario, 0)
+
+
+def test_ctrl_c_while_a_finished_cli_exits_is_ignored():
+    """`evaluate.py` interrupted while exiting once printed "Exception ignored in atexit" (and exited 0)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = ("import atexit, sys, time\n"
+              "from uav_secure_env.cli import run_cli\n"
+              "def main():\n"
+              "    atexit.register(time.sleep, 1.5)  # a library's exit handler, registered during the run\n"
+              "    print('done', flush=True)\n"
+              "    return 0\n"
+              "run_cli(main)\n")
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout.readline() == "done\n"
+    time.sleep(0.5)  # inside the exit handler's sleep
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0 and err == "", err
+
+
+def test_ctrl_c_while_python_m_solvers_loads_is_one_line():
+    """Ctrl-C while `python -m solvers` imported cvxpy once printed a KeyboardInterrupt traceback."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    if not Path("/proc/self/maps").exists():
+        pytest.skip("needs /proc to see when cvxpy is loading")
+    proc = subprocess.Popen([sys.executable, "-m", "solvers", "solve", "--out", "unused.json"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    maps, deadline = Path(f"/proc/{proc.pid}/maps"), time.monotonic() + 60
+    while "numpy" not in maps.read_text() and time.monotonic() < deadline:  # the heavy imports have begun
+        time.sleep(0.002)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err and err.strip() == "interrupted", err
+    assert not (ROOT / "unused.json").exists()
+
+
+@pytest.mark.parametrize("flag, value", [("--epsilon", "inf"), ("--epsilon", "nan"), ("--epsilon", "-1")])
+def test_a_non_finite_solver_flag_is_refused_before_the_solve(flag, value, tmp_path):
+    """`--epsilon inf` was accepted and failed only after the whole solve, on its result."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-m", "solvers", "solve", flag, value, "--out", str(tmp_path / "r.json"),
+                          "--no-cache"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "settings.epsilon: must be a finite number >= 0" in res.stderr, res.stderr
+    assert not (tmp_path / "r.json").exists()  # refused by SolverSettings, before any solve
+
+
+def test_solver_and_agent_entry_points_name_arguments_of_the_wrong_type(scenario):
+    from agents import AgentError, TrainedAgent
+    from solvers import solve
+    from uav_secure_env import PlanPolicy, straight_line_plan
+
+    for call, message in ((lambda: solve("x"), "scenario: expected a Scenario or None, got str"),
+                          (lambda: solve(scenario, "x"), "settings: expected a SolverSettings or None, got str"),
+                          (lambda: solve(scenario, start_plan="x"), "start_plan: expected a Plan or None, got str"),
+                          (lambda: PlanPolicy("x", straight_line_plan(scenario)), "scenario: expected a Scenario"),
+                          (lambda: PlanPolicy(scenario, "x"), "plan: expected a Plan")):
+        with pytest.raises(ValueError, match=message):
+            call()
+    with pytest.raises(AgentError, match="agent folder: expected a path, got int"):
+        TrainedAgent.load(3)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
+import signal
 import sys
 import zipfile
 from pathlib import Path
@@ -82,7 +84,9 @@ def _one_line(exc: BaseException) -> str:
 def run_cli(main: Callable[[], int | None]) -> None:
     """Run ``main``; a scenario, plan or input error becomes ``error: ...`` on stderr and exit code 2.
 
-    Ctrl-C (KeyboardInterrupt) ends with ``interrupted`` and exit code 130 instead of a traceback.
+    Ctrl-C (KeyboardInterrupt) ends with ``interrupted`` and exit code 130 instead of a traceback. Once ``main``
+    has returned (its outputs written), Ctrl-C is ignored while the interpreter exits, so an interrupt there
+    cannot print "Exception ignored in atexit callback" over a finished run.
     """
     try:
         code = main()
@@ -95,4 +99,20 @@ def run_cli(main: Callable[[], int | None]) -> None:
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
         raise SystemExit(130) from None
+    finally:
+        global _exit_guarded
+        if not _exit_guarded:  # registered last, so the first of the exit handlers to run
+            atexit.register(_ignore_interrupts)
+            _exit_guarded = True
     raise SystemExit(code or 0)
+
+
+_exit_guarded = False
+
+
+def _ignore_interrupts() -> None:
+    """At interpreter exit: Ctrl-C can no longer interrupt the other exit handlers."""
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: its signals are not ours to change
+        pass

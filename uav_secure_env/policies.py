@@ -26,6 +26,10 @@ class PlanPolicy:
     """
 
     def __init__(self, scenario: Scenario, plan: Plan, gd_order: str = "scenario"):
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+        if not isinstance(plan, Plan):
+            raise ValueError(f"plan: expected a Plan, got {type(plan).__name__}")
         plan.check_against(scenario)
         if gd_order not in GD_ORDERS:
             raise ValueError(f"gd_order: must be one of {list(GD_ORDERS)}, got {gd_order!r}")
