@@ -18,20 +18,33 @@ from uav_secure_env.vector_env import DualUAVSecureVectorEnv
 torch.set_num_threads(1)
 
 
-def _sync(scenario, b, **kwargs):
+def _sync(scenario, b, autoreset_mode=AutoresetMode.NEXT_STEP, **kwargs):
     return SyncVectorEnv([lambda: gym.make("DualUAVSecure-v0", scenario=scenario, **kwargs) for _ in range(b)],
-                         autoreset_mode=AutoresetMode.NEXT_STEP)
+                         autoreset_mode=autoreset_mode)
 
 
 def _assert_same_step(native, sync, t):
     for name, x, y in zip(("obs", "reward", "terminated", "truncated"), native[:4], sync[:4]):
         assert x.shape == y.shape and x.dtype == y.dtype, (t, name)
         np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-15, err_msg=f"step {t}: {name}")
-    assert native[4].keys() == sync[4].keys(), (t, set(native[4]) ^ set(sync[4]))
-    for key, y in sync[4].items():
-        x = native[4][key]
-        assert x.dtype.kind == y.dtype.kind, (t, key)
-        np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-15, err_msg=f"step {t}: info[{key!r}]")
+    _assert_same_info(native[4], sync[4], f"step {t}: info")
+
+
+def _assert_same_info(x_info, y_info, where):
+    assert x_info.keys() == y_info.keys(), (where, set(x_info) ^ set(y_info))
+    for key, y in y_info.items():
+        x = x_info[key]
+        if isinstance(y, dict):  # SAME_STEP's final_info
+            _assert_same_info(x, y, f"{where}[{key!r}]")
+        elif key == "final_obs":  # an object array: the last observation of each ended environment, else None
+            assert [o is None for o in x] == [o is None for o in y], where
+            for a, b in zip(x, y):
+                if b is not None:
+                    assert a.dtype == b.dtype and a.shape == b.shape, where
+                    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15, err_msg=f"{where}[final_obs]")
+        else:
+            assert x.dtype.kind == y.dtype.kind, (where, key)
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-15, err_msg=f"{where}[{key!r}]")
 
 
 def test_make_vec_returns_the_native_env_with_autoreset_declared():
@@ -44,7 +57,7 @@ def test_make_vec_returns_the_native_env_with_autoreset_declared():
 
 
 @pytest.mark.parametrize("variant", ["plain", "randomized", "distinct_uavs", "enforced", "enforced_distinct_uavs",
-                                     "sorted", "residual"])
+                                     "sorted", "residual", "same_step", "same_step_randomized", "disabled"])
 def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
     """B = 4 environments, three episodes each (so NEXT_STEP autoresets happen), wide random actions.
 
@@ -52,9 +65,14 @@ def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
     both UAVs of all environments as one batch, each row with its own UAV's constants. ``enforced``
     turns on ``enforce_budgets`` (with the randomizer): the budget projections on both paths;
     ``sorted`` lists the GDs by x (``gd_order``), ``residual`` adds the tour heuristic's action to the
-    policy's (``residual_to``), both with the randomizer.
+    policy's (``residual_to``), both with the randomizer. ``same_step*`` use ``AutoresetMode.SAME_STEP``
+    on both sides: each episode's last step returns the next one's first observation, with the last
+    observation and info under ``final_obs`` and ``final_info``; ``disabled`` uses ``AutoresetMode.DISABLED``,
+    the caller resetting the ended environments with ``reset_mask``.
     """
-    randomized = variant in ("randomized", "enforced", "sorted", "residual")
+    randomized = variant in ("randomized", "enforced", "sorted", "residual", "same_step_randomized")
+    mode = {"same_step": AutoresetMode.SAME_STEP, "same_step_randomized": AutoresetMode.SAME_STEP,
+            "disabled": AutoresetMode.DISABLED}.get(variant, AutoresetMode.NEXT_STEP)
     kwargs = {"randomizer": ScenarioRandomizer(gd_x_half_m=150.0)} if randomized else {}
     if variant.startswith("enforced"):
         kwargs["config"] = {"enforce_budgets": True}
@@ -68,8 +86,8 @@ def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
         assert small.rotor("u") != small.rotor("j") and small.weight("u") != small.weight("j")
     b = 4
     native = gym.make_vec("DualUAVSecure-v0", num_envs=b, vectorization_mode="vector_entry_point", scenario=small,
-                          **kwargs)
-    sync = _sync(small, b, **kwargs)
+                          autoreset_mode=mode, **kwargs)
+    sync = _sync(small, b, mode, **kwargs)
     obs_n, info_n = native.reset(seed=11)
     obs_s, info_s = sync.reset(seed=11)
     np.testing.assert_array_equal(obs_n, obs_s)
@@ -81,7 +99,14 @@ def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
         out_n, out_s = native.step(a), sync.step(a)
         _assert_same_step(out_n, out_s, t)
         ended += int(out_n[2].sum())
-    assert ended == 3 * b  # an episode is N steps plus the autoreset step
+        done = out_n[2] | out_n[3]
+        if mode is AutoresetMode.DISABLED and done.any():  # the caller resets what ended, on both sides
+            obs_n, info_n = native.reset(options={"reset_mask": done})
+            obs_s, info_s = sync.reset(options={"reset_mask": done})
+            np.testing.assert_array_equal(obs_n, obs_s)
+            _assert_same_info(info_n, info_s, f"reset after step {t}")
+    # NEXT_STEP: an episode is N steps plus the autoreset step; SAME_STEP and DISABLED: N steps
+    assert ended == b * (3 if mode is AutoresetMode.NEXT_STEP else 3 * (small.n_slots + 1) // small.n_slots)
     if randomized:
         assert len({s.gd_xy_m for s in native.unwrapped.scenarios}) == b
 
@@ -135,8 +160,8 @@ def test_bad_input_is_a_clear_error(small):
         envs.reset(options={"scenario": small})
     with pytest.raises(ValueError, match="num_envs"):
         DualUAVSecureVectorEnv(0)
-    with pytest.raises(ValueError, match="autoreset_mode"):
-        DualUAVSecureVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP)
+    with pytest.raises(ValueError, match="autoreset_mode: must be one of"):
+        DualUAVSecureVectorEnv(2, autoreset_mode="Sometimes")
 
 
 def test_sb3_adapter_matches_dummy_vec_env(small):

@@ -41,8 +41,11 @@ class DualUAVSecureVectorEnv(VectorEnv):
     ## Autoreset
     ``metadata["autoreset_mode"]`` is ``AutoresetMode.NEXT_STEP`` by default (Gymnasium's): the
     step after an episode ends resets that environment, ignores its action and returns its first
-    observation with reward 0. ``AutoresetMode.DISABLED`` leaves resets to the caller, through
-    ``reset(options={"reset_mask": mask})``.
+    observation with reward 0. ``AutoresetMode.SAME_STEP`` resets an environment in the step that
+    ends its episode: the step returns the new first observation, the last one under
+    ``info["final_obs"]`` (an object array, None for the others) and the last step's info under
+    ``info["final_info"]``, each with its mask, as ``SyncVectorEnv`` does. ``AutoresetMode.DISABLED``
+    leaves resets to the caller, through ``reset(options={"reset_mask": mask})``.
 
     ## Info
     A dict of ``[B]`` arrays, each with its ``_key`` mask (Gymnasium's vector convention), with
@@ -69,9 +72,11 @@ class DualUAVSecureVectorEnv(VectorEnv):
         if render_mode is not None:
             raise ValueError(f"render_mode: the vector environment does not render (got {render_mode!r}); render "
                              f"a single DualUAVSecure-v0 instead")
-        mode = AutoresetMode(autoreset_mode)
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED):
-            raise ValueError(f"autoreset_mode: must be NEXT_STEP or DISABLED, got {mode}")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode: must be one of {[m.value for m in AutoresetMode]}, got "
+                             f"{autoreset_mode!r}") from None
         if max_episode_steps is not None and max_episode_steps < 1:
             raise ValueError(f"max_episode_steps: must be >= 1 or None, got {max_episode_steps}")
         self._proto = DualUAVSecureEnv(scenario=scenario, config=config, randomizer=randomizer)
@@ -349,13 +354,35 @@ class DualUAVSecureVectorEnv(VectorEnv):
                                                   reward_sse, penalty_it, penalty_dist, penalty_energy,
                                                   penalty_rmin)))
         infos: dict[str, Any] = {"slot": np.where(stepping, n + 1, 1), "_slot": np.ones(self.num_envs, dtype=bool)}
-        if stepping.any():  # as Gymnasium's vector infos: a key is present when some environment has it
-            info_values["scheduled"] = k
+        info_values["scheduled"] = k
+        ended = terminated | truncated
+        same_step = self.autoreset_mode is AutoresetMode.SAME_STEP and bool(ended.any())
+        reported = stepping & ~ended if same_step else stepping  # SAME_STEP: an ended row reports its reset info
+        if reported.any():  # as Gymnasium's vector infos: a key is present when some environment has it
             for key, value in info_values.items():
-                infos[key] = value if all_stepping else np.where(stepping, value, 0 * value)  # fresh arrays
-                infos[f"_{key}"] = stepping
-        return (self._observations(), reward if all_stepping else np.where(stepping, reward, 0.0), terminated,
-                truncated, infos)
+                infos[key] = value if reported.all() else np.where(reported, value, 0 * value)  # fresh arrays
+                infos[f"_{key}"] = reported
+        observations = self._observations()
+        if same_step:
+            infos.update(self._final_infos(ended, observations, infos["slot"], info_values))
+            infos["slot"] = np.where(ended, 1, infos["slot"])  # its reset info
+            self._reset_envs(ended)
+            observations = self._observations()
+        return (observations, reward if all_stepping else np.where(stepping, reward, 0.0), terminated, truncated,
+                infos)
+
+    def _final_infos(self, ended: np.ndarray, observations: np.ndarray, slot: np.ndarray,
+                     info_values: dict[str, np.ndarray]) -> dict[str, Any]:
+        """SAME_STEP's ``final_obs`` (an object array) and ``final_info`` (the ended rows' step info) and masks."""
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for i in np.flatnonzero(ended):
+            final_obs[i] = observations[i].copy()
+        final_info: dict[str, Any] = {}
+        for key, value in {"slot": slot, **info_values}.items():
+            final_info[key] = np.where(ended, value, 0 * value)
+            final_info[f"_{key}"] = ended.copy()
+        return {"final_obs": final_obs, "_final_obs": ended.copy(), "final_info": final_info,
+                "_final_info": ended.copy()}
 
     @property
     def scenarios(self) -> list[Scenario]:
