@@ -99,7 +99,8 @@ def test_negative_seeds_are_a_one_line_error(cmd, tmp_path):
 
 
 @pytest.mark.parametrize("bad, kind", [([True] * 13, "booleans"), ([0.5 + 1j] * 13, "complex numbers"),
-                                       (["0.5"] * 13, "strings"), ([0.5] * 12 + [None], "object values")])
+                                       (["0.5"] * 13, "strings"), ([0.5] * 12 + [None], "object values"),
+                                       ([0.5] * 12 + [True], "booleans")])
 def test_actions_are_real_numbers_in_every_env(bad, kind):
     """`env.step([True] * 13)` once played True as 1; complex actions lost their imaginary part; "0.5" passed."""
     import gymnasium as gym

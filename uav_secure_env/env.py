@@ -13,7 +13,7 @@ from . import actions, budgets, core, physics
 from .config import EnvConfig, gd_order
 from .plan import Plan
 from .randomizer import ScenarioRandomizer
-from .scenario import Scenario
+from .scenario import Scenario, real_numbers
 
 __all__ = ["DualUAVSecureEnv", "observation_layout", "validated_action"]
 
@@ -424,23 +424,6 @@ def _as_config(value, base: EnvConfig) -> EnvConfig:
     if isinstance(value, dict):
         return base.replace(**value)
     raise ValueError(f"config: expected an EnvConfig or a dict of its fields, got {type(value).__name__}")
-
-
-def real_numbers(values, name: str) -> np.ndarray:
-    """``values`` as a float array if they are real numbers (ints or floats); booleans, complex numbers, strings
-    and other objects are a ValueError naming ``name``, never silently converted (True as 1, "0.5" as 0.5, the
-    imaginary part dropped). The one rule for actions, everywhere."""
-    if isinstance(values, np.ndarray) and values.dtype.kind == "f":
-        return values
-    try:
-        a = np.asarray(values)
-    except (TypeError, ValueError) as exc:  # ragged nesting
-        raise ValueError(f"{name}: expected numbers, got {values!r:.80} ({exc})") from None
-    if a.dtype.kind not in "iuf":
-        kind = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}.get(a.dtype.kind,
-                                                                                       f"{a.dtype} values")
-        raise ValueError(f"{name}: expected real numbers, got {kind} ({values!r:.80})")
-    return a.astype(float)
 
 
 def validated_action(action, shape: tuple[int, ...]) -> list[float]:

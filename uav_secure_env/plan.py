@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from . import physics
-from .scenario import Scenario, ScenarioError, _contains_bool, atomic_write_text, read_json
+from .scenario import Scenario, ScenarioError, _contains_bool, atomic_write_text, read_json, real_numbers
 
 __all__ = ["Plan", "PlanError", "Constraint", "PlanScore", "score_plan", "propulsion_profile", "tolerance",
            "TOLERANCES"]
@@ -163,15 +163,10 @@ _MAX_INDEX = 2**31 - 1
 
 
 def _array(name: str, value, ndim: int) -> np.ndarray:
-    if isinstance(value, (str, bytes, dict)) or _contains_bool(value):
-        raise PlanError(f"plan.{name}: expected a {ndim}-D array of numbers")
-    try:
-        raw = np.asarray(value)  # not dtype=float: that would read "0.1" as 0.1
-    except (TypeError, ValueError, OverflowError):
+    try:  # numbers only (real_numbers: no booleans, strings or objects), as for schedule; copied, then frozen
+        arr = np.array(real_numbers(value, f"plan.{name}"), dtype=float)
+    except ValueError:
         raise PlanError(f"plan.{name}: expected a {ndim}-D array of numbers") from None
-    if raw.dtype.kind not in "iuf":  # strings, complex numbers, objects: numbers only, as for schedule
-        raise PlanError(f"plan.{name}: expected a {ndim}-D array of numbers")
-    arr = np.array(raw, dtype=float)
     if arr.ndim != ndim:
         raise PlanError(f"plan.{name}: expected a {ndim}-D array, got {arr.ndim}-D")
     if not np.all(np.isfinite(arr)):

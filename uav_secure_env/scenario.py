@@ -421,6 +421,23 @@ def _contains_bool(value, depth: int = 0) -> bool:
     return False
 
 
+def real_numbers(values, name: str) -> np.ndarray:
+    """``values`` as a float array if they are real numbers (ints or floats); booleans (even one among numbers),
+    complex numbers, strings and other objects are a ValueError naming ``name``, never silently converted (True as
+    1, "0.5" as 0.5, the imaginary part dropped). The one rule for actions and plan entries."""
+    if isinstance(values, np.ndarray) and values.dtype.kind == "f":
+        return values
+    try:
+        a = np.asarray(values)
+    except (TypeError, ValueError, OverflowError) as exc:  # ragged nesting
+        raise ValueError(f"{name}: expected numbers, got {values!r:.80} ({exc})") from None
+    kind = "b" if _contains_bool(values) else a.dtype.kind  # [0.5, True] reads as floats
+    if kind not in "iuf":
+        what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}.get(kind, f"{a.dtype} values")
+        raise ValueError(f"{name}: expected real numbers, got {what} ({values!r:.80})")
+    return a.astype(float)
+
+
 def _as_tuple(name: str, value, shape: tuple) -> tuple:
     want = f"[K >= 1, {shape[0]}]" if name == "gd_xy_m" else str(list(shape))
     if isinstance(value, (str, bytes, dict)) or _contains_bool(value):

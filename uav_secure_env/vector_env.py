@@ -11,9 +11,9 @@ from gymnasium.vector.utils import batch_space
 
 from . import actions, core, physics
 from .config import EnvConfig, gd_order
-from .env import DualUAVSecureEnv, observation_layout, real_numbers
+from .env import DualUAVSecureEnv, observation_layout
 from .randomizer import ScenarioRandomizer
-from .scenario import Scenario
+from .scenario import Scenario, real_numbers
 
 __all__ = ["DualUAVSecureVectorEnv"]
 
