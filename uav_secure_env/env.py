@@ -13,7 +13,7 @@ from . import actions, budgets, core, physics
 from .config import EnvConfig, gd_order
 from .plan import Plan
 from .randomizer import ScenarioRandomizer
-from .scenario import Scenario, real_numbers
+from .scenario import Scenario, is_seed, real_numbers
 
 __all__ = ["DualUAVSecureEnv", "observation_layout", "validated_action"]
 
@@ -234,7 +234,7 @@ class DualUAVSecureEnv(gym.Env):
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"options: expected a dict with the keys 'scenario' and/or 'config', or None; got "
                              f"{type(options).__name__}")
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        if seed is not None and not is_seed(seed):
             raise ValueError(f"seed: expected an integer >= 0 or None, got {seed!r}")
         super().reset(seed=seed)
         options = dict(options or {})

@@ -421,6 +421,11 @@ def _contains_bool(value, depth: int = 0) -> bool:
     return False
 
 
+def is_seed(value) -> bool:
+    """Whether ``value`` is a seed ``reset(seed=...)`` takes: an integer >= 0 (not a boolean)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)) and value >= 0
+
+
 def real_numbers(values, name: str) -> np.ndarray:
     """``values`` as a float array if they are real numbers (ints or floats); booleans (even one among numbers),
     complex numbers, strings and other objects are a ValueError naming ``name``, never silently converted (True as

@@ -13,7 +13,7 @@ from . import actions, core, physics
 from .config import EnvConfig, gd_order
 from .env import DualUAVSecureEnv, observation_layout
 from .randomizer import ScenarioRandomizer
-from .scenario import Scenario, real_numbers
+from .scenario import Scenario, is_seed, real_numbers
 
 __all__ = ["DualUAVSecureVectorEnv"]
 
@@ -232,15 +232,16 @@ class DualUAVSecureVectorEnv(VectorEnv):
                 raise ValueError(f"options['reset_mask']: must be a bool array of shape ({self.num_envs},), got "
                                  f"dtype {mask.dtype} and shape {mask.shape}")
         if seed is not None:
-            single = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
-            if not single and not isinstance(seed, (list, tuple)):
+            if isinstance(seed, (list, tuple)):
+                seeds = list(seed)
+            elif is_seed(seed):
+                seeds = [seed + i for i in range(self.num_envs)]
+            else:
                 raise ValueError(f"seed: expected an integer >= 0, a list of {self.num_envs} of them (or None), or "
-                                 f"None; got {type(seed).__name__}")
-            seeds = [seed + i for i in range(self.num_envs)] if single else list(seed)
+                                 f"None; got {seed!r}")
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed: expected an int or {self.num_envs} seeds, got {len(seeds)}")
-            bad = [s for s in seeds if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))
-                                                          or s < 0)]
+            bad = [s for s in seeds if s is not None and not is_seed(s)]
             if bad:
                 raise ValueError(f"seed: every seed must be an integer >= 0 or None, got {bad[0]!r}")
             for i in np.flatnonzero(mask):
