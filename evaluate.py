@@ -48,7 +48,8 @@ def score_main(argv: list[str]) -> int:
     if args.scenario is not None:
         scenario = load_scenario(args.scenario)
         if own is not None and scenario != own:
-            differ = [k for k, v in own.to_dict().items() if scenario.to_dict()[k] != v]
+            given = scenario.to_dict()
+            differ = [k for k, v in own.to_dict().items() if given[k] != v]
             raise ValueError(f"--scenario {args.scenario}: differs from the scenario saved in {args.plan} (in "
                              f"{', '.join(differ)}); leave --scenario out to score the plan on its own scenario")
     elif own is None:
@@ -73,7 +74,8 @@ def report_main(argv: list[str]) -> int:
                         help="write a GIF per policy and scenario into OUT/animations (U, J, E, GDs, P slot by slot)")
     args = parser.parse_args(argv)
     from agents.agent import is_partial_folder
-    from agents.report import describe_violation, distinct_names, ranked, resolve_policy, slug, write_report
+    from agents.report import (REPORT_FILES, distinct_names, ranked, resolve_policy, slug, worst_violation_text,
+                               write_report)
 
     names = args.policies
     if not names:  # the shipped agents, skipping the temporary folders of an unfinished save
@@ -81,8 +83,7 @@ def report_main(argv: list[str]) -> int:
                          if (p / "model.zip").is_file() and not is_partial_folder(p))
         names = shipped + ["bcd"]
     specs = distinct_names([resolve_policy(name) for name in names])
-    written = ("report.md", "metrics.json", "summary.json", "provenance.json")
-    check_outputs({"--out": args.out, **{f"--out ({name})": str(Path(args.out) / name) for name in written}},
+    check_outputs({"--out": args.out, **{f"--out ({name})": str(Path(args.out) / name) for name in REPORT_FILES}},
                   {**{f"POLICY {s.folder}": str(s.folder) for s in specs if s.folder is not None},
                    **{f"--scenario {p}": p for p in args.scenario or []},
                    "--suite": args.suite if args.suite and Path(args.suite).exists() else None})
@@ -112,8 +113,7 @@ def report_main(argv: list[str]) -> int:
                 if m["status"] != "ok":
                     print(f"  {name:<16} failed: {m['message']}")
                 elif not m["feasible"]:
-                    print(f"  {name:<16} ASSE {m['asse']:.4f}  INFEASIBLE: {describe_violation(m['worst_violation'])}"
-                          + (f" and {len(m['violations']) - 1} more" if len(m["violations"]) > 1 else ""))
+                    print(f"  {name:<16} ASSE {m['asse']:.4f}  INFEASIBLE: {worst_violation_text(m)}")
                 else:
                     pct = "  n/a" if m["ratio_to_bcd"] is None else f"{100 * m['ratio_to_bcd']:5.1f}"
                     print(f"  {name:<16} ASSE {m['asse']:.4f}  {pct} % of BCD")

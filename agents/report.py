@@ -40,7 +40,8 @@ from .figures import scenario_figures, suite_figure
 
 __all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies",
            "summary_table", "ranked", "ranked_overall", "violations", "describe_violation", "SOLVER_POLICIES",
-           "NAMED_POLICIES", "NAMED_PREFIX", "POLICY_DESCRIPTIONS", "LOCK_FILE"]
+           "NAMED_POLICIES", "NAMED_PREFIX", "POLICY_DESCRIPTIONS", "LOCK_FILE", "REPORT_FILES",
+           "worst_violation_text"]
 
 SOLVER_POLICIES = ("bcd", "fuoj", "ujnp", "uj2d")
 NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "tour", "random")
@@ -217,6 +218,14 @@ def describe_violation(v: dict[str, Any]) -> str:
     return f"{v['constraint']} {v['value']:.4g} {v['unit']} {past} {v['limit']:.4g} {v['unit']}{share}"
 
 
+def worst_violation_text(m: dict[str, Any]) -> str:
+    """A played policy's worst violation in words and units, and how many more there are ("none" if feasible)."""
+    if m["worst_violation"] is None:
+        return "none"
+    more = len(m["violations"]) - 1
+    return describe_violation(m["worst_violation"]) + (f" and {more} more" if more else "")
+
+
 def _metrics(scenario: Scenario, ep: Episode, planning_s: float, bcd: Episode | None,
              planning_source: str = "solved") -> dict[str, Any]:
     """One policy on one scenario. A ratio to BCD is only given to a feasible plan, against a feasible BCD plan.
@@ -268,9 +277,7 @@ def _table(scenario_name: str, rows: dict[str, dict[str, Any]]) -> str:
             continue
         pct, pct_x = (("n/a" if r is None else f"{100 * r:.1f}") for r in (m["ratio_to_bcd"], m["ratio_to_bcd_exact"]))
         gds = ", ".join(f"{v:.2f}" for v in m["gd_sse"]) + f" ({m['r_min']})"
-        worst = "none" if m["worst_violation"] is None else describe_violation(m["worst_violation"])
-        if len(m["violations"]) > 1:
-            worst += f" and {len(m['violations']) - 1} more"
+        worst = worst_violation_text(m)
         energy = ", ".join(f"{e['used_w']:.1f}/{e['budget_w']:.0f}" for e in m["energy"].values())
         source = m.get("planning_source", "solved")
         reused = "" if source == "solved" else f" ({source} result; the time of its solve)"
@@ -417,30 +424,36 @@ def _provenance_section(info: dict[str, Any]) -> str:
 #: the file that marks a report folder being written (it holds the writer's process id)
 LOCK_FILE = ".writing.lock"
 
+#: the files write_report writes at the top of its folder (besides figures, plans/ and animations/)
+REPORT_FILES = ("report.md", "metrics.json", "summary.json", "provenance.json")
+
 
 @contextlib.contextmanager
 def _writing(out: Path):
     """Hold ``out`` for one writer: a second run on the same folder is refused while the first is alive (a lock
     left by a killed run, whose process is gone, is taken over), so two reports never mix in one folder."""
     lock = out / LOCK_FILE
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            break
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or "0")
-            except (OSError, ValueError):
-                pid = 0
-            if pid and pid != os.getpid() and _alive(pid):
-                raise ValueError(f"--out {out}: another run (process {pid}) is writing a report there; wait for it "
-                                 f"or choose another --out") from None
-            lock.unlink(missing_ok=True)  # stale: its writer is gone
-    else:
-        raise ValueError(f"--out {out}: could not take {LOCK_FILE} (another run keeps taking it)")
+    mine = out / f"{LOCK_FILE}.{os.getpid()}"
+    mine.write_text(str(os.getpid()))  # the lock appears with its pid in it (a hard link), never empty
     try:
-        os.write(fd, str(os.getpid()).encode())
-        os.close(fd)
+        for _ in range(2):
+            try:
+                os.link(mine, lock)
+                break
+            except FileExistsError:
+                try:
+                    pid = int(lock.read_text().strip())
+                except (OSError, ValueError):
+                    pid = 0
+                if pid and pid != os.getpid() and _alive(pid):
+                    raise ValueError(f"--out {out}: another run (process {pid}) is writing a report there; wait for "
+                                     f"it or choose another --out") from None
+                lock.unlink(missing_ok=True)  # stale: its writer is gone
+        else:
+            raise ValueError(f"--out {out}: could not take {LOCK_FILE} (another run keeps taking it)")
+    finally:
+        mine.unlink(missing_ok=True)
+    try:
         yield
     finally:
         lock.unlink(missing_ok=True)
@@ -548,9 +561,9 @@ def _write_report(out: Path, scenarios: dict[str, Scenario], specs: list[PolicyS
                      + [s + "\n" for s in sections] + ["## Figures", ""] + [f"![{f}]({f})" for f in pictures]
                      + ([] if not animations else ["", "## Animations", ""] + [f"- [{a}]({a})" for a in animations])
                      + ["", _provenance_section(info)])
-    atomic_write_text(out / "report.md", text + "\n")
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    atomic_write_text(out / "provenance.json", json.dumps(
-        {**info, "policies": {s.name: s.description for s in specs}}, indent=2) + "\n")
+    provenance_data = {**info, "policies": {s.name: s.description for s in specs}}
+    for name, content in zip(REPORT_FILES, (text + "\n", json.dumps(metrics, indent=2) + "\n",
+                                            json.dumps(summary, indent=2) + "\n",
+                                            json.dumps(provenance_data, indent=2) + "\n")):
+        atomic_write_text(out / name, content)
     return metrics
