@@ -34,8 +34,8 @@ from uav_secure_env.rendering import SCENE_COLORS, draw_scene
 
 from .evaluation import Episode
 
-__all__ = ["scenario_figures", "suite_figure", "PolicyStyle", "policy_styles", "highlighted", "schedule_matrix",
-           "cumulative_asse", "interference_dbw", "emphasised_range", "REFERENCE"]
+__all__ = ["scenario_figures", "suite_figure", "save_figure", "PolicyStyle", "policy_styles", "highlighted",
+           "schedule_matrix", "cumulative_asse", "interference_dbw", "emphasised_range", "REFERENCE"]
 
 #: The reference policy, drawn in black on top of the others.
 REFERENCE = "bcd"
@@ -220,7 +220,7 @@ def _trajectories(path: Path, scenario, episodes: dict[str, Episode], styles: di
     policies, policy_labels = _policy_handles(shown, episodes, styles)
     ax.legend(scene + policies, scene_labels + policy_labels, loc="upper left", bbox_to_anchor=(1.01, 1.0),
               fontsize=8, frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _small_multiples(path: Path, scenario, episodes: dict[str, Episode], styles: dict[str, PolicyStyle]) -> str:
@@ -246,7 +246,7 @@ def _small_multiples(path: Path, scenario, episodes: dict[str, Episode], styles:
     note = f"; grey: {REFERENCE}'s U path" if reference is not None else ""
     fig.suptitle(f"Each policy's paths (U solid, J dashed, a marker every {MARK_EVERY} slots{note}; red title: "
                  "infeasible plan)", fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _scene_aspect(scenario, episodes: dict[str, Episode]) -> float:
@@ -314,7 +314,7 @@ def _time_series(path: Path, scenario, episodes: dict[str, Episode], styles: dic
     legend_ax.legend(*_policy_handles(list(episodes), episodes, styles), loc="center left", fontsize=9,
                      frameon=False, title="policy: ASSE")
     p_j.xaxis.set_tick_params(labelbottom=True)  # the panel below it holds only the legend
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _schedule_figure(path: Path, scenario, episodes: dict[str, Episode], styles: dict[str, PolicyStyle]) -> str:
@@ -338,7 +338,7 @@ def _schedule_figure(path: Path, scenario, episodes: dict[str, Episode], styles:
     cum.set_xlabel(_slot_label(scenario))
     cum.legend(*_policy_handles(list(episodes), episodes, styles), loc="upper left", bbox_to_anchor=(1.01, 1.0),
                fontsize=8, frameon=False, title="policy: ASSE")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _draw_schedule(ax, scenario, episodes: dict[str, Episode], styles: dict[str, PolicyStyle]) -> None:
@@ -418,7 +418,7 @@ def suite_figure(out: Path, ratios: dict[str, dict[str, float | None]], feasible
     ax.legend(unique.values(), unique.keys(), loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    return _save(fig, out / file_name)
+    return save_figure(fig, out / file_name)
 
 
 def _suite_tick(name: str, graded: list[float], n_infeasible: int, n_no_ratio: int, n_scenarios: int) -> str:
@@ -428,7 +428,7 @@ def _suite_tick(name: str, graded: list[float], n_infeasible: int, n_no_ratio: i
     return f"{name}\n{len(graded)}/{n_scenarios} graded\n{n_infeasible} infeasible{no_ratio}\n{median}"
 
 
-def _save(fig, path: Path) -> str:
+def save_figure(fig, path: Path) -> str:
     """Save ``fig`` as PNG through a temporary file in the same folder and ``os.replace``; return the file name."""
     import matplotlib.pyplot as plt
 

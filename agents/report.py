@@ -36,7 +36,7 @@ from uav_secure_env.scenario import atomic_write_text
 from .agent import TrainedAgent, is_partial_folder
 from .callbacks import LEARNING_CURVE_FILE
 from .evaluation import Episode, SuiteGrade, play
-from .figures import scenario_figures, suite_figure
+from .figures import save_figure, scenario_figures, suite_figure
 
 __all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies",
            "summary_table", "ranked", "ranked_overall", "violations", "describe_violation", "SOLVER_POLICIES",
@@ -315,7 +315,8 @@ def _learning_curve(out: Path, spec: PolicySpec, curve: Path) -> str | None:
     ax.set(xlabel="environment steps", ylabel="ASSE (% of BCD)", title=f"Learning curve: {spec.name}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, out / f"learning_curve_{slug(spec.name)}.png")
+    fig.tight_layout()
+    return save_figure(fig, out / f"learning_curve_{slug(spec.name)}.png")
 
 
 def _read_curve(curve: Path) -> list[dict[str, Any]]:
@@ -332,20 +333,6 @@ def _read_curve(curve: Path) -> list[dict[str, Any]]:
     except (OSError, UnicodeDecodeError, csv.Error):
         return []
     return rows
-
-
-def _save(fig, path: Path) -> str:
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        tmp.unlink(missing_ok=True)
-    return path.name
 
 
 def slug(text: str) -> str:
