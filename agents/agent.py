@@ -55,6 +55,13 @@ def _siblings(folder: Path) -> tuple[Path, Path]:
     return folder.with_name(folder.name + TMP_SUFFIX), folder.with_name(folder.name + OLD_SUFFIX)
 
 
+def _folder_path(folder) -> Path:
+    """``folder`` as a Path; anything but a path (str or os.PathLike) is an :class:`AgentError` naming it."""
+    if not isinstance(folder, (str, os.PathLike)):
+        raise AgentError(f"agent folder: expected a path, got {type(folder).__name__}")
+    return Path(folder)
+
+
 def save_agent(folder: str | os.PathLike, model, vec_normalize: VecNormalize | None, scenario: Scenario,
                settings: dict[str, Any]) -> Path:
     """Write ``folder`` with everything :meth:`TrainedAgent.load` needs, all or nothing.
@@ -65,9 +72,7 @@ def save_agent(folder: str | os.PathLike, model, vec_normalize: VecNormalize | N
     reads the complete copy, the next save finishes an interrupted swap); files in an existing folder that are not
     part of an agent (a learning curve, a report) are carried over.
     """
-    if not isinstance(folder, (str, os.PathLike)):
-        raise AgentError(f"agent folder: expected a path, got {type(folder).__name__}")
-    folder = Path(folder)
+    folder = _folder_path(folder)
     if is_partial_folder(folder):
         raise AgentError(f"agent folder {folder}: names ending in {TMP_SUFFIX} or {OLD_SUFFIX} are reserved for "
                          "unfinished saves")
@@ -130,9 +135,7 @@ def agent_source(folder: str | os.PathLike) -> Path:
     Read-only: if a save was interrupted between its renames (``folder`` missing, ``folder.old``
     present) the completed new copy ``folder.tmp`` is read, or else the old one.
     """
-    if not isinstance(folder, (str, os.PathLike)):
-        raise AgentError(f"agent folder: expected a path, got {type(folder).__name__}")
-    folder = Path(folder)
+    folder = _folder_path(folder)
     if is_partial_folder(folder):
         raise AgentError(f"agent folder {folder}: a temporary folder of an unfinished save; load "
                          f"{folder.with_name(folder.name.rsplit('.', 1)[0])} instead")
