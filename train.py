@@ -4,8 +4,10 @@
     python train.py --algo sac --seed 1  # SAC
     python train.py --quick              # about a minute, for trying things out
     python train.py --randomize          # over the scenario distribution, selected on the val suite
-    python train.py --randomize --enforce-budgets --gd-order x --residual-to tour --total-timesteps 6000000
+    python train.py --randomize --env.enforce-budgets --env.gd-order x --env.residual-to tour --total-timesteps 6000000
                                          # models/ppo-general: the generalist (README)
+    python train.py --config models/ppo-general/settings.json --seed 3   # the same, another seed
+    python train.py --ppo.learning-rate 1e-4 --ppo.net-arch 128 128 --env.energy-penalty 20   # any setting
     python train.py --resume runs/ppo-seed0/checkpoints/latest
     python train.py --seeds 0 1 2 3 4    # five runs one after the other and their aggregate (agents/seeds.py)
 
@@ -15,6 +17,9 @@ every ``--checkpoint-freq`` steps and on Ctrl-C or SIGTERM, which end training a
 environment step; a second one forces it), ``learning_curve.csv`` (deterministic ASSE against BCD
 over training), TensorBoard logs in ``tb/``, and ``report.md`` / ``summary.json`` with the final
 comparison against BCD. ``kill -USR1 PID`` prints every thread's stack to stderr, for a run that seems stuck.
+Every setting is a flag (``python train.py --help`` lists them with their defaults): the run's own (``Args``), the
+algorithm's hyperparameters (``--ppo.*``, ``--sac.*``: ``agents.config``) and the environment's (``--env.*``:
+``uav_secure_env.EnvConfig``); ``settings.json`` in each saved agent records all of them.
 
 With ``--randomize`` every environment draws a new scenario from ``ScenarioRandomizer()`` around the
 paper's default at each reset (never one of the held-out ``test`` suite's); the periodic evaluation
@@ -32,9 +37,10 @@ other or as Ray tasks with ``--ray [ADDRESS]``, and writes their aggregate, ``OU
 
 from __future__ import annotations
 
-import argparse
+import contextlib
 import dataclasses
 import faulthandler
+import io
 import json
 import signal
 import sys
@@ -42,6 +48,7 @@ import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 
 def _interrupted_while_loading(signum, frame):
@@ -58,16 +65,15 @@ from stable_baselines3 import PPO, SAC  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList  # noqa: E402
 from stable_baselines3.common.vec_env import VecNormalize  # noqa: E402
 
-from agents.agent import (SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, load_model,  # noqa: E402
+from agents.agent import (NORMALIZED_KEY, SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, load_model,  # noqa: E402
                           load_vec_normalize, read_agent_folder, save_agent)
 from agents.callbacks import BCDEvalCallback, SuiteEvalCallback  # noqa: E402
-from agents.config import ALGORITHMS, config_for  # noqa: E402
-from agents.factory import VECTORIZATIONS, make_vec_env  # noqa: E402
+from agents.config import PPOConfig, SACConfig, config_for  # noqa: E402
+from agents.factory import make_vec_env  # noqa: E402
 from agents.report import resolve_policy, summarize_policies, summary_table, write_report  # noqa: E402
 from solvers import solve  # noqa: E402
 from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer  # noqa: E402
-from uav_secure_env.cli import ArgumentParser, load_scenario, run_cli  # noqa: E402
-from uav_secure_env.config import GD_ORDERS, RESIDUAL_BASES  # noqa: E402
+from uav_secure_env.cli import load_scenario, run_cli  # noqa: E402
 from uav_secure_env.suites import held_out_fingerprints, load_suite  # noqa: E402
 from uav_secure_env.scenario import atomic_write_text  # noqa: E402
 
@@ -77,39 +83,30 @@ if __name__ == "__main__":
 
 @dataclass
 class Args:
-    """Command-line arguments (each is a ``--flag``; underscores become dashes)."""
+    """Train a PPO or SAC agent on DualUAVSecure-v0 and grade it against BCD (see the module docstring)."""
 
-    algo: str = "ppo"
-    """algorithm: ppo or sac"""
+    algo: Literal["ppo", "sac"] = "ppo"
+    """algorithm; its settings are the --ppo.* or --sac.* flags"""
     total_timesteps: int | None = None
-    """environment steps to train for, all environments together"""
+    """environment steps to train for, all environments together (None: 2,000,000 for PPO, 300,000 for SAC)"""
     seed: int = 0
     """seed of the environments (seed + rank), the networks and the evaluation"""
     n_envs: int | None = None
-    """parallel environments"""
-    vec_env: str = "auto"
-    """native (one batched DualUAVSecureVectorEnv), dummy (SB3's DummyVecEnv) or auto (native from 16 envs on);
-    the same episodes to float rounding"""
+    """parallel environments (None: 64 for PPO, 4 for SAC)"""
+    vec_env: Literal["auto", "native", "dummy"] = "auto"
+    """native (one batched DualUAVSecureVectorEnv), dummy (SB3's DummyVecEnv) or auto (native from 16 envs)"""
     scenario: str | None = None
-    """scenario JSON (default: the paper's Table III)"""
+    """scenario JSON (None: the paper's Table III)"""
     out: str | None = None
-    """run folder (default: runs/<algo>[-general][-quick]-seed<seed>)"""
+    """run folder (None: runs/<algo>[-general][-quick]-seed<seed>)"""
     resume: str | None = None
-    """agent or checkpoint folder to continue from (its step count carries on)"""
+    """agent or checkpoint folder to continue (its steps, settings and hyperparameters; other flags given win)"""
+    config: str | None = None
+    """JSON or YAML file of settings ({"ppo": {"learning_rate": 1e-4}, "env": {...}}) or a run's settings.json"""
     quick: bool = False
-    """a run of about a minute: 20,000 steps, frequent evaluation (explicit step flags still win)"""
+    """about a minute: 20,000 steps, evaluation every 5,000, checkpoints every 10,000 (flags given win)"""
     randomize: bool = False
-    """train over the scenario distribution (a new ScenarioRandomizer() draw at every reset; graded and
-    selected on the val suite); the default run folder is runs/<algo>-general-seed<seed>"""
-    enforce_budgets: bool = False
-    """hold the propulsion budgets and the interference limit by projection in the action mapping
-    (EnvConfig.enforce_budgets; the agent is played so afterwards), not only by penalties"""
-    gd_order: str = "scenario"
-    """the order of the GDs in the observation and the scheduling scores: scenario (as numbered) or x (by
-    ascending x, so a policy over many layouts does not depend on their numbering; EnvConfig.gd_order)"""
-    residual_to: str = "none"
-    """none, or tour: the action corrects the loitering-tour heuristic's action (residual policy learning;
-    zeros replay the heuristic; EnvConfig.residual_to)"""
+    """train over the scenario distribution (a ScenarioRandomizer() draw per reset), selected on the val suite"""
     eval_freq: int = 20_000
     """environment steps between deterministic evaluations against BCD"""
     checkpoint_freq: int = 50_000
@@ -117,99 +114,258 @@ class Args:
     torch_threads: int = 1
     """torch CPU threads (1 is fastest on a small shared machine)"""
     seeds: list[int] | None = None
-    """train one run per seed (OUT/<algo>[-general]-seedS; --out names OUT, default runs/<algo>[-general]-seeds)
-    with the other flags and aggregate them into OUT/seeds.md, seeds.json and learning_curves.png"""
+    """one run per seed in OUT/<algo>[-general]-seedS (--out: OUT), aggregated in OUT/seeds.md, seeds.json"""
     ray: str | None = None
-    """with --seeds: train the seeds as Ray tasks of one CPU each, on a local Ray instance or the cluster at ADDRESS"""
+    """with --seeds: the seeds as Ray tasks of one CPU, on the cluster at ADDRESS (a bare --ray: a local one)"""
     force: bool = False
     """with --seeds: retrain the seeds whose run folder already holds a finished summary.json (else read)"""
+    ppo: PPOConfig = PPOConfig()
+    """PPO's hyperparameters (agents.config.PPOConfig)"""
+    sac: SACConfig = SACConfig()
+    """SAC's hyperparameters (agents.config.SACConfig)"""
+    env: EnvConfig = EnvConfig()
+    """the environment's settings (uav_secure_env.EnvConfig): penalty weights, projections, observation"""
 
+    def algo_config(self) -> PPOConfig | SACConfig:
+        """The configuration of the chosen algorithm (``ppo`` or ``sac``)."""
+        return self.ppo if self.algo == "ppo" else self.sac
+
+
+#: the nested configurations of Args, each a frozen dataclass
+_SECTIONS = ("ppo", "sac", "env")
 
 #: settings a resumed run takes from its checkpoint unless the flag is given (``scenario`` comes from its
-#: scenario.json), so that ``--resume`` alone continues the same run to the same final step count
+#: scenario.json, the algorithm's and the environment's configurations from its settings), so that ``--resume``
+#: alone continues the same run to the same final step count
 _INHERITED = ("algo", "total_timesteps", "seed", "n_envs", "vec_env", "out", "eval_freq", "checkpoint_freq",
-              "torch_threads", "randomize", "enforce_budgets", "gd_order", "residual_to")
+              "torch_threads", "randomize")
+
+#: keys of a run's settings.json that record the run rather than set it: a --config file ignores them
+_RECORDED_ONLY = ("out", "resume", "num_timesteps", "best_eval", NORMALIZED_KEY, "config_file", "seeds", "ray",
+                  "force", "enforce_budgets", "gd_order", "residual_to")
 
 
-#: flags whose default depends on --algo: the attribute of the algorithm's configuration class
-_PER_ALGO_DEFAULTS = {"total_timesteps": "default_timesteps", "n_envs": "default_n_envs"}
+def _given_flags(argv: list[str]) -> set[str]:
+    """The settings named on the command line, as field paths (``seed``, ``ppo.learning_rate``, ``env.gd_order``).
+
+    tyro has validated ``argv`` already; a flag is ``--name``, ``--name=value``, ``--no-name`` or ``--sec.no-name``
+    (a boolean set to false), with dashes for underscores."""
+    fields = {f.name: f for f in dataclasses.fields(Args)}
+    paths = {name for name in fields if name not in _SECTIONS}
+    for section in _SECTIONS:
+        paths |= {f"{section}.{f.name}" for f in dataclasses.fields(fields[section].default)}
+    given = set()
+    for token in argv:
+        if not token.startswith("--") or token == "--":
+            continue
+        name = token[2:].split("=", 1)[0].replace("-", "_")
+        head, dot, leaf = name.rpartition(".")
+        if name not in paths and leaf.startswith("no_"):
+            name = head + dot + leaf[3:]
+        if name in paths:
+            given.add(name)
+    return given
 
 
-def _given_flags(argv: list[str] | None = None) -> dict:
-    """The flags given on the command line, by ``Args`` field name (argparse's values, before any defaults)."""
-    parser = ArgumentParser(prog="python train.py", description=__doc__,
-                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    docs = _field_docs()
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        if f.name == "seeds":
-            parser.add_argument(flag, type=int, nargs="+", default=None, metavar="S", help=docs[f.name])
-        elif f.name == "ray":  # as in python -m solvers suite: "" is a local Ray instance
-            parser.add_argument(flag, nargs="?", const="", default=None, metavar="ADDRESS", help=docs[f.name])
-        elif f.type in ("bool", bool):
-            parser.add_argument(flag, action="store_true", default=None, help=docs[f.name])  # None: not given
-        else:
-            kind = int if f.type in ("int", int, "int | None") else str
-            suffix = "" if f.default is None else f" (default: {f.default})"
-            if f.name in _PER_ALGO_DEFAULTS:  # from the configurations, per algorithm
-                attr = _PER_ALGO_DEFAULTS[f.name]
-                suffix = " (default: " + ", ".join(f"{getattr(cls, attr):,} for {name.upper()}"
-                                                   for name, cls in ALGORITHMS.items()) + ")"
-            # None marks "not given": the default (or, with --resume, the checkpoint's value) is filled in below
-            parser.add_argument(flag, type=kind, default=None, help=docs[f.name] + suffix)
-    return {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
+def _bare_ray(argv: list[str]) -> list[str]:
+    """``--ray`` without an address (last, or before another flag) is ``--ray ""``: a local Ray instance."""
+    out = list(argv)
+    for i, token in enumerate(out):
+        if token == "--ray" and (i + 1 == len(out) or out[i + 1].startswith("--")):
+            out.insert(i + 1, "")
+            break
+    return out
 
 
-def parse_args(argv: list[str] | None = None) -> Args:
-    given = _given_flags(argv)
+def _config_path(argv: list[str]) -> str | None:
+    """The value of ``--config`` in ``argv`` (read before tyro parses the rest with the file's values as defaults)."""
+    for i, token in enumerate(argv):
+        if token == "--config" and i + 1 < len(argv):
+            return argv[i + 1]
+        if token.startswith("--config="):
+            return token.split("=", 1)[1]
+    return None
+
+
+def _config_file(path: str) -> dict:
+    """The settings in a ``--config`` file, as ``{field: value, section: {field: value}}``.
+
+    JSON, or YAML by the ``.yaml``/``.yml`` suffix (PyYAML). A run's settings.json (with ``config`` and
+    ``env_config``) is read as the run's settings, less the keys that only record it (``_RECORDED_ONLY``). An
+    unknown key is an error naming it."""
+    if not path.strip():
+        raise ValueError("--config: must be a path, got an empty string")
+    text = Path(path).read_text()
+    if Path(path).suffix.lower() in (".yaml", ".yml"):
+        try:
+            import yaml
+        except ImportError:
+            raise ValueError(f"--config {path}: a YAML file needs PyYAML (pip install pyyaml); or write it as JSON") \
+                from None
+        data = yaml.safe_load(text)
+    else:
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise ValueError(f"--config {path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"--config {path}: expected an object of settings, got {type(data).__name__}")
+    if "env_config" in data or isinstance(data.get("config"), dict):  # a run's settings.json
+        data = {k: v for k, v in data.items() if k not in _RECORDED_ONLY}
+        algo = data.get("algo", "ppo")
+        if "config" in data:
+            data[algo if algo in ("ppo", "sac") else "ppo"] = data.pop("config")
+        if "env_config" in data:
+            data["env"] = data.pop("env_config")
+    known = {f.name for f in dataclasses.fields(Args)} - {"config"}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"--config {path}: unknown settings {unknown}; valid ones are {sorted(known)}")
+    for section in _SECTIONS:
+        value = data.get(section, {})
+        if not isinstance(value, dict):
+            raise ValueError(f"--config {path}: {section} must be an object of settings, got {type(value).__name__}")
+        names = {f.name for f in dataclasses.fields(getattr(Args, section))}
+        wrong = sorted(set(value) - names)
+        if wrong:
+            raise ValueError(f"--config {path}: unknown {section} settings {wrong}; valid ones are {sorted(names)}")
+    return data
+
+
+def _with_values(base: Args, values: dict) -> Args:
+    """``base`` with ``values`` (``{field: value, section: {field: value}}``), each section validated."""
+    changes = {k: v for k, v in values.items() if k not in _SECTIONS}
+    for section in _SECTIONS:
+        if values.get(section):
+            fields = dict(values[section])
+            if "net_arch" in fields and isinstance(fields["net_arch"], list):
+                fields["net_arch"] = tuple(fields["net_arch"])
+            changes[section] = dataclasses.replace(getattr(base, section), **fields)
+    return dataclasses.replace(base, **changes)
+
+
+def _paths(values: dict) -> set[str]:
+    """The field paths set by ``values`` (``{field: value, section: {field: value}}``)."""
+    out = {k for k in values if k not in _SECTIONS}
+    for section in _SECTIONS:
+        out |= {f"{section}.{k}" for k in values.get(section, {})}
+    return out
+
+
+def _one_line_usage_error(box: str) -> str:
+    """tyro's boxed usage error as one line, ``error: ... (see python train.py --help)``, as the project's other
+    command lines report theirs: the box's message (after its title, up to the first blank line or rule) and the
+    first flag of a "Perhaps you meant" list. tyro draws the box in Unicode or, on a plain stream, in ASCII; text
+    that is not such a box is returned unchanged."""
+    rows = [line.strip().strip("\u2502\u256d\u2570\u256e\u256f|").strip() for line in box.splitlines()[1:]]
+
+    def is_rule(row: str) -> bool:
+        return bool(row) and set(row) <= set("\u2500\u2501-=+ ")
+
+    while rows and is_rule(rows[0]):
+        rows.pop(0)
+    message = []
+    for row in rows:
+        if not row or is_rule(row):
+            break
+        message.append(row)
+    if not message:
+        return box.rstrip("\n")
+    text = " ".join(message)
+    if "Perhaps you meant:" in rows and rows.index("Perhaps you meant:") + 1 < len(rows):
+        text += f"; did you mean {rows[rows.index('Perhaps you meant:') + 1].split()[0]}?"
+    text = text[0].lower() + text[1:] if text.startswith("Error parsing") else text
+    return f"error: {text} (see python train.py --help)"
+
+
+def parse(argv: list[str] | None = None) -> tuple[Args, set[str]]:
+    """The settings of a run and the field paths given (on the command line or in ``--config``'s file)."""
+    import tyro
+
+    argv = _bare_ray(list(sys.argv[1:] if argv is None else argv))
+    defaults, given = Args(), set()
+    config = _config_path(argv)
+    if config is not None:
+        values = _config_file(config)
+        defaults, given = _with_values(defaults, values), _paths(values)
+    captured = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(captured):
+            args = tyro.cli(Args, args=argv, default=defaults, prog="python train.py", description=__doc__)
+    except SystemExit as exc:
+        text = captured.getvalue()
+        sys.stderr.write(_one_line_usage_error(text) + "\n" if exc.code not in (0, None) and text else text)
+        raise
+    flags = _given_flags(argv)
+    if "seeds" in flags:  # a run's settings.json as --config names its seed: --seeds replaces it
+        given.discard("seed")
+    given |= flags
     for name in ("scenario", "out", "resume"):  # an unset shell variable is an error, never "not given"
-        if isinstance(given.get(name), str) and not given[name].strip():
+        if isinstance(getattr(args, name), str) and not getattr(args, name).strip():
             raise ValueError(f"--{name}: must be a path, got an empty string")
-    _check_seeds(given)
-    values = {f.name: f.default for f in dataclasses.fields(Args)}
-    if given.get("resume"):
-        src, previous = _resume_source(given["resume"])
-        values.update({k: previous[k] for k in _INHERITED if previous.get(k) is not None})
-        values["scenario"] = str(src / SCENARIO_FILE)
-    values.update(given)
-    args = Args(**values)
-    if args.algo not in ("ppo", "sac"):
-        raise ValueError(f"--algo: must be ppo or sac, got {args.algo!r}")
-    if args.gd_order not in GD_ORDERS:
-        raise ValueError(f"--gd-order: must be one of {', '.join(GD_ORDERS)}, got {args.gd_order!r}")
-    if args.residual_to not in RESIDUAL_BASES:
-        raise ValueError(f"--residual-to: must be one of {', '.join(RESIDUAL_BASES)}, got {args.residual_to!r}")
-    if args.vec_env not in VECTORIZATIONS:
-        raise ValueError(f"--vec-env: must be one of {', '.join(VECTORIZATIONS)}, got {args.vec_env!r}")
-    cfg = config_for(args.algo)
-    args.total_timesteps = cfg.default_timesteps if args.total_timesteps is None else args.total_timesteps
-    args.n_envs = cfg.default_n_envs if args.n_envs is None else args.n_envs
+    _check_seeds(args, given, flags)
+    for section in ("ppo", "sac"):
+        if section != args.algo and any(p.startswith(section + ".") for p in given):
+            raise ValueError(f"--{section}.*: settings of {section.upper()}, but --algo is {args.algo}")
+    if args.resume:
+        if any(p.startswith(args.algo + ".") or p.startswith("ppo.") or p.startswith("sac.") for p in given):
+            raise ValueError("--resume: a resumed run keeps its checkpoint's hyperparameters; --ppo.* and --sac.* "
+                             "cannot change them")
+        src, previous = _resume_source(args.resume)
+        inherited = {k: previous[k] for k in _INHERITED if previous.get(k) is not None and k not in given}
+        algo = inherited.get("algo", args.algo)
+        if isinstance(previous.get("config"), dict):
+            inherited[algo] = previous["config"]
+        if isinstance(previous.get("env_config"), dict):
+            inherited["env"] = {k: v for k, v in previous["env_config"].items() if f"env.{k}" not in given}
+        args = _with_values(args, inherited)
+        args.scenario = str(src / SCENARIO_FILE)
+    if args.total_timesteps is None:
+        args.total_timesteps = config_for(args.algo).default_timesteps
+    if args.n_envs is None:
+        args.n_envs = config_for(args.algo).default_n_envs
     for name in ("total_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads", "seed"):
         value, low = getattr(args, name), 0 if name == "seed" else 1
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"--{name.replace('_', '-')}: must be an integer >= {low}, got {value!r}")
-    for name in ("scenario", "out"):
-        if getattr(args, name) is not None and not isinstance(getattr(args, name), str):
-            raise ValueError(f"--{name}: must be a path, got {getattr(args, name)!r}")
     if args.quick:  # flags given explicitly win over the quick mode's values
         for name, value in (("total_timesteps", 20_000), ("eval_freq", 5_000), ("checkpoint_freq", 10_000)):
             if name not in given:
                 setattr(args, name, value)
-    return args
+    return args, given
 
 
-def _check_seeds(given: dict) -> None:
-    """--seeds: distinct integers >= 0, not with --seed or --resume; --ray and --force only with it."""
-    seeds = given.get("seeds")
-    if seeds is None:
+def parse_args(argv: list[str] | None = None) -> Args:
+    """The settings of a run (:func:`parse` without the given flags)."""
+    return parse(argv)[0]
+
+
+def summary_args(args: Args) -> dict:
+    """``args`` as JSON data (tuples as lists), as summary.json records them and ``--seeds`` compares them."""
+    return json.loads(json.dumps(dataclasses.asdict(args)))
+
+
+def run_settings(args: Args) -> dict:
+    """A run's settings.json: every setting, the algorithm's configuration as ``config`` and the environment's as
+    ``env_config`` (the keys agent folders are read by), the ``--config`` file as ``config_file``."""
+    top = {f.name: getattr(args, f.name) for f in dataclasses.fields(Args) if f.name not in (*_SECTIONS, "config")}
+    return {**top, "config_file": args.config, "config": dataclasses.asdict(args.algo_config()),
+            "env_config": dataclasses.asdict(args.env)}
+
+
+def _check_seeds(args: Args, given: set[str], flags: set[str]) -> None:
+    """--seeds: distinct integers >= 0, not with --seed or --resume (``flags``: on the command line); --ray and
+    --force only with it (``given``: also in a --config file)."""
+    if args.seeds is None:
         for name in ("ray", "force"):
             if name in given:
                 raise ValueError(f"--{name}: only with --seeds (several runs)")
         return
-    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
-        raise ValueError(f"--seeds: must be distinct integers >= 0, got {' '.join(map(str, seeds))}")
+    seeds = args.seeds
+    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds: must be distinct integers >= 0, got {' '.join(map(str, seeds)) or 'none'}")
     for name in ("seed", "resume"):
-        if name in given:
+        if name in flags:
             raise ValueError(f"--seeds: not with --{name} (each seed is a fresh run; resume one run by its folder)")
 
 
@@ -221,22 +377,6 @@ def _resume_source(path: str) -> tuple[Path, dict]:
         raise ValueError(f"--resume {path}: no model.zip there, or a damaged checkpoint (point it at a "
                          f"checkpoint or agent folder): {exc}") from None
     return src, settings
-
-
-def _field_docs() -> dict[str, str]:
-    """The docstring under each field of Args (CleanRL style), read from this file's source."""
-    import ast
-
-    tree = ast.parse(Path(__file__).read_text())
-    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Args")
-    docs, last = {}, None
-    for node in cls.body:
-        if isinstance(node, ast.AnnAssign):
-            last = node.target.id
-        elif isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and last:
-            docs[last] = node.value.value
-            last = None
-    return docs
 
 
 class CheckpointEvery(BaseCallback):
@@ -275,7 +415,7 @@ def save_checkpoint(model, folder: Path, scenario, settings: dict) -> None:
 
 def build_model(args: Args, scenario, run_dir: Path, randomizer: ScenarioRandomizer | None = None,
                 env_config: EnvConfig | None = None):
-    cfg = config_for(args.algo)
+    cfg = args.algo_config()
     if args.resume:
         src, settings, saved_scenario, _ = read_agent_folder(args.resume)
         if settings["algo"] != args.algo:
@@ -330,7 +470,7 @@ def report(run_dir: Path, scenarios: dict[str, Scenario], args: Args, train_s: f
                       f"(per scenario, figures, plans) is {run_dir / 'eval' / 'report.md'}.", "",
                       summary_table(overall)]) + "\n"
     atomic_write_text(run_dir / "report.md", text)
-    atomic_write_text(run_dir / "summary.json", json.dumps({"args": dataclasses.asdict(args), "train_s": train_s,
+    atomic_write_text(run_dir / "summary.json", json.dumps({"args": summary_args(args), "train_s": train_s,
                                                             **({"suite": suite} if suite else {}),
                                                             "policies": policies}, indent=2) + "\n")
     return text
@@ -382,13 +522,12 @@ def _register_stack_dump() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+    args, given = parse(argv)
     if args.seeds is not None:  # one run per seed, then their aggregate
         from agents.seeds import default_out, train_flags, train_seeds
 
         out = Path(args.out or default_out(args.algo, args.randomize))
-        defaults = {f.name: f.default for f in dataclasses.fields(Args)}
-        return train_seeds(args.seeds, train_flags(_given_flags(argv)), out, dataclasses.asdict(args), defaults,
+        return train_seeds(args.seeds, train_flags(args, given), out, summary_args(args), summary_args(Args()),
                            force=args.force, use_ray=args.ray is not None, ray_address=args.ray or None)
     warnings.filterwarnings("ignore", message="rich is experimental")  # SB3's progress bar uses tqdm.rich
     torch.set_num_threads(args.torch_threads)
@@ -400,9 +539,8 @@ def main(argv: list[str] | None = None) -> int:
     kind = ("general-" if args.randomize else "") + ("quick-" if args.quick else "")  # never over a full run's
     run_dir = Path(args.out or f"runs/{args.algo}-{kind}seed{args.seed}")
     run_dir.mkdir(parents=True, exist_ok=True)
-    env_config = EnvConfig(enforce_budgets=args.enforce_budgets, gd_order=args.gd_order, residual_to=args.residual_to)
-    settings = {**dataclasses.asdict(args), "config": dataclasses.asdict(config_for(args.algo)),
-                "env_config": dataclasses.asdict(env_config)}
+    env_config = args.env
+    settings = run_settings(args)
     randomizer, suite, bcd_val = None, None, {}
     if args.randomize:
         randomizer = ScenarioRandomizer(exclude=held_out_fingerprints())  # never a test-suite scenario

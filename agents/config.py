@@ -42,10 +42,50 @@ one update per vector step), so one 300k-step run takes about an hour.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 __all__ = ["PPOConfig", "SACConfig", "PREVIOUS_PPO_CHANGES", "ALGORITHMS", "config_for"]
+
+
+def _check_fields(config, prefix: str, ranges: dict[str, tuple[str, float, float | None]]) -> None:
+    """Validate a configuration's fields: ``ranges`` maps a field to ``(kind, low, high)``, kind ``int`` (an integer
+    >= low), ``pos`` (a finite number > low), ``closed`` (low <= x <= high), ``half`` (low < x <= high) or ``real``
+    (any finite number); ``net_arch`` must be a non-empty sequence of positive integers, booleans true or false.
+    A bad value is a ValueError naming ``prefix.field`` (train.py's flag ``--prefix.field``) and the allowed range."""
+    for f in dataclasses.fields(config):
+        name, value = f.name, getattr(config, f.name)
+        where = f"{prefix}.{name}"
+        if name == "net_arch":
+            if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+                raise ValueError(f"{where}: must be a list of layer widths (integers >= 1), got {value!r}")
+            value = tuple(value)
+            if not value or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in value):
+                raise ValueError(f"{where}: must be a non-empty list of layer widths (integers >= 1), got "
+                                 f"{list(value)}")
+            object.__setattr__(config, name, value)
+            continue
+        if f.type in ("bool", bool):
+            if not isinstance(value, bool):
+                raise ValueError(f"{where}: must be true or false, got {value!r}")
+            continue
+        kind, low, high = ranges[name]
+        if kind == "int":
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{where}: must be an integer >= {low:g}, got {value!r}")
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValueError(f"{where}: must be a finite number, got {value!r}")
+        top = math.inf if high is None else high
+        ok = {"pos": value > low, "closed": low <= value <= top, "half": low < value <= top, "real": True}[kind]
+        if not ok:
+            if kind == "pos" or high is None:
+                allowed = f"> {low:g}" if kind == "pos" else f">= {low:g}"
+            else:
+                allowed = f"in [{low:g}, {high:g}]" if kind == "closed" else f"in ({low:g}, {high:g}]"
+            raise ValueError(f"{where}: must be {allowed}, got {value!r}")
+        object.__setattr__(config, name, float(value))
 
 
 @dataclass(frozen=True)
@@ -61,19 +101,27 @@ class PPOConfig:
     default_timesteps: ClassVar[int] = 2_000_000  # train.py's budget: ~4 min on 2 CPU cores
     default_n_envs: ClassVar[int] = 64  # one batched native vector environment (agents.factory: native from 16)
 
-    learning_rate: float = 3e-4
+    learning_rate: float = 3e-4  # Adam's step size (constant)
     rollout_size: int = 2_560  # environment steps per update, all environments together
-    batch_size: int = 640
-    n_epochs: int = 10
+    batch_size: int = 640  # minibatch size of the gradient steps
+    n_epochs: int = 10  # passes over each rollout
     gamma: float = 0.995  # ~undiscounted over 40 slots: the objective is the plain sum
-    gae_lambda: float = 0.95
-    clip_range: float = 0.2
-    ent_coef: float = 0.0
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    net_arch: tuple[int, ...] = (64, 64)
-    log_std_init: float = -1.0
+    gae_lambda: float = 0.95  # GAE's lambda
+    clip_range: float = 0.2  # PPO's clipping of the probability ratio
+    ent_coef: float = 0.0  # weight of the entropy bonus
+    vf_coef: float = 0.5  # weight of the value loss
+    max_grad_norm: float = 0.5  # gradient clipping norm
+    net_arch: tuple[int, ...] = (64, 64)  # hidden layer widths of the policy and value networks (separate)
+    log_std_init: float = -1.0  # initial log standard deviation of the Gaussian policy
     fused_adam: bool = True  # torch's fused Adam kernel: the same update rule, ~8 % faster updates on CPU
+
+    def __post_init__(self) -> None:
+        _check_fields(self, "ppo", {"learning_rate": ("pos", 0, None), "rollout_size": ("int", 1, None),
+                                    "batch_size": ("int", 1, None), "n_epochs": ("int", 1, None),
+                                    "gamma": ("half", 0, 1), "gae_lambda": ("closed", 0, 1),
+                                    "clip_range": ("pos", 0, None), "ent_coef": ("closed", 0, None),
+                                    "vf_coef": ("closed", 0, None), "max_grad_norm": ("pos", 0, None),
+                                    "log_std_init": ("real", 0, None)})
 
     def sb3_kwargs(self, n_envs: int) -> dict[str, Any]:
         """Keyword arguments of ``stable_baselines3.PPO`` for training on ``n_envs`` environments."""
@@ -95,15 +143,21 @@ class SACConfig:
     default_timesteps: ClassVar[int] = 300_000  # train.py's budget: about an hour on 2 busy CPU cores
     default_n_envs: ClassVar[int] = 4
 
-    learning_rate: float = 3e-4
-    buffer_size: int = 300_000
-    learning_starts: int = 2_000
-    batch_size: int = 256
-    tau: float = 0.005
-    gamma: float = 0.995
-    train_freq: int = 1
-    gradient_steps: int = 1
-    net_arch: tuple[int, ...] = (256, 256)
+    learning_rate: float = 3e-4  # Adam's step size of the actor, the critics and the entropy weight
+    buffer_size: int = 300_000  # transitions kept in the replay buffer
+    learning_starts: int = 2_000  # steps of random play before the first update
+    batch_size: int = 256  # transitions per gradient step
+    tau: float = 0.005  # Polyak step of the target critics
+    gamma: float = 0.995  # discount factor
+    train_freq: int = 1  # vector steps between updates
+    gradient_steps: int = 1  # gradient steps per update
+    net_arch: tuple[int, ...] = (256, 256)  # hidden layer widths of the actor and the critics
+
+    def __post_init__(self) -> None:
+        _check_fields(self, "sac", {"learning_rate": ("pos", 0, None), "buffer_size": ("int", 1, None),
+                                    "learning_starts": ("int", 0, None), "batch_size": ("int", 1, None),
+                                    "tau": ("half", 0, 1), "gamma": ("half", 0, 1), "train_freq": ("int", 1, None),
+                                    "gradient_steps": ("int", 1, None)})
 
     def sb3_kwargs(self, n_envs: int) -> dict[str, Any]:
         """Keyword arguments of ``stable_baselines3.SAC`` (the same for any ``n_envs``)."""

@@ -39,6 +39,7 @@ once on Ray give the same results; their training minutes are not comparable wit
 from __future__ import annotations
 
 import csv
+import dataclasses
 import importlib.util
 import json
 import os
@@ -47,7 +48,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +68,9 @@ REPORT_MD, REPORT_JSON, FIGURE = "seeds.md", "seeds.json", "learning_curves.png"
 SUMMARY = "summary.json"
 
 #: settings a finished run need not share with the command to be read instead of retrained (every other must)
-_NOT_COMPARED = ("out", "resume", "quick", "checkpoint_freq", "torch_threads", "seeds", "ray", "force")
+_NOT_COMPARED = ("out", "resume", "quick", "checkpoint_freq", "torch_threads", "seeds", "ray", "force", "config")
+#: the environment's settings a run's summary.json held at its top level before the ``--env.*`` flags
+_OLD_ENV_FLAGS = ("enforce_budgets", "gd_order", "residual_to")
 #: train.py's flags that belong to the several-seed command, not to each seed's run
 _NOT_PASSED = ("seed", "seeds", "out", "ray", "force", "resume")
 _ONE_THREAD = dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
@@ -85,15 +88,34 @@ def default_out(algo: str, randomize: bool) -> str:
     return f"runs/{run_name(algo, randomize)}-seeds"
 
 
-def train_flags(given: Mapping[str, object]) -> list[str]:
-    """The flags of each seed's run: the given ones (``{field: value}``) but those of the several-seed command."""
+def train_flags(args, given: Iterable[str]) -> list[str]:
+    """The flags of each seed's run: train.py's settings ``args`` at the field paths ``given`` (on the command line
+    or in its ``--config`` file, which is spelled out as flags), but those of the several-seed command."""
     flags: list[str] = []
-    for name, value in given.items():
-        if name in _NOT_PASSED or value is None or value is False:
+    for path in sorted(given, key=lambda p: _flag_order(args, p)):
+        if path in _NOT_PASSED or path == "config":
             continue
-        flag = "--" + name.replace("_", "-")
-        flags += [flag] if value is True else [flag, str(value)]
+        section, _, name = path.rpartition(".")
+        value = getattr(getattr(args, section) if section else args, name)
+        if value is None:
+            continue
+        prefix = f"--{section}." if section else "--"
+        name = name.replace("_", "-")
+        if isinstance(value, bool):
+            flags.append(f"{prefix}{name}" if value else f"{prefix}no-{name}")
+        elif isinstance(value, (list, tuple)):
+            flags += [f"{prefix}{name}", *map(str, value)]
+        else:
+            flags += [f"{prefix}{name}", str(value)]
     return flags
+
+
+def _flag_order(args, path: str) -> tuple[int, int]:
+    """train.py's settings in the order its ``Args`` declares them (a section's fields in the section's place)."""
+    section, _, name = path.rpartition(".")
+    top = [f.name for f in dataclasses.fields(args)]
+    inner = [f.name for f in dataclasses.fields(getattr(args, section))] if section else []
+    return top.index(section or name), inner.index(name) if section else 0
 
 
 def train_seeds(seeds: Sequence[int], flags: Sequence[str], out: Path, settings: Mapping[str, object],
@@ -164,7 +186,12 @@ def _mismatch(there: Mapping, here: Mapping, defaults: Mapping) -> str | None:
         if key in _NOT_COMPARED:
             continue
         theirs = there[key] if key in there else defaults.get(key)  # a run older than the flag: its default
-        if theirs != value:
+        if key == "env" and "env" not in there:  # before train.py's --env.* flags: three of them at the top level
+            theirs = {**defaults["env"], **{k: there[k] for k in _OLD_ENV_FLAGS if k in there}}
+        if isinstance(value, Mapping) and isinstance(theirs, Mapping):  # a section (ppo, sac, env): field by field
+            wrong += [f"{key}.{k} {theirs.get(k, (defaults.get(key) or {}).get(k))!r} there, {v!r} here"
+                      for k, v in value.items() if theirs.get(k, (defaults.get(key) or {}).get(k)) != v]
+        elif theirs != value:
             wrong.append(f"{key} {theirs!r} there, {value!r} here")
     return "; ".join(wrong) or None
 

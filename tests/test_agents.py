@@ -106,7 +106,7 @@ def test_bad_flags_are_one_line_errors(tmp_path):
     import sys
 
     res = subprocess.run([sys.executable, "train.py", "--algo", "dqn"], capture_output=True, text=True)
-    assert res.returncode == 2 and res.stderr.strip().startswith("error: --algo")
+    assert res.returncode == 2 and res.stderr.strip().startswith("error: invalid choice 'dqn' for argument '--algo'")
     res = subprocess.run([sys.executable, "train.py", "--resume", str(tmp_path / "none"), "--quick"],
                          capture_output=True, text=True)
     assert res.returncode == 2 and "no model.zip" in res.stderr and "Traceback" not in res.stderr
@@ -329,8 +329,8 @@ GENERAL_FLOOR = 0.87
 
 
 def test_shipped_generalist_replays_its_val_grade_and_holds_on_held_out_scenarios():
-    """models/ppo-general, the best/ of `python train.py --randomize --enforce-budgets --gd-order x --residual-to
-    tour` (seed 0 of the README's generalist table), a correction to the loitering-tour heuristic.
+    """models/ppo-general, the best/ of `python train.py --randomize --env.enforce-budgets --env.gd-order x
+    --env.residual-to tour` (seed 0 of the README's generalist table), a correction to the loitering-tour heuristic.
 
     It plays in the configuration it was trained in (settings.env_config); its grade on the 16 val scenarios
     replays the evaluation that chose it as best/ to REPLAY_REL; on the first 16 held-out test scenarios

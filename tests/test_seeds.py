@@ -199,29 +199,37 @@ def test_bad_seed_flags_are_one_line_errors(argv, message):
         train.parse_args(argv)
 
 
-@pytest.mark.parametrize("argv, message", [(["--seeds", "x"], "argument --seeds: invalid int value: 'x'"),
-                                           (["--seeds"], "argument --seeds: expected at least one argument")])
-def test_malformed_seeds_are_usage_errors(argv, message, capsys):
+@pytest.mark.parametrize("argv, message", [(["--seeds", "x"], "error: error parsing --seeds: no type matching"),
+                                           (["--algo", "a2c"], "error: invalid choice 'a2c' for argument '--algo'"),
+                                           (["--ppo.learnin-rate", "1"], "error: Unrecognized options: "
+                                                                         "--ppo.learnin-rate, 1; did you mean "
+                                                                         "--ppo.learning-rate?")])
+def test_malformed_flags_are_one_line_usage_errors(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
         train.parse_args(argv)
     err = capsys.readouterr().err
-    assert exc.value.code == 2 and err.startswith(f"error: {message}") and err.count("\n") == 1
+    assert exc.value.code == 2 and err.startswith(message) and err.count("\n") == 1, err
+    assert err.endswith("(see python train.py --help)\n")
 
 
 def test_seed_flags_parse_and_the_others_go_to_every_run():
     args = train.parse_args(["--seeds", "3", "1", "--quick", "--ray"])
     assert (args.seeds, args.ray, args.force, args.seed) == ([3, 1], "", False, 0)
     assert train.parse_args(["--seeds", "0", "--ray", "10.0.0.1:6379"]).ray == "10.0.0.1:6379"
-    given = train._given_flags(["--seeds", "0", "1", "--out", "o", "--ray", "--force", "--randomize", "--algo", "sac",
-                                "--total-timesteps", "2560", "--enforce-budgets"])
-    assert train_flags(given) == ["--algo", "sac", "--total-timesteps", "2560", "--randomize", "--enforce-budgets"]
+    argv = ["--seeds", "0", "1", "--out", "o", "--ray", "--force", "--randomize", "--algo", "sac",
+            "--total-timesteps", "2560", "--env.enforce-budgets", "--sac.net-arch", "64", "64", "--env.rmin-penalty", "3"]
+    args, given = train.parse(argv)
+    assert train_flags(args, given) == ["--algo", "sac", "--total-timesteps", "2560", "--randomize", "--sac.net-arch",
+                                        "64", "64", "--env.rmin-penalty", "3.0", "--env.enforce-budgets"]
+    assert train.parse(train_flags(args, given))[0] == dataclasses.replace(args, seeds=None, out=None, ray=None,
+                                                                            force=False)
     assert seeds_mod.default_out("sac", True) == "runs/sac-general-seeds"
     assert seeds_mod.default_out("ppo", False) == "runs/ppo-seeds"
 
 
 def _finished_runs(out: Path, argv: list[str], seeds=(0, 1)) -> None:
     """Finished runs in ``out`` trained with the settings ``argv`` (+ --seeds) resolves to."""
-    settings = dataclasses.asdict(train.parse_args(argv))
+    settings = train.summary_args(train.parse_args(argv))
     for s in seeds:
         _paper_run(out / f"ppo-seed{s}", s, 8.0 + 0.5 * s, True, 60.0)
         path = out / f"ppo-seed{s}" / "summary.json"
@@ -251,8 +259,10 @@ def test_finished_seeds_are_read_and_other_settings_are_an_error(tmp_path, no_tr
     with pytest.raises(ValueError, match=r"ppo-seed0 holds a finished run with other settings \(total_timesteps "
                                          r"20000 there, 2560 here"):
         train.main([*argv, "--total-timesteps", "2560"])
-    with pytest.raises(ValueError, match="enforce_budgets False there, True here"):
-        train.main([*argv, "--enforce-budgets"])
+    with pytest.raises(ValueError, match="env.enforce_budgets False there, True here"):
+        train.main([*argv, "--env.enforce-budgets"])
+    with pytest.raises(ValueError, match=r"ppo.net_arch \[64, 64\] there, \[32\] here"):
+        train.main([*argv, "--ppo.net-arch", "32"])
 
 
 def test_a_failed_seed_is_reported_and_the_others_aggregated(tmp_path, no_training, monkeypatch, capsys):

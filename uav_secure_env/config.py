@@ -5,16 +5,18 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
-__all__ = ["EnvConfig", "GD_ORDERS", "RESIDUAL_BASES", "gd_order"]
+__all__ = ["EnvConfig", "GD_ORDERS", "RESIDUAL_BASES", "GdOrder", "ResidualBase", "gd_order"]
 
-#: The values of ``EnvConfig.gd_order``.
-GD_ORDERS = ("scenario", "x")
-#: The values of ``EnvConfig.residual_to``.
-RESIDUAL_BASES = ("none", "tour")
+#: The type of ``EnvConfig.gd_order`` and its values.
+GdOrder = Literal["scenario", "x"]
+GD_ORDERS = get_args(GdOrder)
+#: The type of ``EnvConfig.residual_to`` and its values.
+ResidualBase = Literal["none", "tour"]
+RESIDUAL_BASES = get_args(ResidualBase)
 _CHOICES = {"gd_order": GD_ORDERS, "residual_to": RESIDUAL_BASES}
 
 
@@ -76,8 +78,8 @@ class EnvConfig:
     rmin_penalty: float = 10.0
     position_scale_m: float = 200.0
     enforce_budgets: bool = False
-    gd_order: str = "scenario"
-    residual_to: str = "none"
+    gd_order: GdOrder = "scenario"
+    residual_to: ResidualBase = "none"
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
