@@ -391,4 +391,6 @@ class DualUAVSecureVectorEnv(VectorEnv):
         return list(self._scenarios)
 
     def close_extras(self, **kwargs: Any) -> None:
-        self._proto.close()
+        proto = getattr(self, "_proto", None)  # None where __init__ refused its arguments (Gymnasium < 1.3's
+        if proto is not None:                  # VectorEnv.__del__ still closes such a half-made environment)
+            proto.close()
