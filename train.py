@@ -6,7 +6,7 @@
     python train.py --randomize          # over the scenario distribution, selected on the val suite
     python train.py --randomize --env.enforce-budgets --env.gd-order x --env.residual-to tour --total-timesteps 6000000
                                          # models/ppo-general: the generalist (README)
-    python train.py --config models/ppo-general/settings.json --seed 3   # the same, another seed
+    python train.py --config models/ppo-general/seed0/settings.json --seed 5   # the same, another seed
     python train.py --ppo.learning-rate 1e-4 --ppo.net-arch 128 128 --env.energy-penalty 20   # any setting
     python train.py --resume runs/ppo-seed0/checkpoints/latest
     python train.py --seeds 0 1 2 3 4    # five runs one after the other and their aggregate (agents/seeds.py)

@@ -2,15 +2,18 @@
 
 ``train.py`` trains them; a saved agent is a folder (model, normalisation, scenario, settings)
 that :class:`TrainedAgent` loads and plays with SB3's ``predict`` interface (its deterministic actions
-through :class:`FastPolicy`, bit for bit SB3's, several times faster).
+through :class:`FastPolicy`, bit for bit SB3's, several times faster). An ensemble folder (``ensemble.json`` and
+its member folders, :mod:`agents.ensemble`) plays the mean of its members' actions; :func:`load_agent` loads
+either kind.
 """
 
 from .agent import AgentError, TrainedAgent, save_agent
 from .config import ALGORITHMS, PPOConfig, SACConfig, config_for
+from .ensemble import EnsembleAgent, load_agent
 from .evaluation import Episode, play
 from .fast_policy import FastPolicy
 from .factory import VECTORIZATIONS, make_env, make_vec_env
 from .sb3_vector import SB3VectorEnv
 
-__all__ = ["ALGORITHMS", "AgentError", "Episode", "FastPolicy", "PPOConfig", "SACConfig", "SB3VectorEnv", "TrainedAgent",
-           "VECTORIZATIONS", "config_for", "make_env", "make_vec_env", "play", "save_agent"]
+__all__ = ["ALGORITHMS", "AgentError", "EnsembleAgent", "Episode", "FastPolicy", "PPOConfig", "SACConfig", "SB3VectorEnv",
+           "TrainedAgent", "VECTORIZATIONS", "config_for", "load_agent", "make_env", "make_vec_env", "play", "save_agent"]

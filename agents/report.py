@@ -34,6 +34,7 @@ from uav_secure_env.provenance import provenance
 from uav_secure_env.scenario import atomic_write_text
 
 from .agent import TrainedAgent, is_partial_folder
+from .ensemble import EnsembleAgent, load_agent
 from .callbacks import LEARNING_CURVE_FILE
 from .evaluation import Episode, SuiteGrade, play
 from .figures import save_figure, scenario_figures, suite_figure
@@ -135,7 +136,7 @@ def _agent_spec(text: str) -> PolicySpec:
     folder = Path(text)
     if not folder.is_dir() and not is_partial_folder(folder):
         raise ValueError(f"policy {text!r}: not a folder and not one of {list(NAMED_POLICIES)}")
-    agent = TrainedAgent.load(folder)
+    agent = load_agent(folder)
     generic = folder.name in ("best", "final", "latest") or folder.name in NAMED_POLICIES  # never the reference's name
     name = f"{agent.settings.get('algo', 'agent')}:{folder.name}" if generic else folder.name
 
@@ -148,12 +149,17 @@ def _agent_spec(text: str) -> PolicySpec:
     return PolicySpec(name, build, folder, agent.scenario.n_gds, _training(agent, folder))
 
 
-def _training(agent: TrainedAgent, folder: Path) -> str:
-    """What an agent folder holds: algorithm, steps, the scenarios it was trained on and its environment settings."""
+def _training(agent: TrainedAgent | EnsembleAgent, folder: Path) -> str:
+    """What an agent folder holds: algorithm, steps, the scenarios it was trained on and its environment settings
+    (for an ensemble: how many members, their seeds and their steps together)."""
     from uav_secure_env import EnvConfig
     from uav_secure_env.randomizer import fingerprint
 
     s = agent.settings
+    ensemble = ""
+    if isinstance(agent, EnsembleAgent):
+        seeds = ", ".join(str(m.get("seed", "?")) for m in s["members"])
+        ensemble = f" ensemble of {len(agent.members)} (seeds {seeds}; the mean of their deterministic actions):"
     steps = s.get("num_timesteps")
     if s.get("randomize"):
         trained_on = "the scenario distribution ScenarioRandomizer() (selected on the val suite)"
@@ -166,7 +172,8 @@ def _training(agent: TrainedAgent, folder: Path) -> str:
     changed = {k: v for k, v in dataclasses.asdict(config).items() if v != getattr(EnvConfig(), k)}
     env = ", ".join(f"{k}={v}" for k, v in changed.items()) or "the default"
     count = "" if not isinstance(steps, int) else f", {steps:,} steps"
-    return f"agent {folder}: {str(s.get('algo', '?')).upper()}{count}, trained on {trained_on}; environment: {env}"
+    return (f"agent {folder}:{ensemble} {str(s.get('algo', '?')).upper()}{count}{' in all' if ensemble else ''}, "
+            f"trained on {trained_on}; environment: {env}")
 
 
 def distinct_names(specs: list[PolicySpec]) -> list[PolicySpec]:

@@ -17,6 +17,8 @@ times per scenario, the paths interleaved so they see the same machine load):
 * (h) for an agent trained with ``residual_to`` (a correction to a heuristic), building the heuristic's plan
   (``uav_secure_env.core.residual_base``), which the environment does once per scenario at its first reset
   (so (c) after the warm-up leaves it out), and (c+h), the whole decision for a scenario never seen;
+* for an ensemble (``models/ppo-general``, :mod:`agents.ensemble`), (a) and (b') average the members' SB3 and
+  numpy-backend actions and (b) is the ensemble's batched forward pass;
 * ``play()``: ``agents.evaluation.play``'s ``decision_s`` (its time inside ``predict``) and its own wall time
   (making the environment and scoring the plan included), with the fast path.
 
@@ -50,6 +52,7 @@ sys.path.insert(0, str(ROOT))
 
 import uav_secure_env  # noqa: E402,F401
 from agents import TrainedAgent, play  # noqa: E402
+from agents.ensemble import EnsembleAgent, load_agent  # noqa: E402
 from machine import describe  # noqa: E402  (benchmarks/machine.py)
 from uav_secure_env import core  # noqa: E402
 from uav_secure_env.suites import load_suite  # noqa: E402
@@ -93,18 +96,32 @@ def main() -> None:
     warnings.simplefilter("ignore")
     print(describe(np, torch, stable_baselines3, gym) + f", torch threads {torch.get_num_threads()}")
 
-    agent = TrainedAgent.load(args.agent)
-    numpy_agent = TrainedAgent.load(args.agent)
-    numpy_agent.fast_backend = "numpy"
-    model, normalize = agent.model, agent.normalize
-    paths = {
-        "sb3": lambda obs: model.predict(normalize(obs), deterministic=True)[0],
-        "fast": lambda obs: agent.predict(obs)[0],
-        "numpy": lambda obs: numpy_agent.predict(obs)[0],
-    }
+    agent = load_agent(args.agent)
+    if isinstance(agent, EnsembleAgent):  # (a) and (b'): the members' SB3 / numpy actions, averaged
+        members = agent.members
+        numpy_members = [TrainedAgent.load(m.folder) for m in members]
+        for m in numpy_members:
+            m.fast_backend = "numpy"
+        paths = {
+            "sb3": lambda obs: np.mean([m.model.predict(m.normalize(obs), deterministic=True)[0] for m in members],
+                                       axis=0),
+            "fast": lambda obs: agent.predict(obs)[0],
+            "numpy": lambda obs: np.mean([m.predict(obs)[0] for m in numpy_members], axis=0),
+        }
+        fast_path = f"an ensemble of {len(members)}, batched torch"
+    else:
+        numpy_agent = TrainedAgent.load(args.agent)
+        numpy_agent.fast_backend = "numpy"
+        model, normalize = agent.model, agent.normalize
+        paths = {
+            "sb3": lambda obs: model.predict(normalize(obs), deterministic=True)[0],
+            "fast": lambda obs: agent.predict(obs)[0],
+            "numpy": lambda obs: numpy_agent.predict(obs)[0],
+        }
+        fast_path = str(agent._fast_policy())
     suite = load_suite(args.suite)
     entries = suite.entries[:args.n]
-    print(f"agent {args.agent} ({agent.settings['algo']}, {agent._fast_policy()}); suite {suite.name}: first "
+    print(f"agent {args.agent} ({agent.settings['algo']}, {fast_path}); suite {suite.name}: first "
           f"{len(entries)} scenarios (K = {sorted({e.scenario.n_gds for e in entries})}), {args.repeats} timed "
           "episode(s) each per path, after a warm-up episode")
 

@@ -329,12 +329,13 @@ GENERAL_FLOOR = 0.87
 
 
 def test_shipped_generalist_replays_its_val_grade_and_holds_on_held_out_scenarios():
-    """models/ppo-general, the best/ of `python train.py --randomize --env.enforce-budgets --env.gd-order x
-    --env.residual-to tour` (seed 0 of the README's generalist table), a correction to the loitering-tour heuristic.
+    """models/ppo-general: the ensemble of the best/ of five seeds of `python train.py --randomize
+    --env.enforce-budgets --env.gd-order x --env.residual-to tour`, each a correction to the loitering-tour heuristic.
 
-    It plays in the configuration it was trained in (settings.env_config); its grade on the 16 val scenarios
-    replays the evaluation that chose it as best/ to REPLAY_REL; on the first 16 held-out test scenarios
-    every plan is feasible, the mean ratio to BCD is at least GENERAL_FLOOR and above the heuristic's.
+    Its member seed0 plays in the configuration it was trained in (settings.env_config) and its grade on the 16 val
+    scenarios replays the evaluation that chose it as best/ to REPLAY_REL; on the first 16 held-out test scenarios
+    every plan of seed0 and of the ensemble is feasible, and each one's mean ratio to BCD is at least GENERAL_FLOOR
+    and above the heuristic's.
     """
     from pathlib import Path
 
@@ -344,7 +345,9 @@ def test_shipped_generalist_replays_its_val_grade_and_holds_on_held_out_scenario
     from uav_secure_env.policies import tour_plan
     from uav_secure_env.suites import load_suite
 
-    agent = TrainedAgent.load(Path(__file__).parents[1] / "models" / "ppo-general")
+    from agents import load_agent
+
+    agent = TrainedAgent.load(Path(__file__).parents[1] / "models" / "ppo-general" / "seed0")
     config = agent.env_config
     assert (config.enforce_budgets, config.gd_order, config.residual_to) == (True, "x", "tour")
     val = load_suite("val")
@@ -354,8 +357,9 @@ def test_shipped_generalist_replays_its_val_grade_and_holds_on_held_out_scenario
     assert grade.score == pytest.approx(best["score"], rel=REPLAY_REL)
     test = dict(list(load_suite("test").scenarios.items())[:16])
     bcd = {k: solve(s).asse for k, s in test.items()}
-    held_out = grade_on_suite(agent, test, bcd)
     tour = np.mean([score_plan(s, tour_plan(s)).asse / bcd[k] for k, s in test.items()])
-    assert held_out.n_feasible == 16, held_out.feasible
-    assert held_out.mean_graded >= GENERAL_FLOOR
-    assert held_out.mean_graded > tour
+    for policy in (agent, load_agent(Path(__file__).parents[1] / "models" / "ppo-general")):
+        held_out = grade_on_suite(policy, test, bcd)
+        assert held_out.n_feasible == 16, held_out.feasible
+        assert held_out.mean_graded >= GENERAL_FLOOR
+        assert held_out.mean_graded > tour

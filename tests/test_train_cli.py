@@ -89,8 +89,8 @@ def test_config_files_in_json_and_yaml_and_flags_given_win(tmp_path):
 
 
 def test_a_runs_settings_json_as_config_reproduces_its_settings():
-    shipped = json.loads((ROOT / "models" / "ppo-general" / "settings.json").read_text())
-    args = train.parse_args(["--config", str(ROOT / "models" / "ppo-general" / "settings.json")])
+    shipped = json.loads((ROOT / "models" / "ppo-general" / "seed0" / "settings.json").read_text())
+    args = train.parse_args(["--config", str(ROOT / "models" / "ppo-general" / "seed0" / "settings.json")])
     again = json.loads(json.dumps(train.run_settings(args)))
     for key, value in shipped.items():
         if key not in train._RECORDED_ONLY:

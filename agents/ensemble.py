@@ -1,0 +1,198 @@
+"""An ensemble of trained agents that plays the mean of their deterministic actions (``models/ppo-general``).
+
+PPO runs of one configuration that differ only in their seed settle in different corrections; averaging their
+deterministic actions cancels part of each one's own errors. Over the scenario distribution (issue #13) the mean
+of four seeds' actions graded above each of its members on the ``val`` suite, where the selection is made
+(``benchmarks/RESULTS.md``, session 7).
+
+An ensemble folder holds ``ensemble.json``::
+
+    {"members": ["seed0", "seed1", "seed2"], "combine": "mean"}
+
+and its members, agent folders as ``train.py`` saves them (paths relative to the ensemble folder). Every
+member must play in the same environment configuration (``settings.env_config``) and for the same K; each
+normalises the observation with its own statistics. :class:`EnsembleAgent` computes the members' deterministic
+actions in one batched forward pass: their layers stacked (``torch.baddbmm``, one matrix product for all members
+per layer), each member's mean clipped to the action bounds as SB3's ``predict`` clips it, then averaged. The
+result equals the mean of the members' own :meth:`TrainedAgent.predict` to float32 rounding (another summation
+order), which ``tests/test_ensemble.py`` checks.
+
+    python -m agents.ensemble models/ppo-general runs/ppo-general-seeds/ppo-general-seed{0,1,2,3,4}/best
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from uav_secure_env import EnvConfig
+from uav_secure_env.scenario import atomic_write_text
+
+from .agent import AgentError, TrainedAgent, read_json
+from .fast_policy import FastPolicy
+
+__all__ = ["ENSEMBLE_FILE", "EnsembleAgent", "is_ensemble", "load_agent", "save_ensemble"]
+
+ENSEMBLE_FILE = "ensemble.json"
+#: the member files an ensemble's copy of an agent folder keeps (what playing and resuming it need)
+_MEMBER_FILES = ("model.zip", "normalization.json", "vecnormalize.pkl", "scenario.json", "settings.json")
+
+
+def is_ensemble(folder: str | os.PathLike) -> bool:
+    """Whether ``folder`` is an ensemble folder (it holds ``ensemble.json``)."""
+    return (Path(folder) / ENSEMBLE_FILE).is_file()
+
+
+def load_agent(folder: str | os.PathLike) -> "TrainedAgent | EnsembleAgent":
+    """The agent saved in ``folder``: an :class:`EnsembleAgent` where it holds ``ensemble.json``, else a
+    :class:`~agents.agent.TrainedAgent`; a missing or damaged file raises :class:`AgentError` naming it."""
+    return EnsembleAgent.load(folder) if is_ensemble(folder) else TrainedAgent.load(folder)
+
+
+class EnsembleAgent:
+    """Plays the mean of its members' deterministic actions, SB3's ``predict`` interface (see the module docstring).
+
+    ``settings`` are the first member's, with ``members`` (each member's settings) and ``num_timesteps`` (the
+    members' steps together) added; ``scenario`` is the first member's (its K is every member's).
+    """
+
+    def __init__(self, members: list[TrainedAgent], folder: Path | None = None):
+        if len(members) < 1:
+            raise AgentError("ensemble: needs at least one member")
+        first = members[0]
+        for i, m in enumerate(members[1:], 1):
+            if m.scenario.n_gds != first.scenario.n_gds:
+                raise AgentError(f"ensemble member {i}: trained for K = {m.scenario.n_gds}, member 0 for K = "
+                                 f"{first.scenario.n_gds}")
+            if (m.env_config or EnvConfig()) != (first.env_config or EnvConfig()):
+                raise AgentError(f"ensemble member {i}: trained in another environment configuration than member 0 "
+                                 f"({m.env_config} against {first.env_config}); the members must play in one")
+            if m.settings.get("algo") != first.settings.get("algo"):
+                raise AgentError(f"ensemble member {i}: a {m.settings.get('algo')} agent, member 0 a "
+                                 f"{first.settings.get('algo')} one")
+        self.members, self.folder, self.scenario = list(members), folder, first.scenario
+        steps = [m.settings.get("num_timesteps") for m in members]
+        self.settings: dict[str, Any] = {**first.settings, "members": [m.settings for m in members],
+                                         "num_timesteps": sum(steps) if all(isinstance(s, int) for s in steps)
+                                         else None}
+        self._stack: tuple | None = None
+
+    @classmethod
+    def load(cls, folder: str | os.PathLike) -> "EnsembleAgent":
+        """Load an ensemble folder (``ensemble.json`` and its members); errors name the file or member."""
+        folder = Path(folder)
+        spec = read_json(folder / ENSEMBLE_FILE, "ensemble", AgentError)
+        names = spec.get("members") if isinstance(spec, dict) else None
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) and n.strip() for n in names):
+            raise AgentError(f"ensemble file {folder / ENSEMBLE_FILE}: members must be a non-empty list of member "
+                             f"folder names, got {names!r}")
+        if spec.get("combine", "mean") != "mean":
+            raise AgentError(f"ensemble file {folder / ENSEMBLE_FILE}: combine must be \"mean\", got "
+                             f"{spec.get('combine')!r}")
+        if len(set(names)) != len(names):
+            raise AgentError(f"ensemble file {folder / ENSEMBLE_FILE}: a member is listed twice in {names}")
+        return cls([TrainedAgent.load(folder / name) for name in names], folder)
+
+    @property
+    def env_config(self) -> EnvConfig | None:
+        """The environment configuration every member was trained in (and the ensemble plays in)."""
+        return self.members[0].env_config
+
+    def _stacked(self) -> tuple:
+        """The members' layers stacked: ``[(W [M, in, out], b [M, 1, out], activation)]``, their observation
+        normalisation ``(mean [M, D], std [M, D], clip [M, 1])`` and action bounds."""
+        fast = [FastPolicy(m.model, "torch") for m in self.members]
+        if any(f.algo != "ppo" for f in fast):
+            raise AgentError("ensemble: only PPO members are batched (SAC's squashed actions are not)")
+        layers = []
+        for views in zip(*(f._views for f in fast)):
+            acts = {act for _, _, act in views}
+            if len(acts) != 1:
+                raise AgentError("ensemble: the members' networks differ in their activations")
+            shapes = {tuple(w.shape) for w, _, _ in views}
+            if len(shapes) != 1:
+                raise AgentError(f"ensemble: the members' networks differ in their layer sizes ({sorted(shapes)})")
+            layers.append((torch.stack([w for w, _, _ in views]).contiguous(),
+                           torch.stack([b for _, b, _ in views]).unsqueeze(1).contiguous(), acts.pop()))
+        if len({len(f._views) for f in fast}) != 1:
+            raise AgentError("ensemble: the members' networks differ in depth")
+        d = fast[0]._n_obs
+        means = np.stack([m._norm[0] if m._norm else np.zeros(d) for m in self.members])
+        stds = np.stack([m._norm[1] if m._norm else np.ones(d) for m in self.members])
+        clips = np.array([[m._norm[2] if m._norm else np.inf] for m in self.members])
+        return layers, (means, stds, clips), (fast[0]._low, fast[0]._high), fast[0]._obs_shape
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """The mean of the members' deterministic actions for one observation (``[obs_dim]`` -> ``[act_dim]``)."""
+        if not deterministic:
+            raise ValueError("EnsembleAgent.predict: only deterministic actions (the mean of the members')")
+        if self._stack is None:
+            self._stack = self._stacked()
+        layers, (mean, std, clip), (low, high), shape = self._stack
+        obs = np.asarray(observation, dtype=np.float32)
+        if obs.shape != shape:
+            raise ValueError(f"EnsembleAgent.predict: expected one observation of shape {shape}, got {obs.shape}")
+        # each member's normalisation in float64, as TrainedAgent.normalize, then float32 as SB3 feeds it
+        x = np.clip((obs.astype(np.float64) - mean) / std, -clip, clip).astype(np.float32)
+        h = torch.from_numpy(x).unsqueeze(1)  # [M, 1, D]
+        for w, b, act in layers:
+            h = torch.baddbmm(b, h, w)
+            if act is not None:
+                act(h)
+        actions = np.clip(h.squeeze(1).numpy(), low, high)  # each member's action as its predict clips it
+        return actions.mean(axis=0, dtype=np.float64).astype(np.float32), state
+
+    def warm_up(self, observation) -> None:
+        """One untimed call (stacks the members' layers and runs torch's first batched products)."""
+        self.predict(observation)
+
+
+def save_ensemble(folder: str | os.PathLike, members: list[str | os.PathLike],
+                  names: list[str] | None = None) -> Path:
+    """Write an ensemble folder: a copy of each member agent folder (``names``, default ``seed<S>`` from each
+    member's settings, else ``member<i>``) and ``ensemble.json``; the ensemble is loaded back as a check."""
+    folder = Path(folder)
+    agents = [TrainedAgent.load(m) for m in members]
+    EnsembleAgent(agents)  # the members are compatible
+    if names is None:
+        seeds = [a.settings.get("seed") for a in agents]
+        names = [f"seed{s}" for s in seeds] if len(set(seeds)) == len(seeds) and None not in seeds else \
+            [f"member{i}" for i in range(len(agents))]
+    folder.mkdir(parents=True, exist_ok=True)
+    for member, name, agent in zip(members, names, agents):
+        src, dst = agent.folder, folder / name
+        if src is not None and src.resolve() == dst.resolve():
+            continue
+        dst.mkdir(exist_ok=True)
+        for file in _MEMBER_FILES:
+            if (Path(member) / file).is_file():
+                shutil.copyfile(Path(member) / file, dst / file)
+    atomic_write_text(folder / ENSEMBLE_FILE, json.dumps({"members": names, "combine": "mean",
+                                                          "sources": [str(m) for m in members]}, indent=2) + "\n")
+    EnsembleAgent.load(folder)
+    return folder
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.ensemble", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("out", help="the ensemble folder to write")
+    parser.add_argument("members", nargs="+", help="agent folders (e.g. each seed's best/)")
+    args = parser.parse_args(argv)
+    folder = save_ensemble(args.out, args.members)
+    print(f"wrote {folder / ENSEMBLE_FILE} with {len(args.members)} members")
+    return 0
+
+
+if __name__ == "__main__":
+    from uav_secure_env.cli import run_cli
+
+    run_cli(lambda: main(sys.argv[1:]))
