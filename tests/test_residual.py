@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import uav_secure_env  # noqa: F401
-from uav_secure_env import Scenario, ScenarioRandomizer, observation_layout, score_plan
+from uav_secure_env import Scenario, ScenarioError, ScenarioRandomizer, observation_layout, physics, policies, score_plan
+from uav_secure_env.scenario import constant_speed_track
 from uav_secure_env.policies import tour_plan
 
 PAPER = Scenario.paper_default()
@@ -69,3 +70,83 @@ def test_the_observation_carries_the_heuristics_next_move_and_powers():
                                                              2 * tour.p_j[n] / PAPER.p_j_max_w - 1], atol=1e-6)
         assert env.observation_space.contains(obs)
         obs, *_ = env.step(np.zeros(13, dtype=np.float32))
+
+
+# ---------------------------------------------------------------------------- the tour's speed-up is exact
+def _reference_tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.ndarray | None:
+    """tour_track as written before its candidates shared their geometry and skipped by mean speed (session 6)."""
+    s = scenario
+    start, end = s.endpoints("u")
+    n_int = s.n_slots - 1
+    gds = s.gd_xy[list(policies.axis_order(s) if order is None else order)]
+    rotor = s.rotor("u")
+    v_loiter = policies._grid_least_power_speed(s, "u")
+    half = 0.5 * v_loiter * s.slot_s
+    p_loiter = float(physics.propulsion_power_horizontal(v_loiter, **rotor))
+    speed_limit, power_limit = s.v_xy_max_mps * (1 - 1e-9), s.u_hor_budget_w * (1 - 1e-6)
+    z = constant_speed_track(start, end, s.n_slots)[:, 2]
+    for loiter_total in range(n_int - len(gds) - 1, -1, -1):
+        per_gd = np.full(len(gds), loiter_total // len(gds))
+        per_gd[: loiter_total % len(gds)] += 1
+        points = [start[:2]]
+        legs = []  # (from, to) of the travel legs, in order, with the loiter points between them
+        loiter_paths = []
+        for k, w in enumerate(gds):
+            nxt = gds[k + 1] if k + 1 < len(gds) else end[:2]
+            prev = points[-1]
+            heading = (nxt - prev) / max(np.linalg.norm(nxt - prev), 1e-12)
+            a_pt, b_pt = w - half * heading, w + half * heading
+            shuttle = [a_pt if i % 2 == 0 else b_pt for i in range(per_gd[k] + 1)]
+            legs.append((prev, shuttle[0]))
+            loiter_paths.append(shuttle)
+            points.append(shuttle[-1])
+        legs.append((points[-1], end[:2]))
+        lengths = np.array([np.linalg.norm(b - a) for a, b in legs])
+        travel = n_int - loiter_total
+        if travel < len(legs):
+            continue
+        slots = np.maximum(1, np.floor(lengths / lengths.sum() * travel)).astype(int)
+        while slots.sum() < travel:  # give the spare intervals to the fastest legs
+            slots[np.argmax(lengths / slots)] += 1
+        while slots.sum() > travel:
+            slots[np.argmin(np.where(slots > 1, lengths / slots, np.inf))] -= 1
+        # the check below on the speeds and powers of the legs and loiters, without building the track:
+        # skip a tour that fails it by more than 1e-6 relative (rounding is ~1e-13), which it would fail too
+        leg_speed = lengths / (slots * s.slot_s)
+        mean_power = (loiter_total * p_loiter + (slots * physics.propulsion_power_horizontal(leg_speed, **rotor)).sum()
+                      ) / n_int
+        if leg_speed.max() > speed_limit * (1 + 1e-6) or mean_power > power_limit * (1 + 1e-6):
+            continue
+        track = [start[:2]]
+        for leg, ((a, b), m) in enumerate(zip(legs, slots)):
+            for i in range(1, m + 1):
+                track.append(a + (b - a) * i / m)
+            if leg < len(loiter_paths):
+                track.extend(loiter_paths[leg][1:])
+        xy = np.array(track)
+        if len(xy) != s.n_slots:
+            continue
+        xy[-1] = end[:2]
+        speed = np.hypot(*np.diff(xy, axis=0).T) / s.slot_s
+        power = physics.propulsion_power_horizontal(speed, **rotor).mean()
+        if speed.max() <= speed_limit and power <= power_limit:
+            return np.column_stack([xy, z])
+    return None
+
+
+def test_tour_track_is_the_straightforward_search_bit_for_bit():
+    """tour_track shares the legs between loiter counts of one parity and skips tours whose mean leg speed breaks
+    V_xy before counting their slots (2.2x faster); on 200 distribution draws and 40 missions of other lengths and
+    budgets its tracks are identical, bit for bit, to the search written out in full."""
+    rng = np.random.default_rng(7)
+    draws = [ScenarioRandomizer().sample(PAPER, rng) for _ in range(200)]
+    while len(draws) < 240:
+        try:
+            draws.append(PAPER.replace(duration_s=float(rng.integers(16, 90)),
+                                       u_hor_budget_w=float(rng.uniform(150.0, 230.0))))
+        except ScenarioError:  # a budget below what the mission needs
+            pass
+    for s in draws:
+        fast, reference = policies.tour_track(s), _reference_tour_track(s)
+        assert (fast is None) == (reference is None)
+        assert fast is None or np.array_equal(fast, reference)

@@ -141,27 +141,22 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.n
     p_loiter = float(physics.propulsion_power_horizontal(v_loiter, **rotor))
     speed_limit, power_limit = s.v_xy_max_mps * (1 - 1e-9), s.u_hor_budget_w * (1 - 1e-6)
     z = constant_speed_track(start, end, s.n_slots)[:, 2]
+    geometry: dict[tuple[int, ...], tuple] = {}  # the legs depend on the loiter counts only through their parities
     for loiter_total in range(n_int - len(gds) - 1, -1, -1):
-        per_gd = np.full(len(gds), loiter_total // len(gds))
-        per_gd[: loiter_total % len(gds)] += 1
-        points = [start[:2]]
-        legs = []  # (from, to) of the travel legs, in order, with the loiter points between them
-        loiter_paths = []
-        for k, w in enumerate(gds):
-            nxt = gds[k + 1] if k + 1 < len(gds) else end[:2]
-            prev = points[-1]
-            heading = (nxt - prev) / max(np.linalg.norm(nxt - prev), 1e-12)
-            a_pt, b_pt = w - half * heading, w + half * heading
-            shuttle = [a_pt if i % 2 == 0 else b_pt for i in range(per_gd[k] + 1)]
-            legs.append((prev, shuttle[0]))
-            loiter_paths.append(shuttle)
-            points.append(shuttle[-1])
-        legs.append((points[-1], end[:2]))
-        lengths = np.array([np.linalg.norm(b - a) for a, b in legs])
+        base, extra = divmod(loiter_total, len(gds))
+        per_gd = [base + 1] * extra + [base] * (len(gds) - extra)
+        parity = tuple(c % 2 for c in per_gd)
+        if parity not in geometry:
+            geometry[parity] = _tour_legs(start[:2], end[:2], gds, half, parity)
+        shuttle_ends, legs, lengths, total_length = geometry[parity]
         travel = n_int - loiter_total
         if travel < len(legs):
             continue
-        slots = np.maximum(1, np.floor(lengths / lengths.sum() * travel)).astype(int)
+        # the fastest leg is at least as fast as the legs' mean speed: a tour whose mean already breaks V_xy (by more
+        # than the check below allows) would fail it, so it is skipped before its slots are counted
+        if total_length / (travel * s.slot_s) > speed_limit * (1 + 1e-6):
+            continue
+        slots = np.maximum(1, np.floor(lengths / total_length * travel)).astype(int)
         while slots.sum() < travel:  # give the spare intervals to the fastest legs
             slots[np.argmax(lengths / slots)] += 1
         while slots.sum() > travel:
@@ -177,8 +172,9 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.n
         for leg, ((a, b), m) in enumerate(zip(legs, slots)):
             for i in range(1, m + 1):
                 track.append(a + (b - a) * i / m)
-            if leg < len(loiter_paths):
-                track.extend(loiter_paths[leg][1:])
+            if leg < len(shuttle_ends):  # the shuttle across this GD: b, a, b, ... (it arrived at a)
+                a_pt, b_pt = shuttle_ends[leg]
+                track.extend(a_pt if i % 2 == 0 else b_pt for i in range(1, per_gd[leg] + 1))
         xy = np.array(track)
         if len(xy) != s.n_slots:
             continue
@@ -188,6 +184,23 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.n
         if speed.max() <= speed_limit and power <= power_limit:
             return np.column_stack([xy, z])
     return None
+
+
+def _tour_legs(start: np.ndarray, end: np.ndarray, gds: np.ndarray, half: float, parity: tuple[int, ...]):
+    """The tour's geometry for loiter counts of the given parities: each GD's shuttle ends ``(a, b)`` (U arrives
+    at a, shuttles a-b-a-..., and leaves from a after an even count, from b after an odd one), the travel legs
+    ``(from, to)`` between them, their lengths and the lengths' sum."""
+    prev, ends, legs = start, [], []
+    for k, w in enumerate(gds):
+        nxt = gds[k + 1] if k + 1 < len(gds) else end
+        heading = (nxt - prev) / max(np.linalg.norm(nxt - prev), 1e-12)
+        a_pt, b_pt = w - half * heading, w + half * heading
+        ends.append((a_pt, b_pt))
+        legs.append((prev, a_pt))
+        prev = b_pt if parity[k] else a_pt
+    legs.append((prev, end))
+    lengths = np.array([np.linalg.norm(b - a) for a, b in legs])
+    return ends, legs, lengths, float(lengths.sum())
 
 
 def cruise_track(scenario: Scenario, uav: str) -> np.ndarray:
