@@ -17,7 +17,9 @@ per layer), each member's mean clipped to the action bounds as SB3's ``predict``
 result equals the mean of the members' own :meth:`TrainedAgent.predict` to float32 rounding (another summation
 order), which ``tests/test_ensemble.py`` checks.
 
-    python -m agents.ensemble models/ppo-general runs/ppo-general-seeds/ppo-general-seed{0,1,2,3,4}/best
+    python -m agents.ensemble runs/ppo-general-ensemble runs/ppo-general-seeds/ppo-general-seed{0,1,2,3,4}/best
+
+writes such a folder from five runs' ``best/`` (``models/ppo-general`` was written so, from the README's five seeds).
 """
 
 from __future__ import annotations
