@@ -236,11 +236,8 @@ def _with_values(base: Args, values: dict) -> Args:
     """``base`` with ``values`` (``{field: value, section: {field: value}}``), each section validated."""
     changes = {k: v for k, v in values.items() if k not in _SECTIONS}
     for section in _SECTIONS:
-        if values.get(section):
-            fields = dict(values[section])
-            if "net_arch" in fields and isinstance(fields["net_arch"], list):
-                fields["net_arch"] = tuple(fields["net_arch"])
-            changes[section] = dataclasses.replace(getattr(base, section), **fields)
+        if values.get(section):  # (each configuration's __post_init__ validates and turns net_arch into a tuple)
+            changes[section] = dataclasses.replace(getattr(base, section), **values[section])
     return dataclasses.replace(base, **changes)
 
 
@@ -308,7 +305,7 @@ def parse(argv: list[str] | None = None) -> tuple[Args, set[str]]:
         if section != args.algo and any(p.startswith(section + ".") for p in given):
             raise ValueError(f"--{section}.*: settings of {section.upper()}, but --algo is {args.algo}")
     if args.resume:
-        if any(p.startswith(args.algo + ".") or p.startswith("ppo.") or p.startswith("sac.") for p in given):
+        if any(p.startswith(("ppo.", "sac.")) for p in given):
             raise ValueError("--resume: a resumed run keeps its checkpoint's hyperparameters; --ppo.* and --sac.* "
                              "cannot change them")
         src, previous = _resume_source(args.resume)

@@ -38,14 +38,15 @@ import torch
 from uav_secure_env import EnvConfig
 from uav_secure_env.scenario import atomic_write_text
 
-from .agent import AgentError, TrainedAgent, read_json
+from .agent import (MODEL_FILE, NORMALIZATION_FILE, SCENARIO_FILE, SETTINGS_FILE, VECNORMALIZE_FILE, AgentError,
+                    TrainedAgent, read_json)
 from .fast_policy import FastPolicy
 
 __all__ = ["ENSEMBLE_FILE", "EnsembleAgent", "is_ensemble", "load_agent", "save_ensemble"]
 
 ENSEMBLE_FILE = "ensemble.json"
 #: the member files an ensemble's copy of an agent folder keeps (what playing and resuming it need)
-_MEMBER_FILES = ("model.zip", "normalization.json", "vecnormalize.pkl", "scenario.json", "settings.json")
+_MEMBER_FILES = (MODEL_FILE, NORMALIZATION_FILE, VECNORMALIZE_FILE, SCENARIO_FILE, SETTINGS_FILE)
 
 
 def is_ensemble(folder: str | os.PathLike) -> bool:
@@ -114,6 +115,8 @@ class EnsembleAgent:
         fast = [FastPolicy(m.model, "torch") for m in self.members]
         if any(f.algo != "ppo" for f in fast):
             raise AgentError("ensemble: only PPO members are batched (SAC's squashed actions are not)")
+        if len({len(f._views) for f in fast}) != 1:
+            raise AgentError("ensemble: the members' networks differ in depth")
         layers = []
         for views in zip(*(f._views for f in fast)):
             acts = {act for _, _, act in views}
@@ -124,8 +127,6 @@ class EnsembleAgent:
                 raise AgentError(f"ensemble: the members' networks differ in their layer sizes ({sorted(shapes)})")
             layers.append((torch.stack([w for w, _, _ in views]).contiguous(),
                            torch.stack([b for _, b, _ in views]).unsqueeze(1).contiguous(), acts.pop()))
-        if len({len(f._views) for f in fast}) != 1:
-            raise AgentError("ensemble: the members' networks differ in depth")
         d = fast[0]._n_obs
         means = np.stack([m._norm[0] if m._norm else np.zeros(d) for m in self.members])
         stds = np.stack([m._norm[1] if m._norm else np.ones(d) for m in self.members])
@@ -169,14 +170,14 @@ def save_ensemble(folder: str | os.PathLike, members: list[str | os.PathLike],
         names = [f"seed{s}" for s in seeds] if len(set(seeds)) == len(seeds) and None not in seeds else \
             [f"member{i}" for i in range(len(agents))]
     folder.mkdir(parents=True, exist_ok=True)
-    for member, name, agent in zip(members, names, agents):
-        src, dst = agent.folder, folder / name
-        if src is not None and src.resolve() == dst.resolve():
+    for member, name in zip(map(Path, members), names):
+        dst = folder / name
+        if member.resolve() == dst.resolve():  # already in place
             continue
         dst.mkdir(exist_ok=True)
         for file in _MEMBER_FILES:
-            if (Path(member) / file).is_file():
-                shutil.copyfile(Path(member) / file, dst / file)
+            if (member / file).is_file():
+                shutil.copyfile(member / file, dst / file)
     atomic_write_text(folder / ENSEMBLE_FILE, json.dumps({"members": names, "combine": "mean",
                                                           "sources": [str(m) for m in members]}, indent=2) + "\n")
     EnsembleAgent.load(folder)

@@ -189,8 +189,8 @@ def _mismatch(there: Mapping, here: Mapping, defaults: Mapping) -> str | None:
         if key == "env" and "env" not in there:  # before train.py's --env.* flags: three of them at the top level
             theirs = {**defaults["env"], **{k: there[k] for k in _OLD_ENV_FLAGS if k in there}}
         if isinstance(value, Mapping) and isinstance(theirs, Mapping):  # a section (ppo, sac, env): field by field
-            wrong += [f"{key}.{k} {theirs.get(k, (defaults.get(key) or {}).get(k))!r} there, {v!r} here"
-                      for k, v in value.items() if theirs.get(k, (defaults.get(key) or {}).get(k)) != v]
+            theirs = {**(defaults.get(key) or {}), **theirs}  # a field the run predates: its default
+            wrong += [f"{key}.{k} {theirs.get(k)!r} there, {v!r} here" for k, v in value.items() if theirs.get(k) != v]
         elif theirs != value:
             wrong.append(f"{key} {theirs!r} there, {value!r} here")
     return "; ".join(wrong) or None

@@ -54,7 +54,8 @@ def main() -> int:
     import torch
     from scipy import stats
 
-    from agents import load_agent, play
+    from agents import load_agent
+    from agents.evaluation import SuiteGrade, grade_on_suite
 
     torch.set_num_threads(1)
     policies = {name: load_agent(name) for name in args.agents}  # bad folders fail before the solves
@@ -67,21 +68,20 @@ def main() -> int:
     graded = [i for i, (asse, feasible, _) in enumerate(bcd) if feasible and asse > 0]
     print(f"{args.n} fresh draws (seed {args.seed}); BCD feasible on {len(graded)}, median solve "
           f"{np.median([b[2] for b in bcd]):.2f} s, {time.perf_counter() - start:.0f} s on {args.jobs} processes")
+    scenarios = {f"draw_{i:03d}": draws[i] for i in graded}
+    bcd_asse = {f"draw_{i:03d}": bcd[i][0] for i in graded}
+    grades = {name: grade_on_suite(p, scenarios, bcd_asse) for name, p in policies.items()}
+    tour = {k: score_plan(s, tour_plan(s)) for k, s in scenarios.items()}
+    grades["tour"] = SuiteGrade({k: t.asse / bcd_asse[k] for k, t in tour.items()},
+                                {k: bool(t.feasible) for k, t in tour.items()})
     print("| policy | feasible | mean % of BCD (feasible) | worst | score [95 % CI of its mean] |")
     print("|---|---|---|---|---|")
-    plays = {name: (lambda s, p=p: play(p, s).score) for name, p in policies.items()}
-    plays["tour"] = lambda s: score_plan(s, tour_plan(s))
-    for name, grade in plays.items():
-        scores, ratios = [], []
-        for i in graded:
-            score = grade(draws[i])
-            ratio = score.asse / bcd[i][0]
-            ratios += [ratio] if score.feasible else []
-            scores.append(ratio if score.feasible else 0.0)
-        ci = stats.bootstrap((np.array(scores),), np.mean, confidence_level=0.95, n_resamples=10_000,
+    for name, grade in grades.items():
+        scores = np.array(list(grade.scores.values()))
+        ci = stats.bootstrap((scores,), np.mean, confidence_level=0.95, n_resamples=10_000,
                              method="percentile", rng=np.random.default_rng(0)).confidence_interval
-        mean = f"{100 * np.mean(ratios):.2f} | {100 * np.min(ratios):.1f}" if ratios else "n/a | n/a"
-        print(f"| {name} | {len(ratios)}/{len(graded)} | {mean} | {100 * np.mean(scores):.2f} "
+        mean = f"{100 * grade.mean_graded:.2f} | {100 * grade.worst[1]:.1f}" if grade.graded else "n/a | n/a"
+        print(f"| {name} | {grade.n_feasible}/{len(scenarios)} | {mean} | {100 * grade.score:.2f} "
               f"[{100 * ci.low:.2f}, {100 * ci.high:.2f}] |", flush=True)
     return 0
 
