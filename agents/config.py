@@ -101,7 +101,8 @@ class PPOConfig:
     default_timesteps: ClassVar[int] = 2_000_000  # train.py's budget: ~4 min on 2 CPU cores
     default_n_envs: ClassVar[int] = 64  # one batched native vector environment (agents.factory: native from 16)
 
-    learning_rate: float = 3e-4  # Adam's step size (constant)
+    learning_rate: float = 3e-4  # Adam's step size (constant unless anneal_lr)
+    anneal_lr: bool = False  # decay the step size linearly from learning_rate to zero over the run (CleanRL's anneal_lr)
     rollout_size: int = 2_560  # environment steps per update, all environments together
     batch_size: int = 640  # minibatch size of the gradient steps
     n_epochs: int = 10  # passes over each rollout
@@ -128,6 +129,10 @@ class PPOConfig:
         d = dataclasses.asdict(self)
         net, log_std, fused = d.pop("net_arch"), d.pop("log_std_init"), d.pop("fused_adam")
         n_steps = max(d.pop("rollout_size") // n_envs, 1)
+        if d.pop("anneal_lr"):  # SB3 calls it with the fraction of the learn() call's steps still to come
+            from stable_baselines3.common.utils import LinearSchedule
+
+            d["learning_rate"] = LinearSchedule(self.learning_rate, 0.0, 1.0)
         return {**d, "n_steps": n_steps, "batch_size": min(self.batch_size, n_steps * n_envs),
                 "policy_kwargs": {"net_arch": list(net), "log_std_init": log_std, "optimizer_kwargs": {"fused": fused}}}
 

@@ -144,14 +144,15 @@ class EnsembleAgent:
         if obs.shape != shape:
             raise ValueError(f"EnsembleAgent.predict: expected one observation of shape {shape}, got {obs.shape}")
         # each member's normalisation in float64, as TrainedAgent.normalize, then float32 as SB3 feeds it
-        x = np.clip((obs.astype(np.float64) - mean) / std, -clip, clip).astype(np.float32)
+        x = np.minimum(np.maximum((obs.astype(np.float64) - mean) / std, -clip), clip).astype(np.float32)  # np.clip
         h = torch.from_numpy(x).unsqueeze(1)  # [M, 1, D]
         for w, b, act in layers:
             h = torch.baddbmm(b, h, w)
             if act is not None:
                 act(h)
-        actions = np.clip(h.squeeze(1).numpy(), low, high)  # each member's action as its predict clips it
-        return actions.mean(axis=0, dtype=np.float64).astype(np.float32), state
+        actions = np.minimum(np.maximum(h.squeeze(1).numpy(), low), high)  # each member's, clipped as its predict
+        # the mean as ndarray.mean computes it (a float64 sum, then the division), without its wrapper's cost
+        return (np.add.reduce(actions, axis=0, dtype=np.float64) / len(actions)).astype(np.float32), state
 
     def warm_up(self, observation) -> None:
         """One untimed call (stacks the members' layers and runs torch's first batched products)."""

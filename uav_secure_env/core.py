@@ -21,7 +21,7 @@ from .scenario import Scenario
 from .xp import namespace
 
 __all__ = ["StepConstants", "move", "move_towards", "enforce_interference", "energy_left", "keep_apart",
-           "ResidualBase", "residual_base", "residual_action", "penalty_it", "penalty_distance", "energy_overrun_growth",
+           "ResidualBase", "residual_base", "residual_action", "residual_action_floats", "penalty_it", "penalty_distance", "energy_overrun_growth",
            "rmin_shortfall"]
 
 
@@ -236,6 +236,20 @@ def residual_action(c: StepConstants, action: np.ndarray, fixed: np.ndarray, u, 
     out[..., :actions.IDX_SCHEDULE] = np.minimum(np.maximum(out[..., :actions.IDX_SCHEDULE], -1.0), 1.0)
     out[..., actions.IDX_SCHEDULE:] /= 1.5
     return out
+
+
+def residual_action_floats(c: StepConstants, action: list, fixed: list, u, j, u_target, j_target) -> list:
+    """:func:`residual_action` on Python floats, for the single environment's step: ``action`` (clipped) and
+    ``fixed`` are lists, the positions triples; the same operations in the same order, so the same floats bit for
+    bit (``tests/test_residual.py``) at a fraction of numpy's per-call cost on a 13-entry vector."""
+    dt = c.slot_s
+    scale = (c.v_xy_max * dt, c.v_xy_max * dt, c.v_z_max * dt)
+    out = [a + f for a, f in zip(action, fixed)]
+    for i in range(3):
+        out[i] += (u_target[i] - u[i]) / scale[i]
+        out[3 + i] += (j_target[i] - j[i]) / scale[i]
+    head = [1.0 if x > 1.0 else (-1.0 if x < -1.0 else x) for x in out[:actions.IDX_SCHEDULE]]
+    return head + [x / 1.5 for x in out[actions.IDX_SCHEDULE:]]
 
 
 def penalty_it(c: StepConstants, cfg: EnvConfig, interference):
