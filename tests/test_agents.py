@@ -101,6 +101,37 @@ def test_ppo_updates_on_the_same_rollout_size_for_any_number_of_envs(n_envs):
     assert PPOConfig().sb3_kwargs(64)["n_steps"] == 40  # the default: one 40-slot episode per environment
 
 
+def test_anneal_lr_decays_the_step_size_linearly_to_zero_over_the_run(small):
+    """``PPOConfig.anneal_lr``: SB3's optimiser steps at ``learning_rate * progress_remaining`` (zero at the end of
+    the learn call); off by default, which keeps the step size constant."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    assert PPOConfig().sb3_kwargs(4)["learning_rate"] == 3e-4
+    cfg = PPOConfig(anneal_lr=True, rollout_size=64, batch_size=32, n_epochs=1)
+    model = PPO("MlpPolicy", gym.make("DualUAVSecure-v0", scenario=small), verbose=0, **cfg.sb3_kwargs(1))
+    assert [model.lr_schedule(p) for p in (1.0, 0.25, 0.0)] == [3e-4, pytest.approx(7.5e-5, rel=1e-12), 0.0]
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class StepSizes(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.seen = []
+
+        def _on_rollout_start(self) -> None:
+            self.seen.append(self.model.policy.optimizer.param_groups[0]["lr"])
+
+        def _on_step(self) -> bool:
+            return True
+
+    seen = StepSizes()
+    model.learn(192, callback=seen)  # three rollouts of 64 steps, each followed by an update
+    steps = seen.seen + [model.policy.optimizer.param_groups[0]["lr"]]
+    assert steps == pytest.approx([3e-4, 2e-4, 1e-4, 0.0], rel=1e-9, abs=1e-15)
+    with pytest.raises(ValueError, match="ppo.anneal_lr: must be true or false"):
+        PPOConfig(anneal_lr=1)
+
+
 def test_bad_flags_are_one_line_errors(tmp_path):
     import subprocess
     import sys
