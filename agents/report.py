@@ -45,7 +45,7 @@ __all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_repo
            "worst_violation_text"]
 
 SOLVER_POLICIES = ("bcd", "fuoj", "ujnp", "uj2d")
-NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "tour", "random")
+NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "tour", "tour-climb", "random")
 _SCHEME = {"bcd": "proposed", "fuoj": "fuoj", "ujnp": "ujnp", "uj2d": "uj2d"}
 
 #: what each named policy is (the report's "Policies" section; the README's table says the same)
@@ -62,6 +62,9 @@ POLICY_DESCRIPTIONS = {
                  "reduced for the IT limit (straight_line_plan; no solver, ignores E)",
     "tour": "the loitering GD tour (tour_plan: U visits and loiters at every GD, J cruises, the nearest GD "
             "scheduled, IT-safe average powers; no solver), the base of the residual agents",
+    "tour-climb": "the loitering GD tour with U's altitude of best rate to the scheduled GD in each slot "
+                  "(tour_plan(climb=True): high where U is far from it, low above it, within V_z, the vertical "
+                  "budget and D_min; no solver), the base of the climbing residual agents",
     "random": "uniform random actions (a floor)",
 }
 
@@ -121,10 +124,10 @@ def resolve_policy(text: str) -> PolicySpec:
     if text == "heuristic":
         return PolicySpec(text, lambda s: (PlanPolicy(s, straight_line_plan(s)), 0.0),
                           description=POLICY_DESCRIPTIONS[text])
-    if text == "tour":  # the loitering GD tour, built in milliseconds (the residual agents' base)
-        def build_tour(scenario: Scenario):
+    if text in ("tour", "tour-climb"):  # the loitering GD tours, built in milliseconds (the residual agents' bases)
+        def build_tour(scenario: Scenario, climb: bool = text == "tour-climb"):
             start = time.perf_counter()
-            plan = tour_plan(scenario)
+            plan = tour_plan(scenario, climb=climb)
             return PlanPolicy(scenario, plan), time.perf_counter() - start
 
         return PolicySpec(text, build_tour, description=POLICY_DESCRIPTIONS[text])

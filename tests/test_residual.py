@@ -23,12 +23,14 @@ def _play(env, actions_of):
     return env.unwrapped.episode_plan(), total
 
 
-@pytest.mark.parametrize("config", [{}, {"gd_order": "x"}, {"gd_order": "x", "enforce_budgets": True}])
+@pytest.mark.parametrize("config", [{}, {"gd_order": "x"}, {"gd_order": "x", "enforce_budgets": True},
+                                    {"residual_to": "tour-climb"}, {"residual_to": "tour-climb", "enforce_budgets": True}])
 def test_zero_corrections_replay_the_heuristic(config):
+    config = {"residual_to": "tour", **config}
     for scenario in (PAPER, ScenarioRandomizer().sample(PAPER, np.random.default_rng(4))):
-        env = gym.make("DualUAVSecure-v0", scenario=scenario, config={**config, "residual_to": "tour"})
+        env = gym.make("DualUAVSecure-v0", scenario=scenario, config=config)
         plan, total = _play(env, lambda obs: np.zeros(13, dtype=np.float32))
-        tour = tour_plan(scenario)
+        tour = tour_plan(scenario, climb=config["residual_to"] == "tour-climb")
         np.testing.assert_allclose(plan.u, tour.u, rtol=0, atol=1e-9)
         np.testing.assert_allclose(plan.j, tour.j, rtol=0, atol=1e-9)
         np.testing.assert_allclose(plan.p_gd, tour.p_gd, rtol=1e-12, atol=1e-15)

@@ -15,7 +15,7 @@ __all__ = ["EnvConfig", "GD_ORDERS", "RESIDUAL_BASES", "GdOrder", "ResidualBase"
 GdOrder = Literal["scenario", "x"]
 GD_ORDERS = get_args(GdOrder)
 #: The type of ``EnvConfig.residual_to`` and its values.
-ResidualBase = Literal["none", "tour"]
+ResidualBase = Literal["none", "tour", "tour-climb"]
 RESIDUAL_BASES = get_args(ResidualBase)
 _CHOICES = {"gd_order": GD_ORDERS, "residual_to": RESIDUAL_BASES}
 
@@ -63,9 +63,10 @@ class EnvConfig:
             do not depend on how a layout's GDs happen to be numbered, which a policy for many layouts
             would otherwise have to learn for each of the K! numberings. Plans always use the
             scenario's numbering.
-        residual_to: ``"none"``, or ``"tour"``: the action is a correction to the loitering GD tour
-            heuristic (:func:`~uav_secure_env.policies.tour_plan`, built at every reset in
-            milliseconds), residual policy learning. The velocities fly towards the heuristic plan's
+        residual_to: ``"none"``, ``"tour"`` or ``"tour-climb"``: the action is a correction to the loitering GD
+            tour heuristic (:func:`~uav_secure_env.policies.tour_plan`, built at every reset in
+            milliseconds; ``"tour-climb"`` with U's altitude from
+            :func:`~uav_secure_env.policies.climb_altitudes`), residual policy learning. The velocities fly towards the heuristic plan's
             next positions (closed loop, from where the UAVs are) plus ``V * a``; the powers are the
             heuristic's plus ``P^max a / 2``; its scheduled GD gets +0.5 and the others -0.5 added to
             the scores ``a``, which can overrule it. All zeros replay the heuristic exactly.

@@ -210,7 +210,7 @@ def residual_base(scenario: Scenario, config: EnvConfig) -> ResidualBase | None:
     if config.residual_to == "none":
         return None
     s = scenario
-    plan = tour_plan(s)
+    plan = tour_plan(s, climb=config.residual_to == "tour-climb")
     position = {k: i for i, k in enumerate(gd_order(s.gd_xy, config.gd_order))}
     position[-1] = s.n_gds
     fixed = np.zeros((s.n_slots, actions.action_size(s.n_gds)))

@@ -65,7 +65,8 @@ class DualUAVSecureEnv(gym.Env):
     reach q^F, and both transmit powers are scaled down where they would put more than Gamma at P.
     The velocity of the last step is ignored (there is no move after slot N). With
     ``config.residual_to="tour"`` the action is a correction to the loitering-tour heuristic's action
-    (:func:`~uav_secure_env.core.residual_action`): zeros replay :func:`~uav_secure_env.policies.tour_plan`.
+    (:func:`~uav_secure_env.core.residual_action`): zeros replay :func:`~uav_secure_env.policies.tour_plan`
+    (with ``"tour-climb"``, ``tour_plan(climb=True)``).
 
     ## Observation space
     ``Box(float32)`` of size 21 + 3K, 29 + 3K with ``residual_to`` (positions relative to the origin, divided by

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import actions, physics
@@ -10,7 +12,7 @@ from .config import gd_order as order_of_gds
 from .plan import Plan
 from .scenario import Scenario, constant_speed_track
 
-__all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "tour_track", "cruise_track", "axis_order",
+__all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "climb_altitudes", "tour_track", "cruise_track", "axis_order",
            "plan_on_tracks", "nearest_gd_schedule", "it_safe_powers"]
 
 
@@ -77,10 +79,14 @@ def straight_line_plan(scenario: Scenario) -> Plan:
 def plan_on_tracks(scenario: Scenario, u: np.ndarray, j: np.ndarray) -> Plan:
     """The heuristic plans' powers and schedule on given tracks of U and J: each slot the GD nearest to U,
     at ``P_K^ave`` and J at ``P_J^ave``, each reduced where the IT constraint needs it (:func:`it_safe_powers`)."""
-    s = scenario
+    return Plan(u=u, j=j, **_schedule_and_powers(scenario, u, j))
+
+
+def _schedule_and_powers(s: Scenario, u: np.ndarray, j: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`plan_on_tracks`' ``schedule``, ``p_gd`` and ``p_j`` (a Plan's keyword arguments)."""
     schedule = nearest_gd_schedule(s, u)
     p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
-    return Plan(u=u, j=j, p_gd=p_gd, p_j=p_j, schedule=schedule)
+    return {"p_gd": p_gd, "p_j": p_j, "schedule": schedule}
 
 
 def nearest_gd_schedule(scenario: Scenario, u: np.ndarray) -> np.ndarray:
@@ -193,14 +199,20 @@ def _tour_legs(start: np.ndarray, end: np.ndarray, gds: np.ndarray, half: float,
     prev, ends, legs = start, [], []
     for k, w in enumerate(gds):
         nxt = gds[k + 1] if k + 1 < len(gds) else end
-        heading = (nxt - prev) / max(np.linalg.norm(nxt - prev), 1e-12)
+        heading = (nxt - prev) / max(_length(nxt - prev), 1e-12)
         a_pt, b_pt = w - half * heading, w + half * heading
         ends.append((a_pt, b_pt))
         legs.append((prev, a_pt))
         prev = b_pt if parity[k] else a_pt
     legs.append((prev, end))
-    lengths = np.array([np.linalg.norm(b - a) for a, b in legs])
+    lengths = np.array([_length(b - a) for a, b in legs])
     return ends, legs, lengths, float(lengths.sum())
+
+
+def _length(v: np.ndarray) -> float:
+    """``np.linalg.norm(v)`` of a real vector by its own formula, ``sqrt(v . v)`` (so the same float), without its
+    argument checks: the tour search measures a few hundred legs per plan."""
+    return math.sqrt(v.dot(v))
 
 
 def cruise_track(scenario: Scenario, uav: str) -> np.ndarray:
@@ -233,7 +245,7 @@ def cruise_track(scenario: Scenario, uav: str) -> np.ndarray:
     return out
 
 
-def tour_plan(scenario: Scenario) -> Plan:
+def tour_plan(scenario: Scenario, climb: bool = False) -> Plan:
     """The loitering GD tour heuristic, a plan built in milliseconds without a solver (``evaluate.py tour``).
 
     U flies :func:`tour_track` (every GD in :func:`axis_order`, loitering at each; :func:`cruise_track`
@@ -241,10 +253,88 @@ def tour_plan(scenario: Scenario) -> Plan:
     nearest to U, and the powers are P_K^ave and P_J^ave reduced where the IT constraint needs it
     (:func:`it_safe_powers`). It is the "tour" start of the BCD solver (``solvers.initial``) before
     any optimisation, and the base plan of ``EnvConfig.residual_to="tour"``.
+
+    With ``climb`` (``evaluate.py tour-climb``, the base of ``residual_to="tour-climb"``) U's altitude is
+    :func:`climb_altitudes` instead of the straight line from start to end: it climbs where it is far from
+    the scheduled GD, for the LoS probability of a steeper elevation, and flies low above it; the
+    horizontal track, the schedule and the powers are the same.
     """
     s = scenario
     u = tour_track(s)
     if u is None:
         u = cruise_track(s, "u")
     j = cruise_track(s, "j")
-    return plan_on_tracks(s, u, j)
+    if not climb:
+        return plan_on_tracks(s, u, j)
+    decisions = _schedule_and_powers(s, u, j)  # the schedule is U's nearest GD horizontally: the same after the climb
+    u = u.copy()
+    u[:, 2] = climb_altitudes(s, u, j, decisions["schedule"], decisions["p_gd"])
+    return Plan(u=u, j=j, **decisions)
+
+
+#: :func:`climb_altitudes`' grid of candidate altitudes over [H_min, H_max] (1 m apart on the default band).
+CLIMB_GRID = 121
+#: :func:`climb_altitudes` keeps U this much (relative) beyond D_min from J and from E's estimate, and this many
+#: metres below them, so that rounding never breaks p01q.
+CLIMB_DISTANCE_MARGIN = 1e-2
+CLIMB_HEIGHT_MARGIN_M = 0.5
+
+
+def climb_altitudes(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: np.ndarray,
+                    p_gd: np.ndarray) -> np.ndarray:
+    """U's ``[N]`` altitudes over its horizontal track ``u[:, :2]``, slot by slot the best for its rate, as far as
+    the constraints allow (``tour_plan(climb=True)``).
+
+    1. Target: in each slot the altitude on a grid of :data:`CLIMB_GRID` over [H_min, H_max] with the largest
+       LoS lower bound of the scheduled GD's rate at U (keda1, :func:`~uav_secure_env.physics.rate_gd_to_u_lower_bound`
+       at its power ``p_gd``): directly above the GD that is the lowest altitude, ``P^L`` rises with the
+       elevation, so away from it a higher one (idle slots keep the straight line's altitude).
+    2. Ceilings (p01q): where U is horizontally within D_min of J or of E's estimate it stays below them, by
+       the vertical gap D_min needs (widened by :data:`CLIMB_DISTANCE_MARGIN`) plus :data:`CLIMB_HEIGHT_MARGIN_M`.
+    3. Kinematics (p01m, p01o, p01p): the targets, floored by what the start and end altitudes must be
+       reachable from, go through the lower envelope ``z_n = min_k (T_k + V_z dt |n - k|)`` (two passes), the
+       highest profile below them whose climb and descent rates are within V_z; it starts and ends exactly at
+       U's start and end altitudes.
+    4. Vertical budget (p01e): while the profile's climbing power exceeds U's budget, the targets are pulled
+       towards the straight line, by quarters (the straight line itself last).
+
+    Where the floors of step 3 rise above a ceiling (no profile keeps D_min there), or the budget admits no
+    pull, the tour's straight line is kept.
+    """
+    s = scenario
+    n = s.n_slots
+    line = u[:, 2]  # the tour's own altitudes: the straight line from start to end
+    z0, z1 = float(line[0]), float(line[-1])
+    channel = physics.channel_constants(s)
+    grid = np.linspace(s.h_min_m, s.h_max_m, CLIMB_GRID)
+    active = schedule >= 0
+    k = np.maximum(schedule, 0)
+    d = np.hypot(u[:, 0] - s.gd_xy[k, 0], u[:, 1] - s.gd_xy[k, 1])
+    rate = physics.rate_gd_to_u_lower_bound(p_gd[:, None], d[:, None], grid[None, :], rho0=channel["rho0"],
+                                            alpha_los=channel["alpha_los"], plos_a=channel["plos_a"],
+                                            plos_b=channel["plos_b"], noise_power=s.noise_power_w)
+    target = np.where(active & (p_gd > 0), grid[np.argmax(rate, axis=1)], line)
+    ceiling = np.full(n, s.h_max_m)
+    need_sq = s.d_min_m ** 2 * (1.0 + CLIMB_DISTANCE_MARGIN)
+    for other in (j, s.e_track):
+        h_sq = (u[:, 0] - other[:, 0]) ** 2 + (u[:, 1] - other[:, 1]) ** 2
+        near = h_sq < need_sq
+        ceiling = np.where(near, np.minimum(ceiling, other[:, 2] - np.sqrt(np.maximum(need_sq - h_sq, 0.0))
+                                            - CLIMB_HEIGHT_MARGIN_M), ceiling)
+    step = s.v_z_max_mps * s.slot_s
+    slots = np.arange(n)
+    floor = np.maximum.reduce([np.full(n, s.h_min_m), z0 - step * slots, z1 - step * (n - 1 - slots)])
+    budget = s.u_ver_budget_w * (1.0 - 1e-6) * (n - 1)
+    for pull in (1.0, 0.75, 0.5, 0.25):
+        wanted = np.maximum(np.minimum(line + pull * (target - line), ceiling), floor).tolist()
+        wanted[0], wanted[-1] = z0, z1
+        for i in range(1, n):  # the lower envelope of the cones T_k + step |n - k|: forward, then backward
+            wanted[i] = min(wanted[i], wanted[i - 1] + step)
+        for i in range(n - 2, -1, -1):
+            wanted[i] = min(wanted[i], wanted[i + 1] + step)
+        z = np.array(wanted)
+        if np.any(z > ceiling + 1e-9):  # the floors won somewhere: no profile keeps D_min there
+            break
+        if s.weight("u") * np.maximum(np.diff(z) / s.slot_s, 0.0).sum() <= budget:
+            return z
+    return line.copy()

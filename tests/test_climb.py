@@ -1,0 +1,96 @@
+"""The climbing tour (``tour_plan(climb=True)``, ``residual_to="tour-climb"``): U's altitude of best rate per slot.
+
+Hand-computed cases of :func:`~uav_secure_env.policies.climb_altitudes`' target, its constraints (climb rate,
+endpoints, vertical budget, D_min below J and E) and properties over the scenario distribution.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from uav_secure_env import Scenario, ScenarioRandomizer, physics, score_plan
+from uav_secure_env.policies import CLIMB_GRID, climb_altitudes, tour_plan
+
+PAPER = Scenario.paper_default()
+
+
+def _hover_track(s: Scenario, xy, z: float) -> np.ndarray:
+    track = np.zeros((s.n_slots, 3))
+    track[:, :2], track[:, 2] = xy, z
+    return track
+
+
+def _far_jammer(s: Scenario) -> np.ndarray:
+    return _hover_track(s, (1e4, 1e4), 50.0)
+
+
+def _rate(s: Scenario, p, d, z):
+    c = physics.channel_constants(s)
+    return physics.rate_gd_to_u_lower_bound(p, d, z, rho0=c["rho0"], alpha_los=c["alpha_los"], plos_a=c["plos_a"],
+                                            plos_b=c["plos_b"], noise_power=s.noise_power_w)
+
+
+def test_above_the_gd_u_stays_low_and_away_from_it_climbs_to_the_best_rates_altitude():
+    """Directly above the scheduled GD the lowest altitude has the best rate (LoS for sure, the shortest link);
+    80 m away the best is higher, where a fine search puts it (within the grid's 1 m)."""
+    s = PAPER
+    n, p = s.n_slots, np.full(s.n_slots, 0.05)
+    schedule = np.zeros(n, dtype=int)
+    above = climb_altitudes(s, _hover_track(s, s.gd_xy[0], 30.0), _far_jammer(s), schedule, p)
+    np.testing.assert_array_equal(above, np.full(n, s.h_min_m))
+    away = climb_altitudes(s, _hover_track(s, s.gd_xy[0] + (80.0, 0.0), 30.0), _far_jammer(s), schedule, p)
+    fine = np.linspace(s.h_min_m, s.h_max_m, 100_001)
+    best = fine[np.argmax(_rate(s, 0.05, 80.0, fine))]
+    assert s.h_min_m + 10.0 < best < s.h_max_m
+    middle = away[n // 2]
+    assert abs(middle - best) <= (s.h_max_m - s.h_min_m) / (CLIMB_GRID - 1)
+    # it climbs and descends at V_z from and to the endpoints (30 m), flat at the target in between
+    step = s.v_z_max_mps * s.slot_s
+    assert away[0] == away[-1] == 30.0 and away[1] == 30.0 + step and away[-2] == 30.0 + step
+    assert np.abs(np.diff(away)).max() <= step + 1e-12
+
+
+def test_u_stays_below_a_jammer_overhead_by_d_min():
+    """With J hovering right above U's track at 60 m, U may not climb into D_min of it: it stays at least
+    D_min below (plus the margins), though the rate alone would take it higher."""
+    s = PAPER
+    xy = s.gd_xy[0] + (80.0, 0.0)
+    j = _hover_track(s, xy, 60.0)
+    z = climb_altitudes(s, _hover_track(s, xy, 30.0), j, np.zeros(s.n_slots, dtype=int), np.full(s.n_slots, 0.05))
+    assert z.max() <= 60.0 - s.d_min_m
+    assert z.max() > 30.0  # it still climbs as far as it may
+
+
+def test_a_tight_vertical_budget_pulls_the_climb_towards_the_straight_line():
+    s = PAPER.replace(u_ver_budget_w=2.0)
+    free = climb_altitudes(PAPER, _hover_track(s, s.gd_xy[0] + (80.0, 0.0), 30.0), _far_jammer(s),
+                           np.zeros(s.n_slots, dtype=int), np.full(s.n_slots, 0.05))
+    tight = climb_altitudes(s, _hover_track(s, s.gd_xy[0] + (80.0, 0.0), 30.0), _far_jammer(s),
+                            np.zeros(s.n_slots, dtype=int), np.full(s.n_slots, 0.05))
+    climb_power = s.weight("u") * np.maximum(np.diff(tight) / s.slot_s, 0.0).sum() / (s.n_slots - 1)
+    assert climb_power <= 2.0 and tight.max() < free.max()
+
+
+def test_on_the_paper_layout_the_climb_gains_on_the_tour():
+    s = PAPER
+    tour, climb = score_plan(s, tour_plan(s)), score_plan(s, tour_plan(s, climb=True))
+    assert tour.feasible and climb.feasible
+    assert climb.asse > tour.asse * 1.05  # 5.11 -> 5.51 bps/Hz here
+    np.testing.assert_array_equal(tour_plan(s, climb=True).schedule, tour_plan(s).schedule)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_over_the_distribution_the_climb_is_feasible_and_every_slots_rate_at_least_the_tours(seed):
+    """U starts and ends at H_min here, so the tour flies at H_min and the climb only rises towards each slot's best
+    altitude: no slot's LoS-bound rate falls, so neither does any GD's SSE, and every constraint still holds."""
+    s = ScenarioRandomizer().sample(PAPER, np.random.default_rng(seed))
+    tour, climb = score_plan(s, tour_plan(s)), score_plan(s, tour_plan(s, climb=True))
+    if not tour.feasible:
+        return
+    assert climb.feasible, [k for k, c in climb.constraints.items() if not c.satisfied]
+    assert np.all(climb.slots["rate_u"] >= tour.slots["rate_u"] - 1e-12)
+    assert climb.asse >= tour.asse - 1e-12
+
