@@ -40,7 +40,7 @@ from uav_secure_env.scenario import atomic_write_text
 
 from .agent import (MODEL_FILE, NORMALIZATION_FILE, SCENARIO_FILE, SETTINGS_FILE, VECNORMALIZE_FILE, AgentError,
                     TrainedAgent, read_json)
-from .fast_policy import FastPolicy
+from .fast_policy import BACKENDS, FastPolicy
 
 __all__ = ["ENSEMBLE_FILE", "EnsembleAgent", "is_ensemble", "load_agent", "save_ensemble"]
 
@@ -67,7 +67,10 @@ class EnsembleAgent:
     members' steps together) added; ``scenario`` is the first member's (its K is every member's).
     """
 
-    def __init__(self, members: list[TrainedAgent], folder: Path | None = None):
+    def __init__(self, members: list[TrainedAgent], folder: Path | None = None, backend: str = "torch"):
+        if backend not in BACKENDS:
+            raise ValueError(f"ensemble backend: must be one of {BACKENDS}, got {backend!r}")
+        self.backend = backend
         if len(members) < 1:
             raise AgentError("ensemble: needs at least one member")
         first = members[0]
@@ -110,9 +113,10 @@ class EnsembleAgent:
         return self.members[0].env_config
 
     def _stacked(self) -> tuple:
-        """The members' layers stacked: ``[(W [M, in, out], b [M, 1, out], activation)]``, their observation
-        normalisation ``(mean [M, D], std [M, D], clip [M, 1])`` and action bounds."""
-        fast = [FastPolicy(m.model, "torch") for m in self.members]
+        """The members' layers stacked: ``[(W [M, in, out], b [M, 1, out], activation)]`` (torch tensors or numpy
+        arrays, :attr:`backend`), their observation normalisation ``(mean [M, D], std [M, D], clip [M, 1])`` and
+        action bounds."""
+        fast = [FastPolicy(m.model, self.backend) for m in self.members]
         if any(f.algo != "ppo" for f in fast):
             raise AgentError("ensemble: only PPO members are batched (SAC's squashed actions are not)")
         if len({len(f._views) for f in fast}) != 1:
@@ -125,8 +129,12 @@ class EnsembleAgent:
             shapes = {tuple(w.shape) for w, _, _ in views}
             if len(shapes) != 1:
                 raise AgentError(f"ensemble: the members' networks differ in their layer sizes ({sorted(shapes)})")
-            layers.append((torch.stack([w for w, _, _ in views]).contiguous(),
-                           torch.stack([b for _, b, _ in views]).unsqueeze(1).contiguous(), acts.pop()))
+            if self.backend == "torch":
+                layers.append((torch.stack([w for w, _, _ in views]).contiguous(),
+                               torch.stack([b for _, b, _ in views]).unsqueeze(1).contiguous(), acts.pop()))
+            else:
+                layers.append((np.ascontiguousarray(np.stack([w for w, _, _ in views])),
+                               np.stack([b for _, b, _ in views])[:, None, :], acts.pop()))
         d = fast[0]._n_obs
         means = np.stack([m._norm[0] if m._norm else np.zeros(d) for m in self.members])
         stds = np.stack([m._norm[1] if m._norm else np.ones(d) for m in self.members])
@@ -145,12 +153,21 @@ class EnsembleAgent:
             raise ValueError(f"EnsembleAgent.predict: expected one observation of shape {shape}, got {obs.shape}")
         # each member's normalisation in float64, as TrainedAgent.normalize, then float32 as SB3 feeds it
         x = np.minimum(np.maximum((obs.astype(np.float64) - mean) / std, -clip), clip).astype(np.float32)  # np.clip
-        h = torch.from_numpy(x).unsqueeze(1)  # [M, 1, D]
-        for w, b, act in layers:
-            h = torch.baddbmm(b, h, w)
-            if act is not None:
-                act(h)
-        actions = np.minimum(np.maximum(h.squeeze(1).numpy(), low), high)  # each member's, clipped as its predict
+        if self.backend == "torch":
+            h = torch.from_numpy(x).unsqueeze(1)  # [M, 1, D]
+            for w, b, act in layers:
+                h = torch.baddbmm(b, h, w)
+                if act is not None:
+                    act(h)
+            h = h.numpy()
+        else:
+            h = x[:, None, :]
+            for w, b, act in layers:
+                h = np.matmul(h, w)
+                h += b
+                if act is not None:
+                    act(h, out=h)
+        actions = np.minimum(np.maximum(h[:, 0, :], low), high)  # each member's, clipped as its predict
         # the mean as ndarray.mean computes it (a float64 sum, then the division), without its wrapper's cost
         return (np.add.reduce(actions, axis=0, dtype=np.float64) / len(actions)).astype(np.float32), state
 
