@@ -1,6 +1,6 @@
 """Decision time of a trained agent per episode next to BCD's solve time on the same scenarios (issue #13).
 
-Run: ``python benchmarks/decision_time.py [--agent models/ppo] [--suite test] [--n 16] [--repeats 3] [--bcd 3]``.
+Run: ``python benchmarks/decision_time.py [--agent models/ppo] [--suite test] [--n 16] [--repeats 3] [--bcd N]``.
 
 Issue #13 asks a generalist agent to decide an episode at least 1,000 times faster than BCD solves the
 scenario. For the first ``--n`` scenarios of ``--suite`` (K = 4 for ``test``, the observation size the agent was
@@ -17,13 +17,16 @@ times per scenario, the paths interleaved so they see the same machine load):
 * (h) for an agent trained with ``residual_to`` (a correction to a heuristic), building the heuristic's plan
   (``uav_secure_env.core.residual_base``), which the environment does once per scenario at its first reset
   (so (c) after the warm-up leaves it out), and (c+h), the whole decision for a scenario never seen;
-* for an ensemble (``models/ppo-general``, :mod:`agents.ensemble`), (a) and (b') average the members' SB3 and
-  numpy-backend actions and (b) is the ensemble's batched forward pass;
+* (n) a scenario the environment has not seen, end to end: ``env.reset(options={"scenario": s})`` with a fresh copy
+  of the scenario (its constants, E's channel table and, with ``residual_to``, the heuristic's plan are built at
+  that reset), the 40 steps and the decisions; (n') the same with the numpy backend;
+* for an ensemble (``models/ppo-general``, :mod:`agents.ensemble`), (a) averages the members' SB3 actions, (b) is
+  the ensemble's batched forward pass (torch) and (b') the same through numpy (``EnsembleAgent(backend="numpy")``);
 * ``play()``: ``agents.evaluation.play``'s ``decision_s`` (its time inside ``predict``) and its own wall time
   (making the environment and scoring the plan included), with the fast path.
 
 BCD (``solvers.solve`` with the default settings and ``use_cache=False``: no cache, no shipped result) solves the
-first ``--bcd`` of those scenarios in this run, each right after its episodes (the same machine load); each
+first ``--bcd`` (default: all) of those scenarios in this run, each right after its episodes (the same machine load); each
 path's median per-episode time is set against BCD's median solve time. The printed machine line names the CPU and the load average: the machine may be
 shared, and every figure of one run is measured under the same load.
 """
@@ -54,7 +57,7 @@ import uav_secure_env  # noqa: E402,F401
 from agents import TrainedAgent, play  # noqa: E402
 from agents.ensemble import EnsembleAgent, load_agent  # noqa: E402
 from machine import describe  # noqa: E402  (benchmarks/machine.py)
-from uav_secure_env import core  # noqa: E402
+from uav_secure_env import Scenario, core  # noqa: E402
 from uav_secure_env.suites import load_suite  # noqa: E402
 
 
@@ -68,11 +71,12 @@ def timed_calls(predict, observations) -> float:
     return total
 
 
-def rollout(env, predict) -> tuple[float, list]:
-    """Wall seconds of reset + one episode (predict and step), and the observations it was played on."""
+def rollout(env, predict, options=None) -> tuple[float, list]:
+    """Wall seconds of reset (with ``options``) + one episode (predict and step), and the observations it was played
+    on."""
     observations = []
     start = time.perf_counter()
-    obs, _ = env.reset(seed=0)
+    obs, _ = env.reset(seed=0, options=options)
     done = False
     while not done:
         observations.append(obs)
@@ -88,8 +92,10 @@ def main() -> None:
     parser.add_argument("--suite", default="test", help="suite of scenarios (default: test)")
     parser.add_argument("--n", type=int, default=16, help="first N scenarios of the suite (default: 16)")
     parser.add_argument("--repeats", type=int, default=3, help="timed episodes per scenario and path (default: 3)")
-    parser.add_argument("--bcd", type=int, default=3, help="BCD solves, on the first scenarios (default: 3)")
+    parser.add_argument("--bcd", type=int, default=None,
+                        help="BCD solves, on the first scenarios (default: all --n, each scenario's episodes' own)")
     args = parser.parse_args()
+    args.bcd = args.n if args.bcd is None else args.bcd
     if min(args.n, args.repeats, args.bcd) < 1:
         parser.error("--n, --repeats and --bcd must be at least 1")
     torch.set_num_threads(1)
@@ -97,16 +103,14 @@ def main() -> None:
     print(describe(np, torch, stable_baselines3, gym) + f", torch threads {torch.get_num_threads()}")
 
     agent = load_agent(args.agent)
-    if isinstance(agent, EnsembleAgent):  # (a) and (b'): the members' SB3 / numpy actions, averaged
+    if isinstance(agent, EnsembleAgent):  # (a): the members' SB3 actions, averaged; (b') the numpy backend
         members = agent.members
-        numpy_members = [TrainedAgent.load(m.folder) for m in members]
-        for m in numpy_members:
-            m.fast_backend = "numpy"
+        numpy_agent = EnsembleAgent(members, agent.folder, backend="numpy")
         paths = {
             "sb3": lambda obs: np.mean([m.model.predict(m.normalize(obs), deterministic=True)[0] for m in members],
                                        axis=0),
             "fast": lambda obs: agent.predict(obs)[0],
-            "numpy": lambda obs: np.mean([m.predict(obs)[0] for m in numpy_members], axis=0),
+            "numpy": lambda obs: numpy_agent.predict(obs)[0],
         }
         fast_path = f"an ensemble of {len(members)}, batched torch"
     else:
@@ -127,8 +131,8 @@ def main() -> None:
 
     from solvers import SolverSettings, solve
 
-    times: dict[str, list[float]] = {k: [] for k in ("a", "b", "b'", "c", "c'", "h", "c+h", "play_decision",
-                                                     "play_wall")}
+    times: dict[str, list[float]] = {k: [] for k in ("a", "b", "b'", "c", "c'", "h", "c+h", "n", "n'",
+                                                     "play_decision", "play_wall")}
     config = agent.env_config
     residual = config is not None and config.residual_to != "none"
     steps, bcd = [], []
@@ -150,6 +154,9 @@ def main() -> None:
                 core.residual_base(entry.scenario, config)
                 times["h"].append(time.perf_counter() - start)
                 times["c+h"].append(times["c"][-1] + times["h"][-1])
+            for key, path in (("n", "fast"), ("n'", "numpy")):  # a scenario the environment has not seen: a copy
+                unseen = Scenario.from_dict(entry.scenario.to_dict())
+                times[key].append(rollout(env, paths[path], {"scenario": unseen})[0])
             start = time.perf_counter()
             episode = play(agent, entry.scenario)
             times["play_wall"].append(time.perf_counter() - start)
@@ -173,6 +180,8 @@ def main() -> None:
             ("c'", "(c') whole episode, SB3 predict: reset + 40 steps + predict"),
             *((("h", "(h) the residual_to heuristic's plan (once per scenario)"),
                ("c+h", "(c+h) whole episode on a new scenario: (c) + (h)")) if residual else ()),
+            ("n", "(n) new scenario end to end: reset(options) + 40 steps"),
+            ("n'", "(n') the same with the numpy backend"),
             ("play_decision", "play(): decision_s (time inside predict), fast path"),
             ("play_wall", "play(): wall (gym.make, episode, score_plan), fast path"))
     n_calls = statistics.median(steps)
@@ -182,12 +191,13 @@ def main() -> None:
         print(f"   {label:<58} {med * 1e3:>10.3f} {f'({min(times[key]) * 1e3:.2f}-{max(times[key]) * 1e3:.2f})':>15} "
               f"{per_call} {bcd_median / med:>8.0f}x")
     a, b = statistics.median(times["a"]), statistics.median(times["b"])
+    new, new_numpy = statistics.median(times["n"]), statistics.median(times["n'"])
     print(f"\nfast path (b) vs SB3 (a): {a / b:.1f}x faster; issue #13's target, decision time per episode at "
           f"least 1,000x below BCD's median solve: (b) {bcd_median / b:.0f}x, play's decision_s "
           f"{bcd_median / statistics.median(times['play_decision']):.0f}x, whole episode (c) "
           f"{bcd_median / statistics.median(times['c']):.0f}x"
           + (f", with the heuristic's plan (c+h) {bcd_median / statistics.median(times['c+h']):.0f}x" if residual
-             else ""))
+             else "") + f", a new scenario end to end (n) {bcd_median / new:.0f}x, (n') {bcd_median / new_numpy:.0f}x")
 
 
 if __name__ == "__main__":

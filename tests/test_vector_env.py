@@ -57,7 +57,8 @@ def test_make_vec_returns_the_native_env_with_autoreset_declared():
 
 
 @pytest.mark.parametrize("variant", ["plain", "randomized", "distinct_uavs", "enforced", "enforced_distinct_uavs",
-                                     "sorted", "residual", "same_step", "same_step_randomized", "disabled"])
+                                     "sorted", "residual", "residual_climb", "same_step", "same_step_randomized",
+                                     "disabled"])
 def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
     """B = 4 environments, three episodes each (so NEXT_STEP autoresets happen), wide random actions.
 
@@ -65,12 +66,12 @@ def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
     both UAVs of all environments as one batch, each row with its own UAV's constants. ``enforced``
     turns on ``enforce_budgets`` (with the randomizer): the budget projections on both paths;
     ``sorted`` lists the GDs by x (``gd_order``), ``residual`` adds the tour heuristic's action to the
-    policy's (``residual_to``), both with the randomizer. ``same_step*`` use ``AutoresetMode.SAME_STEP``
+    policy's (``residual_to``; ``residual_climb`` the climbing tour's), both with the randomizer. ``same_step*`` use ``AutoresetMode.SAME_STEP``
     on both sides: each episode's last step returns the next one's first observation, with the last
     observation and info under ``final_obs`` and ``final_info``; ``disabled`` uses ``AutoresetMode.DISABLED``,
     the caller resetting the ended environments with ``reset_mask``.
     """
-    randomized = variant in ("randomized", "enforced", "sorted", "residual", "same_step_randomized")
+    randomized = variant in ("randomized", "enforced", "sorted", "residual", "residual_climb", "same_step_randomized")
     mode = {"same_step": AutoresetMode.SAME_STEP, "same_step_randomized": AutoresetMode.SAME_STEP,
             "disabled": AutoresetMode.DISABLED}.get(variant, AutoresetMode.NEXT_STEP)
     kwargs = {"randomizer": ScenarioRandomizer(gd_x_half_m=150.0)} if randomized else {}
@@ -78,8 +79,9 @@ def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
         kwargs["config"] = {"enforce_budgets": True}
     if variant == "sorted":
         kwargs["config"] = {"gd_order": "x"}
-    if variant == "residual":
-        kwargs["config"] = {"gd_order": "x", "residual_to": "tour", "enforce_budgets": True}
+    if variant.startswith("residual"):
+        kwargs["config"] = {"gd_order": "x", "residual_to": "tour-climb" if variant.endswith("climb") else "tour",
+                            "enforce_budgets": True}
     if variant.endswith("distinct_uavs"):
         small = small.replace(j_blade_power_w=60.0, j_tip_speed_mps=100.0, j_disc_area_m2=0.4, j_weight_n=25.0,
                               j_fuselage_drag_ratio=0.5)
