@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from uav_secure_env import Scenario, ScenarioRandomizer, physics, score_plan
-from uav_secure_env.policies import CLIMB_GRID, climb_altitudes, tour_plan
+from uav_secure_env.policies import CLIMB_CLEARANCE_M, CLIMB_GRID, climb_altitudes, tour_plan
 
 PAPER = Scenario.paper_default()
 
@@ -52,14 +52,14 @@ def test_above_the_gd_u_stays_low_and_away_from_it_climbs_to_the_best_rates_alti
     assert np.abs(np.diff(away)).max() <= step + 1e-12
 
 
-def test_u_stays_below_a_jammer_overhead_by_d_min():
-    """With J hovering right above U's track at 60 m, U may not climb into D_min of it: it stays at least
-    D_min below (plus the margins), though the rate alone would take it higher."""
+def test_u_stays_below_a_jammer_overhead_by_d_min_and_the_clearance():
+    """With J hovering right above U's track at 60 m, U may not climb into D_min (plus the clearance left for a
+    residual agent's corrections) of it, though the rate alone would take it higher."""
     s = PAPER
     xy = s.gd_xy[0] + (80.0, 0.0)
     j = _hover_track(s, xy, 60.0)
     z = climb_altitudes(s, _hover_track(s, xy, 30.0), j, np.zeros(s.n_slots, dtype=int), np.full(s.n_slots, 0.05))
-    assert z.max() <= 60.0 - s.d_min_m
+    assert z.max() <= 60.0 - s.d_min_m - CLIMB_CLEARANCE_M + 1e-9
     assert z.max() > 30.0  # it still climbs as far as it may
 
 

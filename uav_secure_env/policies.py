@@ -274,10 +274,10 @@ def tour_plan(scenario: Scenario, climb: bool = False) -> Plan:
 
 #: :func:`climb_altitudes`' grid of candidate altitudes over [H_min, H_max] (1 m apart on the default band).
 CLIMB_GRID = 121
-#: :func:`climb_altitudes` keeps U this much (relative) beyond D_min from J and from E's estimate, and this many
-#: metres below them, so that rounding never breaks p01q.
-CLIMB_DISTANCE_MARGIN = 1e-2
-CLIMB_HEIGHT_MARGIN_M = 0.5
+#: :func:`climb_altitudes` keeps U this far beyond D_min from J and from E's estimate (3D), room for a residual
+#: agent's corrections: policies trained on a clearance of 0.5 m came within 12-14 m of J (D_min 15 m) where
+#: the tour descends to q^F beside J.
+CLIMB_CLEARANCE_M = 5.0
 
 
 def climb_altitudes(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: np.ndarray,
@@ -289,8 +289,8 @@ def climb_altitudes(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: 
        LoS lower bound of the scheduled GD's rate at U (keda1, :func:`~uav_secure_env.physics.rate_gd_to_u_lower_bound`
        at its power ``p_gd``): directly above the GD that is the lowest altitude, ``P^L`` rises with the
        elevation, so away from it a higher one (idle slots keep the straight line's altitude).
-    2. Ceilings (p01q): where U is horizontally within D_min of J or of E's estimate it stays below them, by
-       the vertical gap D_min needs (widened by :data:`CLIMB_DISTANCE_MARGIN`) plus :data:`CLIMB_HEIGHT_MARGIN_M`.
+    2. Ceilings (p01q): where U is horizontally within ``D_min +`` :data:`CLIMB_CLEARANCE_M` of J or of E's
+       estimate it stays below them, by the vertical gap that this distance needs.
     3. Kinematics (p01m, p01o, p01p): the targets, floored by what the start and end altitudes must be
        reachable from, go through the lower envelope ``z_n = min_k (T_k + V_z dt |n - k|)`` (two passes), the
        highest profile below them whose climb and descent rates are within V_z; it starts and ends exactly at
@@ -315,12 +315,12 @@ def climb_altitudes(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: 
                                             plos_b=channel["plos_b"], noise_power=s.noise_power_w)
     target = np.where(active & (p_gd > 0), grid[np.argmax(rate, axis=1)], line)
     ceiling = np.full(n, s.h_max_m)
-    need_sq = s.d_min_m ** 2 * (1.0 + CLIMB_DISTANCE_MARGIN)
+    need_sq = (s.d_min_m + CLIMB_CLEARANCE_M) ** 2
     for other in (j, s.e_track):
         h_sq = (u[:, 0] - other[:, 0]) ** 2 + (u[:, 1] - other[:, 1]) ** 2
         near = h_sq < need_sq
-        ceiling = np.where(near, np.minimum(ceiling, other[:, 2] - np.sqrt(np.maximum(need_sq - h_sq, 0.0))
-                                            - CLIMB_HEIGHT_MARGIN_M), ceiling)
+        ceiling = np.where(near, np.minimum(ceiling, other[:, 2] - np.sqrt(np.maximum(need_sq - h_sq, 0.0))),
+                           ceiling)
     step = s.v_z_max_mps * s.slot_s
     slots = np.arange(n)
     floor = np.maximum.reduce([np.full(n, s.h_min_m), z0 - step * slots, z1 - step * (n - 1 - slots)])
