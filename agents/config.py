@@ -102,7 +102,7 @@ class PPOConfig:
     default_n_envs: ClassVar[int] = 64  # one batched native vector environment (agents.factory: native from 16)
 
     learning_rate: float = 3e-4  # Adam's step size (constant unless anneal_lr)
-    anneal_lr: bool = False  # decay the step size linearly from learning_rate to zero over the run (CleanRL's anneal_lr)
+    anneal_lr: bool = False  # decay the step size linearly to zero over the run (CleanRL's anneal_lr)
     rollout_size: int = 2_560  # environment steps per update, all environments together
     batch_size: int = 640  # minibatch size of the gradient steps
     n_epochs: int = 10  # passes over each rollout

@@ -26,9 +26,10 @@ times per scenario, the paths interleaved so they see the same machine load):
   (making the environment and scoring the plan included), with the fast path.
 
 BCD (``solvers.solve`` with the default settings and ``use_cache=False``: no cache, no shipped result) solves the
-first ``--bcd`` (default: all) of those scenarios in this run, each right after its episodes (the same machine load); each
-path's median per-episode time is set against BCD's median solve time. The printed machine line names the CPU and the load average: the machine may be
-shared, and every figure of one run is measured under the same load.
+first ``--bcd`` (default: all) of those scenarios in this run, each right after its episodes (the same machine
+load); each path's median per-episode time is set against BCD's median solve time. The printed machine line names
+the CPU and the load average: the machine may be shared, and every figure of one run is measured under the same
+load.
 """
 
 from __future__ import annotations

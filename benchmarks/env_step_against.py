@@ -34,7 +34,8 @@ warnings.simplefilter("ignore")
 import gymnasium as gym
 import uav_secure_env
 from uav_secure_env.suites import load_suite
-suite, n, config, actions, out = sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3]), np.load(sys.argv[4]), sys.argv[5]
+suite, n, config, out = sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3]), sys.argv[5]
+actions = np.load(sys.argv[4])
 entries = load_suite(suite).entries[:n]
 envs = [gym.make("DualUAVSecure-v0", scenario=e.scenario, config=config).unwrapped for e in entries]
 times, plans = [], {}

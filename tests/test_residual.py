@@ -24,7 +24,8 @@ def _play(env, actions_of):
 
 
 @pytest.mark.parametrize("config", [{}, {"gd_order": "x"}, {"gd_order": "x", "enforce_budgets": True},
-                                    {"residual_to": "tour-climb"}, {"residual_to": "tour-climb", "enforce_budgets": True}])
+                                    {"residual_to": "tour-climb"},
+                                    {"residual_to": "tour-climb", "enforce_budgets": True}])
 def test_zero_corrections_replay_the_heuristic(config):
     config = {"residual_to": "tour", **config}
     for scenario in (PAPER, ScenarioRandomizer().sample(PAPER, np.random.default_rng(4))):

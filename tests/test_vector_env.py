@@ -66,10 +66,11 @@ def test_same_observations_rewards_and_infos_as_single_envs(small, variant):
     both UAVs of all environments as one batch, each row with its own UAV's constants. ``enforced``
     turns on ``enforce_budgets`` (with the randomizer): the budget projections on both paths;
     ``sorted`` lists the GDs by x (``gd_order``), ``residual`` adds the tour heuristic's action to the
-    policy's (``residual_to``; ``residual_climb`` the climbing tour's), both with the randomizer. ``same_step*`` use ``AutoresetMode.SAME_STEP``
-    on both sides: each episode's last step returns the next one's first observation, with the last
-    observation and info under ``final_obs`` and ``final_info``; ``disabled`` uses ``AutoresetMode.DISABLED``,
-    the caller resetting the ended environments with ``reset_mask``.
+    policy's (``residual_to``; ``residual_climb``: the climbing tour's), both with the randomizer.
+    ``same_step*`` use ``AutoresetMode.SAME_STEP`` on both sides: each episode's last step returns the next
+    one's first observation, with the last observation and info under ``final_obs`` and ``final_info``;
+    ``disabled`` uses ``AutoresetMode.DISABLED``, the caller resetting the ended environments with
+    ``reset_mask``.
     """
     randomized = variant in ("randomized", "enforced", "sorted", "residual", "residual_climb", "same_step_randomized")
     mode = {"same_step": AutoresetMode.SAME_STEP, "same_step_randomized": AutoresetMode.SAME_STEP,

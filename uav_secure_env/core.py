@@ -21,8 +21,8 @@ from .scenario import Scenario
 from .xp import namespace, scalar
 
 __all__ = ["StepConstants", "move", "move_towards", "enforce_interference", "energy_left", "keep_apart",
-           "ResidualBase", "residual_base", "residual_action", "residual_action_floats", "penalty_it", "penalty_distance", "energy_overrun_growth",
-           "rmin_shortfall"]
+           "ResidualBase", "residual_base", "residual_action", "residual_action_floats", "penalty_it",
+           "penalty_distance", "energy_overrun_growth", "rmin_shortfall"]
 
 
 @dataclass(frozen=True)

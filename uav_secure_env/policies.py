@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -12,8 +13,8 @@ from .config import gd_order as order_of_gds
 from .plan import Plan
 from .scenario import Scenario, constant_speed_track
 
-__all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "climb_altitudes", "tour_track", "cruise_track", "axis_order",
-           "plan_on_tracks", "nearest_gd_schedule", "it_safe_powers"]
+__all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "climb_altitudes", "tour_track", "cruise_track",
+           "axis_order", "plan_on_tracks", "nearest_gd_schedule", "it_safe_powers"]
 
 
 class PlanPolicy:
@@ -124,8 +125,15 @@ def axis_order(scenario: Scenario) -> tuple[int, ...]:
 def _grid_least_power_speed(scenario: Scenario, uav: str) -> float:
     """The least-power horizontal speed of ``uav`` on a grid of 2001 speeds over [0, V_xy] (the heuristics' v*;
     :func:`uav_secure_env.budgets.minimum_power_speed` refines it for the projections)."""
-    v = np.linspace(0.0, scenario.v_xy_max_mps, 2001)
-    return float(v[np.argmin(physics.propulsion_power_horizontal(v, **scenario.rotor(uav)))])
+    return _grid_minimum(tuple(sorted(scenario.rotor(uav).items())), float(scenario.v_xy_max_mps))
+
+
+@lru_cache(maxsize=256)
+def _grid_minimum(rotor: tuple[tuple[str, float], ...], v_max: float) -> float:
+    """:func:`_grid_least_power_speed` of rotor constants (as sorted items) and V_xy, computed once per rotor: the
+    scenario distribution keeps the paper's rotors, and a tour needs it at every new scenario."""
+    v = np.linspace(0.0, v_max, 2001)
+    return float(v[np.argmin(physics.propulsion_power_horizontal(v, **dict(rotor)))])
 
 
 def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.ndarray | None:
@@ -174,14 +182,14 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.n
                       ) / n_int
         if leg_speed.max() > speed_limit * (1 + 1e-6) or mean_power > power_limit * (1 + 1e-6):
             continue
-        track = [start[:2]]
+        blocks = [start[None, :2]]
         for leg, ((a, b), m) in enumerate(zip(legs, slots)):
-            for i in range(1, m + 1):
-                track.append(a + (b - a) * i / m)
+            blocks.append(a + (b - a) * np.arange(1, m + 1)[:, None] / m)  # a + (b - a) i / m, i = 1..m
             if leg < len(shuttle_ends):  # the shuttle across this GD: b, a, b, ... (it arrived at a)
                 a_pt, b_pt = shuttle_ends[leg]
-                track.extend(a_pt if i % 2 == 0 else b_pt for i in range(1, per_gd[leg] + 1))
-        xy = np.array(track)
+                shuttle = [a_pt if i % 2 == 0 else b_pt for i in range(1, per_gd[leg] + 1)]
+                blocks.append(np.array(shuttle).reshape(-1, 2))
+        xy = np.concatenate(blocks)
         if len(xy) != s.n_slots:
             continue
         xy[-1] = end[:2]
