@@ -69,8 +69,8 @@ class EnvConfig:
             :func:`~uav_secure_env.policies.climb_altitudes`), residual policy learning. The velocities
             fly towards the heuristic plan's next positions (closed loop, from where the UAVs are) plus
             ``V * a``; the powers are the heuristic's plus ``P^max a / 2``; its scheduled GD gets +0.5
-            and the others -0.5 added to the scores ``a``, which can overrule it. All zeros replay the heuristic exactly.
-            Fixed when the environment is made (like ``position_scale_m``).
+            and the others -0.5 added to the scores ``a``, which can overrule it. All zeros replay the
+            heuristic exactly. Fixed when the environment is made (like ``position_scale_m``).
     """
 
     it_penalty: float = 10.0
