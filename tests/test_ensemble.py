@@ -94,4 +94,4 @@ def test_the_shipped_generalist_is_an_ensemble_of_five_seeds():
     ens = load_agent(folder)
     assert isinstance(ens, EnsembleAgent) and [m.settings["seed"] for m in ens.members] == [0, 1, 2, 3, 4]
     config = ens.env_config
-    assert (config.enforce_budgets, config.gd_order, config.residual_to) == (True, "x", "tour")
+    assert (config.enforce_budgets, config.gd_order, config.residual_to) == (True, "x", "tour-climb")

@@ -61,7 +61,7 @@ def test_the_other_algorithms_flags_are_refused(argv, message):
     (["--ppo.gamma", "1.5"], ["ppo.gamma: must be in (0, 1], got 1.5"]),
     (["--ppo.net-arch"], ["ppo.net_arch: must be a non-empty list"]),
     (["--env.it-penalty", "-2"], ["it_penalty: must be >= 0"]),
-    (["--env.residual-to", "plan"], ["'plan'", "--env.residual-to", "('none', 'tour')"]),
+    (["--env.residual-to", "plan"], ["'plan'", "--env.residual-to", "('none', 'tour', 'tour-climb')"]),
 ])
 def test_bad_values_are_one_line_errors_naming_the_flag(argv, words, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -95,7 +95,8 @@ def test_a_runs_settings_json_as_config_reproduces_its_settings():
     for key, value in shipped.items():
         if key not in train._RECORDED_ONLY:
             assert again[key] == value, key
-    assert again["env_config"]["residual_to"] == "tour" and args.randomize and args.total_timesteps == 6_000_000
+    assert again["env_config"]["residual_to"] == "tour-climb" and args.randomize and args.total_timesteps == 4_000_000
+    assert args.ppo.anneal_lr and again["env_config"]["distance_penalty"] == 100.0
 
 
 @pytest.mark.parametrize("text, message", [
