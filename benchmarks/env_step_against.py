@@ -87,8 +87,8 @@ def main() -> int:
             times: dict[str, list[float]] = {name: [] for name in sides}
             plans: dict[str, dict] = {}
             for r in range(args.repeats):
-                for name, folder in sides.items():
-                    out = tmp / f"{len(plans)}-{r}.npz"
+                for side, (name, folder) in enumerate(sides.items()):
+                    out = tmp / f"side{side}-repeat{r}.npz"
                     subprocess.run([sys.executable, "-c", _REPLAY, args.suite, str(args.n), config,
                                     str(tmp / "actions.npz"), str(out)], cwd=folder, check=True, env=env_env)
                     data = np.load(out)
