@@ -7,6 +7,7 @@ endpoints, vertical budget, D_min below J and E) and properties over the scenari
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -61,6 +62,9 @@ def test_u_stays_below_a_jammer_overhead_by_d_min_and_the_clearance():
     z = climb_altitudes(s, _hover_track(s, xy, 30.0), j, np.zeros(s.n_slots, dtype=int), np.full(s.n_slots, 0.05))
     assert z.max() <= 60.0 - s.d_min_m - CLIMB_CLEARANCE_M + 1e-9
     assert z.max() > 30.0  # it still climbs as far as it may
+    bare = climb_altitudes(s, _hover_track(s, xy, 30.0), j, np.zeros(s.n_slots, dtype=int),
+                           np.full(s.n_slots, 0.05), clearance_m=0.0)  # D_min itself: 5 m higher
+    assert bare.max() == pytest.approx(z.max() + CLIMB_CLEARANCE_M, abs=1e-9) and bare.max() <= 60.0 - s.d_min_m + 1e-9
 
 
 def test_a_tight_vertical_budget_pulls_the_climb_towards_the_straight_line():

@@ -288,17 +288,18 @@ CLIMB_GRID = 121
 CLIMB_CLEARANCE_M = 5.0
 
 
-def climb_altitudes(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: np.ndarray,
-                    p_gd: np.ndarray) -> np.ndarray:
+def climb_altitudes(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: np.ndarray, p_gd: np.ndarray,
+                    grid: int = CLIMB_GRID, clearance_m: float = CLIMB_CLEARANCE_M) -> np.ndarray:
     """U's ``[N]`` altitudes over its horizontal track ``u[:, :2]``, slot by slot the best for its rate, as far as
     the constraints allow (``tour_plan(climb=True)``).
 
-    1. Target: in each slot the altitude on a grid of :data:`CLIMB_GRID` over [H_min, H_max] with the largest
-       LoS lower bound of the scheduled GD's rate at U (keda1, :func:`~uav_secure_env.physics.rate_gd_to_u_lower_bound`
-       at its power ``p_gd``): directly above the GD that is the lowest altitude, ``P^L`` rises with the
-       elevation, so away from it a higher one (idle slots keep the straight line's altitude).
-    2. Ceilings (p01q): where U is horizontally within ``D_min +`` :data:`CLIMB_CLEARANCE_M` of J or of E's
-       estimate it stays below them, by the vertical gap that this distance needs.
+    1. Target: in each slot the altitude, on a grid of ``grid`` (:data:`CLIMB_GRID`) over [H_min, H_max], with the
+       largest LoS lower bound of the scheduled GD's rate at U (keda1,
+       :func:`~uav_secure_env.physics.rate_gd_to_u_lower_bound` at its power ``p_gd``): directly above the GD that
+       is the lowest altitude; ``P^L`` rises with the elevation, so away from it a higher one (idle slots keep the
+       straight line's altitude).
+    2. Ceilings (p01q): where U is horizontally within ``D_min + clearance_m`` (:data:`CLIMB_CLEARANCE_M`) of J or
+       of E's estimate it stays below them, by the vertical gap that this distance needs.
     3. Kinematics (p01m, p01o, p01p): the targets, floored by what the start and end altitudes must be
        reachable from, go through the lower envelope ``z_n = min_k (T_k + V_z dt |n - k|)`` (two passes), the
        highest profile below them whose climb and descent rates are within V_z; it starts and ends exactly at
@@ -314,16 +315,16 @@ def climb_altitudes(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: 
     line = u[:, 2]  # the tour's own altitudes: the straight line from start to end
     z0, z1 = float(line[0]), float(line[-1])
     channel = physics.channel_constants(s)
-    grid = np.linspace(s.h_min_m, s.h_max_m, CLIMB_GRID)
+    altitudes = np.linspace(s.h_min_m, s.h_max_m, grid)
     active = schedule >= 0
     k = np.maximum(schedule, 0)
     d = np.hypot(u[:, 0] - s.gd_xy[k, 0], u[:, 1] - s.gd_xy[k, 1])
-    rate = physics.rate_gd_to_u_lower_bound(p_gd[:, None], d[:, None], grid[None, :], rho0=channel["rho0"],
+    rate = physics.rate_gd_to_u_lower_bound(p_gd[:, None], d[:, None], altitudes[None, :], rho0=channel["rho0"],
                                             alpha_los=channel["alpha_los"], plos_a=channel["plos_a"],
                                             plos_b=channel["plos_b"], noise_power=s.noise_power_w)
-    target = np.where(active & (p_gd > 0), grid[np.argmax(rate, axis=1)], line)
+    target = np.where(active & (p_gd > 0), altitudes[np.argmax(rate, axis=1)], line)
     ceiling = np.full(n, s.h_max_m)
-    need_sq = (s.d_min_m + CLIMB_CLEARANCE_M) ** 2
+    need_sq = (s.d_min_m + clearance_m) ** 2
     for other in (j, s.e_track):
         h_sq = (u[:, 0] - other[:, 0]) ** 2 + (u[:, 1] - other[:, 1]) ** 2
         near = h_sq < need_sq
