@@ -174,6 +174,7 @@ def _safe_horizontal_step_scalar(cx, cy, tx, ty, px, py, intervals_left, slot_s,
     side = 1.0 if ux * oy - uy * ox >= 0.0 else -1.0
     return cx + ux * half - side * uy * h, cy + uy * half + side * ux * h
 
+
 def project_horizontal_energy(cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s: float, rotor, v_star):
     """The next horizontal position: the proposal ``(px, py)`` if the move and :func:`energy_to_go` from it fit
     in ``energy_left``, else the first point found on the segment to :func:`safe_horizontal_step` that does
@@ -215,7 +216,6 @@ def project_horizontal_energy(cx, cy, px, py, tx, ty, energy_left, intervals_lef
     return xp.where(over, x, px), xp.where(over, y, py)
 
 
-
 def _project_horizontal_energy_scalar(cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s, rotor, v_star):
     """:func:`project_horizontal_energy` on Python floats (the single environment's step), bit for bit: the same
     operations in the same order, with each ``where`` taking only its branch, ``energy_to_go``'s branch chosen once
@@ -225,7 +225,7 @@ def _project_horizontal_energy_scalar(cx, cy, px, py, tx, ty, energy_left, inter
         return px, py
     power = physics.scalar_horizontal_power(rotor)
     sqrt = math.sqrt
-    m = 1 if 1 > intervals_left else intervals_left
+    m = intervals_left  # energy_to_go's max(intervals, 1), with intervals_left >= 1 here
     m_dt = m * slot_s
     last_move = intervals_left == 1
 
@@ -268,6 +268,7 @@ def _project_horizontal_energy_scalar(cx, cy, px, py, tx, ty, energy_left, inter
     if hi >= 1.0:
         return sx, sy
     return px + hi * (sx - px), py + hi * (sy - py)
+
 
 def vertical_energy_interval(z, target_z, energy_left, weight: float, slot_s: float):
     """``(low, high)``: the next altitudes from which U or J can still reach ``target_z`` within the vertical
