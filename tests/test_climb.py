@@ -67,6 +67,15 @@ def test_u_stays_below_a_jammer_overhead_by_d_min_and_the_clearance():
     assert bare.max() == pytest.approx(z.max() + CLIMB_CLEARANCE_M, abs=1e-9) and bare.max() <= 60.0 - s.d_min_m + 1e-9
 
 
+def test_u_stays_below_the_eavesdroppers_estimate_by_d_min_and_the_clearance():
+    """The same ceiling under E's estimate: E hovering (start = end) 80 m from the GD at 70 m, right above U."""
+    xy = PAPER.gd_xy[0] + (80.0, 0.0)
+    s = PAPER.replace(e_start_m=(*xy, 70.0), e_end_m=(*xy, 70.0))
+    z = climb_altitudes(s, _hover_track(s, xy, 30.0), _far_jammer(s), np.zeros(s.n_slots, dtype=int),
+                        np.full(s.n_slots, 0.05))
+    assert 30.0 < z.max() <= 70.0 - s.d_min_m - CLIMB_CLEARANCE_M + 1e-9
+
+
 def test_a_tight_vertical_budget_pulls_the_climb_towards_the_straight_line():
     s = PAPER.replace(u_ver_budget_w=2.0)
     free = climb_altitudes(PAPER, _hover_track(s, s.gd_xy[0] + (80.0, 0.0), 30.0), _far_jammer(s),
