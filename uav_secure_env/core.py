@@ -18,7 +18,7 @@ from .config import EnvConfig, gd_order
 from .plan import tolerance
 from .policies import tour_plan
 from .scenario import Scenario
-from .xp import namespace, scalar
+from .xp import namespace
 
 __all__ = ["StepConstants", "move", "move_towards", "enforce_interference", "energy_left", "keep_apart",
            "ResidualBase", "residual_base", "residual_action", "residual_action_floats", "penalty_it",
@@ -172,12 +172,8 @@ def keep_apart(c: StepConstants, u, j, u_next, j_next, e_next, intervals_left, s
     """
     xp = namespace(u[0])
     clear = c.d_min * c.d_min * (1.0 + 1e-9)  # pairs this far apart are left as they are, bit for bit
-    if xp is scalar:
-        if (_distance_sq(u_next, j_next) > clear and _distance_sq(u_next, e_next) > clear
-                and _distance_sq(j_next, e_next) > clear):
-            return u_next[2], j_next[2]
-    elif not any(xp.any(_distance_sq(a, b) <= clear) for a, b in ((u_next, j_next), (u_next, e_next),
-                                                                  (j_next, e_next))):
+    if not (xp.any(_distance_sq(u_next, j_next) <= clear) or xp.any(_distance_sq(u_next, e_next) <= clear)
+            or xp.any(_distance_sq(j_next, e_next) <= clear)):
         return u_next[2], j_next[2]
     ranges = []
     for uav, now, target, weight in (("u", u, c.u_end, c.weight_u), ("j", j, c.j_end, c.weight_j)):
@@ -272,10 +268,6 @@ def penalty_distance(c: StepConstants, cfg: EnvConfig, u, j, e):
     xp = namespace(u[0])
     breach = 0.0
     limit = c.d_min - c.tol_dist
-    if xp is scalar and limit > 0.0:  # the same test on floats: a breach only where the pre-check fires
-        near = 1.000001 * limit * limit
-        if _distance_sq(u, j) >= near and _distance_sq(u, e) >= near and _distance_sq(j, e) >= near:
-            return cfg.distance_penalty * breach / c.n_slots
     if limit > 0.0:
         for a, b in ((u, j), (u, e), (j, e)):
             dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]

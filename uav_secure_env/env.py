@@ -226,11 +226,12 @@ class DualUAVSecureEnv(gym.Env):
             self._base = None
         elif self._base_of is None or self._base_of[0] is not self.scenario or self._base_of[1] != self.config.gd_order:
             # one heuristic plan per scenario (and GD order), built at its first reset
-            self._base = core.residual_base(self.scenario, self.config)
+            base = core.residual_base(self.scenario, self.config)
             self._base_of = (self.scenario, self.config.gd_order)
-            # as Python floats for the step and the observation (per-entry numpy scalars cost ~10x more)
-            self._base_rows = (self._base.fixed.tolist(), [tuple(p) for p in self._base.u.tolist()],
-                               [tuple(p) for p in self._base.j.tolist()])
+            # its action rows and U's and J's positions as Python floats for the step and the observation
+            # (per-entry numpy scalars cost ~10x more)
+            self._base = (base.fixed.tolist(), [tuple(p) for p in base.u.tolist()],
+                          [tuple(p) for p in base.j.tolist()])
         self._hist_u, self._hist_j, self._hist_p, self._hist_k = [], [], [], []
 
     # ------------------------------------------------------------------ Gymnasium API
@@ -273,7 +274,7 @@ class DualUAVSecureEnv(gym.Env):
         a = validated_action(action, self.action_space.shape)
         if self._base is not None:  # residual_to: a correction to the heuristic's action
             following = min(n + 1, n_slots - 1)
-            fixed, base_u, base_j = self._base_rows
+            fixed, base_u, base_j = self._base
             a = core.residual_action_floats(c, a, fixed[n], self._u, self._j, base_u[following], base_j[following])
         vux, vuy, vuz = actions.decode_velocity(a[0], a[1], a[2], c.v_xy_max, c.v_z_max)
         vjx, vjy, vjz = actions.decode_velocity(a[3], a[4], a[5], c.v_xy_max, c.v_z_max)
@@ -370,7 +371,7 @@ class DualUAVSecureEnv(gym.Env):
             x = sse[i] / target if target > 0 else 1.0
             obs.append(1.0 if x > 1.0 else x)
         if self._base is not None:  # the heuristic's next move and its powers (residual_to)
-            (fixed, base_u, base_j), following = self._base_rows, min(n + 1, n_slots - 1)
+            (fixed, base_u, base_j), following = self._base, min(n + 1, n_slots - 1)
             for pos, wp in ((u, base_u[following]), (j, base_j[following])):
                 obs += ((wp[0] - pos[0]) / scale, (wp[1] - pos[1]) / scale, (wp[2] - pos[2]) / z_half)
             obs += (fixed[n][actions.IDX_P_GD], fixed[n][actions.IDX_P_J])

@@ -344,6 +344,6 @@ def climb_altitudes(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: 
         z = np.array(wanted)
         if np.any(z > ceiling + 1e-9):  # the floors won somewhere: no profile keeps D_min there
             break
-        if s.weight("u") * np.maximum(np.diff(z) / s.slot_s, 0.0).sum() <= budget:
+        if physics.propulsion_power_vertical(np.diff(z) / s.slot_s, weight=s.weight("u")).sum() <= budget:
             return z
     return line.copy()
