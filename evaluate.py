@@ -28,8 +28,7 @@ import sys
 from pathlib import Path
 
 from uav_secure_env import Plan, score_plan
-from uav_secure_env.cli import (ArgumentParser, check_outputs, load_scenario, path_arg, print_json, run_cli,
-                                seed_arg)
+from uav_secure_env.cli import ArgumentParser, load_scenario, path_arg, print_json, run_cli, seed_arg
 
 SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
 
@@ -72,10 +71,14 @@ def report_main(argv: list[str]) -> int:
     parser.add_argument("--seed", type=seed_arg, default=0, help="reset seed of every episode (default: 0)")
     parser.add_argument("--animate", action="store_true",
                         help="write a GIF per policy and scenario into OUT/animations (U, J, E, GDs, P slot by slot)")
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if "score" in args.policies:
+        parser.error("`score` is a subcommand and comes first (python evaluate.py score --plan P.json); a folder "
+                     "named score is ./score")
+    if unknown:
+        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     from agents.agent import is_partial_folder
-    from agents.report import (REPORT_FILES, distinct_names, ranked, resolve_policy, slug, worst_violation_text,
-                               write_report)
+    from agents.report import distinct_names, ranked, resolve_policy, slug, worst_violation_text, write_report
 
     names = args.policies
     if not names:  # the shipped agents, skipping the temporary folders of an unfinished save
@@ -83,14 +86,11 @@ def report_main(argv: list[str]) -> int:
                          if (p / "model.zip").is_file() and not is_partial_folder(p))
         names = shipped + ["bcd"]
     specs = distinct_names([resolve_policy(name) for name in names])
-    check_outputs({"--out": args.out, **{f"--out ({name})": str(Path(args.out) / name) for name in REPORT_FILES}},
-                  {**{f"POLICY {s.folder}": str(s.folder) for s in specs if s.folder is not None},
-                   **{f"--scenario {p}": p for p in args.scenario or []},
-                   "--suite": args.suite if args.suite and Path(args.suite).exists() else None})
     tags = [Path(p).stem for p in args.scenario or []]
     if len({slug(t) for t in tags}) != len(tags):  # the output folders and figures are named by the slug
         raise ValueError(f"--scenario: the report names each scenario's outputs by its file name (spaces and "
                          f"punctuation as _), so those must differ; got {args.scenario}")
+    inputs = {f"--scenario {p}": p for p in args.scenario or []}
     scenarios = {Path(p).stem: load_scenario(p) for p in args.scenario or []}
     if args.suite is not None:
         from uav_secure_env.suites import load_suite
@@ -100,10 +100,12 @@ def report_main(argv: list[str]) -> int:
         if clash:
             raise ValueError(f"--scenario: {clash} also name scenarios of suite {suite.name}; rename the files")
         scenarios.update(suite.scenarios)
+        inputs.update(suite.inputs())
     if not scenarios:
         scenarios = {"default": load_scenario(None)}
     figures = args.figures == "all" or (args.figures == "auto" and len(scenarios) <= 8)
-    metrics = write_report(args.out, scenarios, specs, seed=args.seed, figures=figures, animate=args.animate)
+    metrics = write_report(args.out, scenarios, specs, seed=args.seed, figures=figures, animate=args.animate,
+                           inputs=inputs)
     if len(metrics) <= 8:
         for tag, data in metrics.items():
             bcd = "failed" if data["bcd_asse"] is None else f"{data['bcd_asse']:.4f} bps/Hz"

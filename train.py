@@ -42,6 +42,7 @@ import dataclasses
 import faulthandler
 import io
 import json
+import shutil
 import signal
 import sys
 import time
@@ -69,12 +70,14 @@ from agents.agent import (NORMALIZED_KEY, SCENARIO_FILE, VECNORMALIZE_FILE, Agen
                           load_vec_normalize, read_agent_folder, save_agent)
 from agents.callbacks import BCDEvalCallback, SuiteEvalCallback  # noqa: E402
 from agents.config import PPOConfig, SACConfig, config_for  # noqa: E402
+from agents.config_file import read_config_file  # noqa: E402
 from agents.factory import make_vec_env  # noqa: E402
 from agents.report import resolve_policy, summarize_policies, summary_table, write_report  # noqa: E402
 from solvers import solve  # noqa: E402
 from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer  # noqa: E402
 from uav_secure_env.cli import load_scenario, run_cli  # noqa: E402
-from uav_secure_env.suites import held_out_fingerprints, load_suite  # noqa: E402
+from uav_secure_env.outputs import OutputError, claim_folder, folder_kind  # noqa: E402
+from uav_secure_env.suites import held_out_fingerprints, shipped_suite  # noqa: E402
 from uav_secure_env.scenario import atomic_write_text  # noqa: E402
 
 if __name__ == "__main__":
@@ -118,7 +121,8 @@ class Args:
     ray: str | None = None
     """with --seeds: the seeds as Ray tasks of one CPU, on the cluster at ADDRESS (a bare --ray: a local one)"""
     force: bool = False
-    """with --seeds: retrain the seeds whose run folder already holds a finished summary.json (else read)"""
+    """replace the run that --out already holds (else an error); with --seeds: retrain the seeds whose run folder
+    holds a finished run (else read)"""
     ppo: PPOConfig = PPOConfig()
     """PPO's hyperparameters (agents.config.PPOConfig)"""
     sac: SACConfig = SACConfig()
@@ -187,51 +191,6 @@ def _config_path(argv: list[str]) -> str | None:
     return None
 
 
-def _config_file(path: str) -> dict:
-    """The settings in a ``--config`` file, as ``{field: value, section: {field: value}}``.
-
-    JSON, or YAML by the ``.yaml``/``.yml`` suffix (PyYAML). A run's settings.json (with ``config`` and
-    ``env_config``) is read as the run's settings, less the keys that only record it (``_RECORDED_ONLY``). An
-    unknown key is an error naming it."""
-    if not path.strip():
-        raise ValueError("--config: must be a path, got an empty string")
-    text = Path(path).read_text()
-    if Path(path).suffix.lower() in (".yaml", ".yml"):
-        try:
-            import yaml
-        except ImportError:
-            raise ValueError(f"--config {path}: a YAML file needs PyYAML (pip install pyyaml); or write it as JSON") \
-                from None
-        data = yaml.safe_load(text)
-    else:
-        try:
-            data = json.loads(text)
-        except ValueError as exc:
-            raise ValueError(f"--config {path}: not valid JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"--config {path}: expected an object of settings, got {type(data).__name__}")
-    if "env_config" in data or isinstance(data.get("config"), dict):  # a run's settings.json
-        data = {k: v for k, v in data.items() if k not in _RECORDED_ONLY}
-        algo = data.get("algo", "ppo")
-        if "config" in data:
-            data[algo if algo in ("ppo", "sac") else "ppo"] = data.pop("config")
-        if "env_config" in data:
-            data["env"] = data.pop("env_config")
-    known = {f.name for f in dataclasses.fields(Args)} - {"config"}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ValueError(f"--config {path}: unknown settings {unknown}; valid ones are {sorted(known)}")
-    for section in _SECTIONS:
-        value = data.get(section, {})
-        if not isinstance(value, dict):
-            raise ValueError(f"--config {path}: {section} must be an object of settings, got {type(value).__name__}")
-        names = {f.name for f in dataclasses.fields(getattr(Args, section))}
-        wrong = sorted(set(value) - names)
-        if wrong:
-            raise ValueError(f"--config {path}: unknown {section} settings {wrong}; valid ones are {sorted(names)}")
-    return data
-
-
 def _with_values(base: Args, values: dict) -> Args:
     """``base`` with ``values`` (``{field: value, section: {field: value}}``), each section validated."""
     changes = {k: v for k, v in values.items() if k not in _SECTIONS}
@@ -283,8 +242,11 @@ def parse(argv: list[str] | None = None) -> tuple[Args, set[str]]:
     defaults, given = Args(), set()
     config = _config_path(argv)
     if config is not None:
-        values = _config_file(config)
-        defaults, given = _with_values(defaults, values), _paths(values)
+        values = read_config_file(config, Args, _SECTIONS, _RECORDED_ONLY)
+        try:
+            defaults, given = _with_values(defaults, values), _paths(values)
+        except ValueError as exc:  # a section's range (ppo.gamma, env.it_penalty, ...): named with the file
+            raise ValueError(f"--config {config}: {exc}") from None
     captured = io.StringIO()
     try:
         with contextlib.redirect_stderr(captured):
@@ -351,12 +313,11 @@ def run_settings(args: Args) -> dict:
 
 
 def _check_seeds(args: Args, given: set[str], flags: set[str]) -> None:
-    """--seeds: distinct integers >= 0, not with --seed or --resume (``flags``: on the command line); --ray and
-    --force only with it (``given``: also in a --config file)."""
+    """--seeds: distinct integers >= 0, not with --seed or --resume (``flags``: on the command line); --ray only with
+    it (``given``: also in a --config file)."""
     if args.seeds is None:
-        for name in ("ray", "force"):
-            if name in given:
-                raise ValueError(f"--{name}: only with --seeds (several runs)")
+        if "ray" in given:
+            raise ValueError("--ray: only with --seeds (several runs)")
         return
     seeds = args.seeds
     if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
@@ -364,6 +325,36 @@ def _check_seeds(args: Args, given: set[str], flags: set[str]) -> None:
     for name in ("seed", "resume"):
         if name in flags:
             raise ValueError(f"--seeds: not with --{name} (each seed is a fresh run; resume one run by its folder)")
+
+
+def prepare_run_folder(run_dir: Path, args: Args) -> Path:
+    """The run folder, ready for this run: a folder holds the files of one run only.
+
+    A run resumed from its own checkpoint (``--resume`` inside ``--out``) continues in place; its earlier
+    ``summary.json`` and ``report.md``, which a finished run leaves and ``--seeds`` reads, are removed until the run
+    finishes again. Any other run needs a new folder, one that holds nothing but the run's own input files, or one
+    holding a run that ``--force`` replaces whole; the folder is never one of the run's inputs and never another
+    kind of output (:func:`uav_secure_env.outputs.claim_folder`)."""
+    own = args.resume is not None and _resolved(args.resume).is_relative_to(_resolved(run_dir))
+    inputs = {"--config": args.config} if own else {"--config": args.config, "--resume": args.resume,
+                                                   "--scenario": args.scenario}
+    claim_folder(run_dir, "training run", inputs=inputs, replace=False)
+    if own:
+        for name in ("summary.json", "report.md"):
+            (run_dir / name).unlink(missing_ok=True)
+    elif folder_kind(run_dir) == "training run":
+        state = "a finished" if (run_dir / "summary.json").is_file() else "an unfinished"
+        if not args.force:
+            raise OutputError(f"--out {run_dir}: holds {state} training run; continue it with --resume "
+                              f"{run_dir / 'checkpoints' / 'latest'}, replace it with --force, or choose another --out")
+        claim_folder(run_dir, "training run", inputs=inputs)  # replaced whole: it may hold no input
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    return run_dir
+
+
+def _resolved(path: str | Path) -> Path:
+    return Path(path).expanduser().resolve()
 
 
 def _resume_source(path: str) -> tuple[Path, dict]:
@@ -534,14 +525,13 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError("--randomize: trains over ScenarioRandomizer() around the paper's default scenario; "
                          "leave --scenario out")
     kind = ("general-" if args.randomize else "") + ("quick-" if args.quick else "")  # never over a full run's
-    run_dir = Path(args.out or f"runs/{args.algo}-{kind}seed{args.seed}")
-    run_dir.mkdir(parents=True, exist_ok=True)
+    run_dir = prepare_run_folder(Path(args.out or f"runs/{args.algo}-{kind}seed{args.seed}"), args)
     env_config = args.env
     settings = run_settings(args)
     randomizer, suite, bcd_val = None, None, {}
     if args.randomize:
         randomizer = ScenarioRandomizer(exclude=held_out_fingerprints())  # never a test-suite scenario
-        suite = load_suite("val")
+        suite = shipped_suite("val")
         bcd_val = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # shipped with the suite
         print(f"training {args.algo.upper()} over the scenario distribution for {args.total_timesteps:,} steps, "
               f"graded on suite val ({len(bcd_val)} scenarios, BCD mean ASSE "

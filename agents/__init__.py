@@ -9,7 +9,6 @@ either kind.
 
 from .agent import AgentError, TrainedAgent, save_agent
 from .config import ALGORITHMS, PPOConfig, SACConfig, config_for
-from .ensemble import EnsembleAgent, load_agent
 from .evaluation import Episode, play
 from .fast_policy import FastPolicy
 from .factory import VECTORIZATIONS, make_env, make_vec_env
@@ -17,3 +16,13 @@ from .sb3_vector import SB3VectorEnv
 
 __all__ = ["ALGORITHMS", "AgentError", "EnsembleAgent", "Episode", "FastPolicy", "PPOConfig", "SACConfig", "SB3VectorEnv",
            "TrainedAgent", "VECTORIZATIONS", "config_for", "load_agent", "make_env", "make_vec_env", "play", "save_agent"]
+
+
+def __getattr__(name: str):
+    """``EnsembleAgent`` and ``load_agent`` load :mod:`agents.ensemble` when first asked for, so that ``python -m
+    agents.ensemble`` runs a module the package has not imported already (runpy warns otherwise)."""
+    if name in ("EnsembleAgent", "load_agent"):
+        from . import ensemble
+
+        return getattr(ensemble, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

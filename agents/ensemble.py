@@ -25,6 +25,7 @@ writes such a folder from five runs' ``best/`` (``models/ppo-general`` was writt
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import shutil
@@ -36,10 +37,12 @@ import numpy as np
 import torch
 
 from uav_secure_env import EnvConfig
+from uav_secure_env.cli import ArgumentParser, path_arg
+from uav_secure_env.outputs import written_whole
 from uav_secure_env.scenario import atomic_write_text
 
 from .agent import (MODEL_FILE, NORMALIZATION_FILE, SCENARIO_FILE, SETTINGS_FILE, VECNORMALIZE_FILE, AgentError,
-                    TrainedAgent, read_json)
+                    TrainedAgent, agent_source, read_json)
 from .fast_policy import BACKENDS, FastPolicy
 
 __all__ = ["ENSEMBLE_FILE", "EnsembleAgent", "is_ensemble", "load_agent", "save_ensemble"]
@@ -179,34 +182,47 @@ class EnsembleAgent:
 def save_ensemble(folder: str | os.PathLike, members: list[str | os.PathLike],
                   names: list[str] | None = None) -> Path:
     """Write an ensemble folder: a copy of each member agent folder (``names``, default ``seed<S>`` from each
-    member's settings, else ``member<i>``) and ``ensemble.json``; the ensemble is loaded back as a check."""
-    folder = Path(folder)
-    agents = [TrainedAgent.load(m) for m in members]
-    EnsembleAgent(agents)  # the members are compatible
+    member's settings, else ``member<i>``) and ``ensemble.json``.
+
+    The members must be distinct agents (no folder given twice, no two with the same ``model.zip``) that an ensemble
+    can batch (one K, one environment configuration, layers of the same sizes). The folder is written whole
+    (:func:`uav_secure_env.outputs.written_whole`): it is never one of the members or holds one, it replaces an
+    earlier ensemble there only once it is complete and loaded back with its layers stacked, and it never replaces
+    another kind of output.
+    """
+    folder, paths = Path(folder), [Path(m) for m in members]
+    sources = [agent_source(m) for m in paths]
+    seen: dict[str, Path] = {}
+    for member, src in zip(paths, sources):
+        digest = hashlib.sha256((src / MODEL_FILE).read_bytes()).hexdigest()
+        if digest in seen:
+            same = "is given twice" if seen[digest].resolve() == member.resolve() else f"is the same agent as " \
+                f"{seen[digest]} (the same {MODEL_FILE})"
+            raise AgentError(f"ensemble member {member}: {same}; each member plays once")
+        seen[digest] = member
+    agents = [TrainedAgent.load(m) for m in paths]
+    EnsembleAgent(agents)._stacked()  # the members are compatible, their layers too
     if names is None:
         seeds = [a.settings.get("seed") for a in agents]
         names = [f"seed{s}" for s in seeds] if len(set(seeds)) == len(seeds) and None not in seeds else \
             [f"member{i}" for i in range(len(agents))]
-    folder.mkdir(parents=True, exist_ok=True)
-    for member, name in zip(map(Path, members), names):
-        dst = folder / name
-        if member.resolve() == dst.resolve():  # already in place
-            continue
-        dst.mkdir(exist_ok=True)
-        for file in _MEMBER_FILES:
-            if (member / file).is_file():
-                shutil.copyfile(member / file, dst / file)
-    atomic_write_text(folder / ENSEMBLE_FILE, json.dumps({"members": names, "combine": "mean",
-                                                          "sources": [str(m) for m in members]}, indent=2) + "\n")
-    EnsembleAgent.load(folder)
+    with written_whole(folder, "ensemble", inputs={f"member {m}": m for m in paths}) as tmp:
+        for src, name in zip(sources, names):
+            (tmp / name).mkdir()
+            for file in _MEMBER_FILES:
+                if (src / file).is_file():
+                    shutil.copyfile(src / file, tmp / name / file)
+        atomic_write_text(tmp / ENSEMBLE_FILE, json.dumps({"members": names, "combine": "mean",
+                                                           "sources": [str(m) for m in paths]}, indent=2) + "\n")
+        EnsembleAgent.load(tmp)._stacked()  # loaded back as a check
     return folder
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m agents.ensemble", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("out", help="the ensemble folder to write")
-    parser.add_argument("members", nargs="+", help="agent folders (e.g. each seed's best/)")
+    parser = ArgumentParser(prog="python -m agents.ensemble", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("out", type=path_arg, help="the ensemble folder to write (not one of the members)")
+    parser.add_argument("members", type=path_arg, nargs="+", help="agent folders (e.g. each seed's best/)")
     args = parser.parse_args(argv)
     folder = save_ensemble(args.out, args.members)
     print(f"wrote {folder / ENSEMBLE_FILE} with {len(args.members)} members")

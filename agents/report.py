@@ -16,7 +16,6 @@ the other policies of that scenario are reported without a ratio to BCD; it neve
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import dataclasses
 import json
@@ -24,6 +23,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any, Callable
 
 import numpy as np
@@ -31,6 +31,7 @@ import numpy as np
 from uav_secure_env import PlanPolicy, Scenario, straight_line_plan
 from uav_secure_env.policies import tour_plan
 from uav_secure_env.provenance import provenance
+from uav_secure_env.outputs import written_whole
 from uav_secure_env.scenario import atomic_write_text
 
 from .agent import TrainedAgent, is_partial_folder
@@ -41,7 +42,7 @@ from .figures import save_figure, scenario_figures, suite_figure
 
 __all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies",
            "summary_table", "ranked", "ranked_overall", "violations", "describe_violation", "SOLVER_POLICIES",
-           "NAMED_POLICIES", "NAMED_PREFIX", "POLICY_DESCRIPTIONS", "LOCK_FILE", "REPORT_FILES",
+           "NAMED_POLICIES", "NAMED_PREFIX", "POLICY_DESCRIPTIONS", "REPORT_FILES",
            "worst_violation_text"]
 
 SOLVER_POLICIES = ("bcd", "fuoj", "ujnp", "uj2d")
@@ -418,71 +419,29 @@ def _provenance_section(info: dict[str, Any]) -> str:
                       "last digits between machines: bit-exact figures are a same-machine, same-build promise only."])
 
 
-#: the file that marks a report folder being written (it holds the writer's process id)
-LOCK_FILE = ".writing.lock"
-
 #: the files write_report writes at the top of its folder (besides figures, plans/ and animations/)
 REPORT_FILES = ("report.md", "metrics.json", "summary.json", "provenance.json")
 
 
-@contextlib.contextmanager
-def _writing(out: Path):
-    """Hold ``out`` for one writer: a second run on the same folder is refused while the first is alive (a lock
-    left by a killed run, whose process is gone, is taken over), so two reports never mix in one folder."""
-    lock = out / LOCK_FILE
-    mine = out / f"{LOCK_FILE}.{os.getpid()}"
-    mine.write_text(str(os.getpid()))  # the lock appears with its pid in it (a hard link), never empty
-    try:
-        for _ in range(2):
-            try:
-                os.link(mine, lock)
-                break
-            except FileExistsError:
-                try:
-                    pid = int(lock.read_text().strip())
-                except (OSError, ValueError):
-                    pid = 0
-                if pid and pid != os.getpid() and _alive(pid):
-                    raise ValueError(f"--out {out}: another run (process {pid}) is writing a report there; wait for "
-                                     f"it or choose another --out") from None
-                lock.unlink(missing_ok=True)  # stale: its writer is gone
-        else:
-            raise ValueError(f"--out {out}: could not take {LOCK_FILE} (another run keeps taking it)")
-    finally:
-        mine.unlink(missing_ok=True)
-    try:
-        yield
-    finally:
-        lock.unlink(missing_ok=True)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # someone else's live process
-        return True
-    return True
-
-
 def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: list[PolicySpec],
-                 seed: int = 0, figures: bool = True, animate: bool = False) -> dict[str, Any]:
+                 seed: int = 0, figures: bool = True, animate: bool = False,
+                 inputs: Mapping[str, str | os.PathLike | None] | None = None) -> dict[str, Any]:
     """Evaluate every policy on every scenario and write the report folder; returns the metrics.
 
     ``figures=False`` skips the per-scenario figures (for suites of many scenarios; the figure of the ratios'
     distribution over several scenarios is always drawn); ``animate`` writes a GIF per policy and scenario
-    into ``animations/``. One run writes a folder at a time (``.writing.lock``; a second is refused).
+    into ``animations/``. The folder is written whole (:func:`uav_secure_env.outputs.written_whole`): it replaces
+    an earlier report there only once complete, is never an input (the agents' folders, ``inputs``: the caller's
+    scenario files and suite) and never another kind of output; a second run writing it at once is refused.
     """
     for spec in specs:  # before any work: an agent plays only scenarios with the K it was trained for
         for tag, scenario in scenarios.items():
             if spec.n_gds is not None and spec.n_gds != scenario.n_gds:
                 raise ValueError(f"policy {spec.folder or spec.name}: trained for K = {spec.n_gds} GDs, scenario "
                                  f"{tag} has K = {scenario.n_gds}; an agent plays only scenarios with its K")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    with _writing(out):
-        return _write_report(out, scenarios, specs, seed, figures, animate)
+    inputs = {**{f"POLICY {s.folder}": s.folder for s in specs if s.folder is not None}, **(inputs or {})}
+    with written_whole(out, "report", inputs=inputs) as tmp:
+        return _write_report(tmp, scenarios, specs, seed, figures, animate)
 
 
 def _write_report(out: Path, scenarios: dict[str, Scenario], specs: list[PolicySpec], seed: int, figures: bool,

@@ -41,6 +41,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import importlib.util
+import io
 import json
 import os
 import platform
@@ -53,7 +54,9 @@ from pathlib import Path
 
 import numpy as np
 
-from uav_secure_env.scenario import atomic_write_text
+from uav_secure_env.cluster import start_ray
+from uav_secure_env.outputs import claim_folder
+from uav_secure_env.scenario import atomic_write_text, read_json, read_text
 
 from .evaluation import SuiteGrade
 from .stats import summarize, summarize_tasks
@@ -129,6 +132,8 @@ def train_seeds(seeds: Sequence[int], flags: Sequence[str], out: Path, settings:
     default; those of ``_NOT_COMPARED`` do not count), else it is an error (ValueError).
     """
     out = Path(out)
+    inputs = {"--config": settings.get("config"), "--scenario": settings.get("scenario")}
+    claim_folder(out, "set of seeds", inputs=inputs, replace=False)
     name = run_name(str(settings["algo"]), bool(settings["randomize"]))
     runs = {s: out / f"{name}-seed{s}" for s in seeds}
     todo = []
@@ -141,10 +146,13 @@ def train_seeds(seeds: Sequence[int], flags: Sequence[str], out: Path, settings:
                                  "--out, or --force to retrain it")
             print(f"seed {seed}: finished run in {run} (read, not retrained; --force retrains)", flush=True)
         else:
+            claim_folder(run, "training run", inputs=inputs)  # retrained whole: never over an input
             todo.append(seed)
+    started = start_ray(ray_address) if use_ray and todo else False  # before anything is written: one line, no hang
     out.mkdir(parents=True, exist_ok=True)
-    jobs = {s: ([sys.executable, str(TRAIN_SCRIPT), "--seed", str(s), "--out", str(runs[s]), *flags],
-                out / f"{runs[s].name}.log") for s in todo}
+    # a seed trained anew replaces its folder's unfinished or --force'd run whole (train.py --force)
+    jobs = {s: ([sys.executable, str(TRAIN_SCRIPT), "--seed", str(s), "--out", str(runs[s]), *flags,
+                 *(["--force"] if runs[s].exists() else [])], out / f"{runs[s].name}.log") for s in todo}
     if todo:
         where = ("on Ray" + (f" at {ray_address}" if ray_address else " (a local instance)")) if use_ray else \
             "one after the other"
@@ -152,7 +160,7 @@ def train_seeds(seeds: Sequence[int], flags: Sequence[str], out: Path, settings:
               f"-> {out}/{name}-seedS (logs {out}/{name}-seedS.log)", flush=True)
     failed: dict[int, str] = {}
     try:
-        failed = (_run_ray if use_ray else _run_serial)(jobs, ray_address)
+        failed = _run_ray(jobs, started) if use_ray else _run_serial(jobs)
     except KeyboardInterrupt:
         print(f"\ninterrupted: an unfinished seed saved its checkpoint in {out}/{name}-seedS/checkpoints/latest; "
               "finish it with `python train.py --resume THAT_FOLDER`, then rerun this command to aggregate (finished "
@@ -171,12 +179,49 @@ def train_seeds(seeds: Sequence[int], flags: Sequence[str], out: Path, settings:
 
 
 def _finished(run: Path) -> dict | None:
-    """The run's summary.json if it is a finished one (written at the end of a training), else None."""
-    try:
-        data = json.loads((run / SUMMARY).read_text())
-    except (OSError, ValueError):
+    """The run's summary.json if it is a finished one (written at the end of a training), else None (no summary.json:
+    an unfinished run). A summary.json that is damaged (unreadable, or without a field the aggregate reads) is an
+    error naming the file and the field, never a run retrained over."""
+    path = run / SUMMARY
+    if not path.exists():
         return None
-    return data if isinstance(data, dict) and "best" in data.get("policies", {}) else None
+    data = read_json(path, "run summary")
+    missing = _summary_gap(data)
+    if missing:
+        raise ValueError(f"--seeds: run summary file {path}: damaged ({missing}); remove it to train the seed anew, "
+                         "or pass --force to retrain every seed")
+    return data
+
+
+_NUMBER, _OPTIONAL_NUMBER, _FLAG = (int, float), (int, float, type(None)), (bool, int)
+#: The fields of a finished run's summary.json that :func:`aggregate` reads, by the kind of run, and their types.
+_SUMMARY_FIELDS = {
+    "scenario": {"best": {"asse": _NUMBER, "feasible": _FLAG, "violations": dict},
+                 "final": {"asse": _NUMBER, "feasible": _FLAG, "violations": dict}, "bcd": {"asse": _NUMBER}},
+    "suite": {"best": {"feasible": _FLAG, "score": _OPTIONAL_NUMBER, "mean_ratio_feasible": _OPTIONAL_NUMBER,
+                       "ratios": dict, "feasible_by_scenario": dict},
+              "final": {"feasible": _FLAG, "score": _OPTIONAL_NUMBER, "mean_ratio_feasible": _OPTIONAL_NUMBER}},
+}
+
+
+def _summary_gap(data) -> str | None:
+    """The first field :func:`aggregate` reads that a run's summary.json lacks or holds with the wrong type, or None."""
+    if not isinstance(data, dict):
+        return f"expected a JSON object, got {type(data).__name__}"
+    top = {"args": dict, "train_s": _NUMBER, "policies": dict}
+    for key, kind in top.items():
+        if not isinstance(data.get(key), kind):
+            return f"{key} missing or of the wrong type"
+    if not isinstance(data["args"].get("total_timesteps"), int):
+        return "args.total_timesteps missing or not an integer"
+    for policy, fields in _SUMMARY_FIELDS["suite" if "suite" in data else "scenario"].items():
+        values = data["policies"].get(policy)
+        if not isinstance(values, dict):
+            return f"policies.{policy} missing"
+        for key, kind in fields.items():
+            if key not in values or not isinstance(values[key], kind):
+                return f"policies.{policy}.{key} missing or of the wrong type"
+    return None
 
 
 def _mismatch(there: Mapping, here: Mapping, defaults: Mapping) -> str | None:
@@ -196,7 +241,7 @@ def _mismatch(there: Mapping, here: Mapping, defaults: Mapping) -> str | None:
     return "; ".join(wrong) or None
 
 
-def _run_serial(jobs: Mapping[int, tuple[list[str], Path]], _address: str | None) -> dict[int, str]:
+def _run_serial(jobs: Mapping[int, tuple[list[str], Path]]) -> dict[int, str]:
     """Run each seed's training in turn in a subprocess; the failed seeds and why. SIGTERM ends it as Ctrl-C does."""
     failed = {}
     previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
@@ -253,20 +298,11 @@ def _ray_job(cmd: list[str], log: str, cwd: str) -> int:
     return _run_logged(cmd, Path(log))
 
 
-def _run_ray(jobs: Mapping[int, tuple[list[str], Path]], address: str | None) -> dict[int, str]:
-    """Run each seed's training as a Ray task of one CPU; the failed seeds and why (as solvers.sweep does)."""
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--ray: Ray is not installed; pip install -e '.[ray]'") from None
-    if not jobs:
-        return {}
-    started = not ray.is_initialized()
-    if started:
-        if address:
-            ray.init(address=address)
-        else:
-            ray.init()
+def _run_ray(jobs: Mapping[int, tuple[list[str], Path]], started: bool) -> dict[int, str]:
+    """Run each seed's training as a Ray task of one CPU on the session :func:`train_seeds` connected (``started``:
+    this command started it and shuts it down); the failed seeds and why (as solvers.sweep does)."""
+    import ray
+
     failed: dict[int, str] = {}
     try:
         remote = ray.remote(num_cpus=1, max_retries=0, runtime_env={"env_vars": _ONE_THREAD})(_ray_job)
@@ -337,7 +373,10 @@ def aggregate(out: Path, runs: Mapping[int, Path], *, command: str = "python tra
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     failed = dict(failed or {})
-    summaries = {s: json.loads((Path(run) / SUMMARY).read_text()) for s, run in sorted(runs.items())}
+    summaries = {s: _finished(Path(run)) for s, run in sorted(runs.items())}
+    unfinished = sorted(s for s, d in summaries.items() if d is None)
+    if unfinished:
+        raise ValueError(f"aggregate: no {SUMMARY} in the run folders of seed(s) {unfinished}")
     if not summaries:
         raise ValueError("aggregate: no finished run")
     kinds = {"suite" in d for d in summaries.values()}
@@ -483,12 +522,12 @@ def held_out_grades(runs: Mapping[int, Path], suite_name: str) -> tuple[list[str
     feasible count, the mean ratio over the feasible plans, the worst, the score (0 for an infeasible plan) and
     the decision time; then the IQM of the (seed, scenario) scores with its stratified bootstrap 95 % CI."""
     from solvers import solve
-    from uav_secure_env.suites import load_suite
+    from uav_secure_env.suites import shipped_suite
 
     from .agent import TrainedAgent
     from .evaluation import grade_on_suite
 
-    suite = load_suite(suite_name)
+    suite = shipped_suite(suite_name)
     bcd = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # the suite's shipped results
     ids = sorted(bcd)
     n = len(ids)
@@ -521,15 +560,13 @@ def held_out_grades(runs: Mapping[int, Path], suite_name: str) -> tuple[list[str
 def _curve(run: Path, value: Callable[[dict], float]) -> tuple[np.ndarray, np.ndarray]:
     """The run's learning curve (steps, value); of several rows at one step count the last (a resumed run's)."""
     points: dict[int, float] = {}
-    try:
-        with open(run / "learning_curve.csv", newline="") as fh:
-            for row in csv.DictReader(fh):
-                try:
-                    points[int(row["timesteps"])] = value(row)
-                except (KeyError, TypeError, ValueError):
-                    continue
-    except OSError:
-        pass
+    path = run / "learning_curve.csv"
+    text = read_text(path, "learning curve") if path.exists() else ""
+    for row in csv.DictReader(io.StringIO(text, newline="")):
+        try:
+            points[int(row["timesteps"])] = value(row)
+        except (KeyError, TypeError, ValueError):
+            continue
     steps = np.array(sorted(points), dtype=float)
     return steps, np.array([points[int(s)] for s in steps], dtype=float)
 

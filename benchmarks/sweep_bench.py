@@ -30,14 +30,14 @@ import numpy as np  # noqa: E402
 from solvers import SolverSettings  # noqa: E402
 from solvers.sweep import Outcome, Task, solve_many  # noqa: E402
 from uav_secure_env import Scenario, ScenarioRandomizer  # noqa: E402
-from uav_secure_env.suites import available_suites, load_suite  # noqa: E402
+from uav_secure_env.suites import available_suites, shipped_suite  # noqa: E402
 from machine import describe  # noqa: E402  (benchmarks/machine.py)
 
 
 def scenarios(n: int) -> tuple[str, dict[str, Scenario]]:
     """Where the scenarios come from (a line) and ``n`` of them by id."""
     if "test" in available_suites():
-        suite = load_suite("test")
+        suite = shipped_suite("test")
         return f"the shipped suite test (version {suite.version})", dict(list(suite.scenarios.items())[:n])
     base, randomizer = Scenario.paper_default(), ScenarioRandomizer()
     drawn = {f"seed{seed}": randomizer.sample(base, np.random.default_rng(seed)) for seed in range(n)}

@@ -63,6 +63,8 @@ from solvers import SCHEMES, SolveResult, SolverSettings, cache_key, default_cac
 from solvers.sweep import Outcome, solve_many
 from uav_secure_env import Scenario, ScenarioError, score_plan
 from uav_secure_env.rendering import draw_scene
+from uav_secure_env.cli import ArgumentParser, positive_int_arg, run_cli
+from uav_secure_env.outputs import claim_folder, written_whole
 from uav_secure_env.scenario import atomic_write_text
 
 # ---------------------------------------------------------------------------------------------- what to run
@@ -674,13 +676,6 @@ def run_summary(run: Run) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------- main
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
 def _non_negative_float(text: str) -> float:
     value = float(text)
     if not value >= 0:
@@ -689,20 +684,20 @@ def _non_negative_float(text: str) -> float:
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python scripts/reproduce_paper.py", description=__doc__,
+    parser = ArgumentParser(prog="python scripts/reproduce_paper.py", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("runs/paper"), metavar="DIR",
                         help="output folder for the PNGs, paper_numbers.md and results.json (default: runs/paper)")
     parser.add_argument("--quick", action="store_true",
                         help="default scenario and about one variant per sweep, 2 iterations per solve (~1 min)")
-    parser.add_argument("--jobs", type=_positive_int, default=2, metavar="N",
+    parser.add_argument("--jobs", type=positive_int_arg, default=2, metavar="N",
                         help="worker processes for the independent solves (default: 2; 1 solves in this process)")
     parser.add_argument("--no-cache", action="store_true", help="solve everything again; neither read nor write "
                         "the result cache")
     parser.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
                         help="result cache folder (default: solvers.default_cache_dir(), i.e. $UAV_SECURE_ENV_CACHE "
                              "or ~/.cache/uav-secure-env/bcd)")
-    parser.add_argument("--max-iterations", type=_positive_int, default=None, metavar="M",
+    parser.add_argument("--max-iterations", type=positive_int_arg, default=None, metavar="M",
                         help="outer iterations of Algorithm 1 per solve (default: 40, or 2 with --quick)")
     parser.add_argument("--epsilon", type=_non_negative_float, default=SolverSettings.epsilon,
                         help=f"relative-gain stopping threshold (default: {SolverSettings.epsilon:g})")
@@ -714,8 +709,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     started = time.perf_counter()
     max_iterations = args.max_iterations or (2 if args.quick else SolverSettings.max_iterations)
     cache_dir = Path(args.cache_dir) if args.cache_dir is not None else default_cache_dir()
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out: Path = claim_folder(args.out, "paper reproduction", inputs={"--cache-dir": cache_dir})  # before the solves
 
     def settings(scheme: str) -> SolverSettings:
         return SolverSettings(scheme=scheme, max_iterations=max_iterations, epsilon=args.epsilon)
@@ -738,46 +732,49 @@ def main(argv: Sequence[str] | None = None) -> int:
     solve_wall = time.perf_counter() - started
     print(f"solves done after {solve_wall:.1f} s; drawing", flush=True)
 
-    figures: dict[str, Any] = {}
-    default_runs = {scheme: runner.get((), scheme) for scheme in SCHEMES}
-    paper_default = {"proposed": 6.252}
-    figures["fig2a_convergence_schemes"] = figure_convergence(
-        out / "fig2a_convergence_schemes.png", "Fig. 2a: ASSE versus iteration, four schemes (default scenario)",
-        [(SCHEME_LABEL[s], r, *SCHEME_STYLE[s], paper_default.get(s)) for s, r in default_runs.items()],
-        [f"{SCHEME_LABEL[s]}: {r.describe()}" for s, r in default_runs.items() if not r.ok])
-    paper_of = {pn.changes: pn.paper for pn in plan.paper_numbers}
-    for name, title, variants in (
-            ("fig2b_convergence_u_budget", "Fig. 2b: proposed scheme, varying U's propulsion budgets", plan.u_budget),
-            ("fig2c_convergence_gamma", "Fig. 2c: proposed scheme, varying the IT threshold $\\Gamma$", plan.gamma),
-            ("fig2d_convergence_duration", "Fig. 2d: proposed scheme, varying the flight duration T",
-             plan.duration)):
-        pairs = _variant_runs(variants, runner)
-        curves = []
-        for i, (v, run) in enumerate(pairs):
-            paper = paper_of.get(v.changes) if name != "fig2d_convergence_duration" else None
-            if name == "fig2c_convergence_gamma" and v.changes == ():
-                paper = paper_of.get((("gamma_db", -105.0),))
-            curves.append((v.label, run, VARIANT_COLORS[i % len(VARIANT_COLORS)], "os^vD"[i % 5], paper))
-        figures[name] = figure_convergence(out / f"{name}.png", title, curves, _skipped_notes(pairs))
-    figures["fig3_trajectories_schemes"] = figure_trajectories_schemes(out / "fig3_trajectories_schemes.png",
-                                                                       default_runs)
-    figures["fig4_power_sse"] = figure_power_sse(out / "fig4_power_sse.png", default_runs)
-    figures["fig5_u_budget_trajectories"] = figure_u_budget(out / "fig5_u_budget_trajectories.png",
-                                                            _variant_runs(plan.u_budget, runner))
-    figures["fig6_jammer_gamma"] = figure_gamma(out / "fig6_jammer_gamma.png", _variant_runs(plan.gamma, runner))
-    for sw in plan.sweeps:
-        figures[sw.name] = figure_sweep(out / f"{sw.name}.png", sw, sweep_values[sw.name], runner)
+    with written_whole(out, "paper reproduction", inputs={"--cache-dir": cache_dir}) as tmp:  # all or nothing
+        figures: dict[str, Any] = {}
+        default_runs = {scheme: runner.get((), scheme) for scheme in SCHEMES}
+        paper_default = {"proposed": 6.252}
+        figures["fig2a_convergence_schemes"] = figure_convergence(
+            tmp / "fig2a_convergence_schemes.png", "Fig. 2a: ASSE versus iteration, four schemes (default scenario)",
+            [(SCHEME_LABEL[s], r, *SCHEME_STYLE[s], paper_default.get(s)) for s, r in default_runs.items()],
+            [f"{SCHEME_LABEL[s]}: {r.describe()}" for s, r in default_runs.items() if not r.ok])
+        paper_of = {pn.changes: pn.paper for pn in plan.paper_numbers}
+        for name, title, variants in (
+                ("fig2b_convergence_u_budget", "Fig. 2b: proposed scheme, varying U's propulsion budgets",
+                 plan.u_budget),
+                ("fig2c_convergence_gamma", "Fig. 2c: proposed scheme, varying the IT threshold $\\Gamma$",
+                 plan.gamma),
+                ("fig2d_convergence_duration", "Fig. 2d: proposed scheme, varying the flight duration T",
+                 plan.duration)):
+            pairs = _variant_runs(variants, runner)
+            curves = []
+            for i, (v, run) in enumerate(pairs):
+                paper = paper_of.get(v.changes) if name != "fig2d_convergence_duration" else None
+                if name == "fig2c_convergence_gamma" and v.changes == ():
+                    paper = paper_of.get((("gamma_db", -105.0),))
+                curves.append((v.label, run, VARIANT_COLORS[i % len(VARIANT_COLORS)], "os^vD"[i % 5], paper))
+            figures[name] = figure_convergence(tmp / f"{name}.png", title, curves, _skipped_notes(pairs))
+        figures["fig3_trajectories_schemes"] = figure_trajectories_schemes(tmp / "fig3_trajectories_schemes.png",
+                                                                           default_runs)
+        figures["fig4_power_sse"] = figure_power_sse(tmp / "fig4_power_sse.png", default_runs)
+        figures["fig5_u_budget_trajectories"] = figure_u_budget(tmp / "fig5_u_budget_trajectories.png",
+                                                                _variant_runs(plan.u_budget, runner))
+        figures["fig6_jammer_gamma"] = figure_gamma(tmp / "fig6_jammer_gamma.png", _variant_runs(plan.gamma, runner))
+        for sw in plan.sweeps:
+            figures[sw.name] = figure_sweep(tmp / f"{sw.name}.png", sw, sweep_values[sw.name], runner)
 
-    header = {"mode": "quick" if args.quick else "full", "max_iterations": max_iterations, "epsilon": args.epsilon,
-              "finished": time.strftime("%Y-%m-%d %H:%M:%S"), "jobs": args.jobs,
-              "cache": None if args.no_cache else str(cache_dir)}
-    table, rows = paper_table(runner, plan, header)
-    atomic_write_text(out / "paper_numbers.md", table)
-    results = {"meta": {**header, "solve_wall_s": solve_wall, "wall_s": time.perf_counter() - started,
-                        "figures": sorted(f"{name}.png" for name in figures)},
-               "paper_numbers": rows, "figures": figures,
-               "runs": [run_summary(r) for r in runner.runs.values()]}
-    atomic_write_text(out / "results.json", json.dumps(_clean(results), indent=1, allow_nan=False) + "\n")
+        header = {"mode": "quick" if args.quick else "full", "max_iterations": max_iterations,
+                  "epsilon": args.epsilon, "finished": time.strftime("%Y-%m-%d %H:%M:%S"), "jobs": args.jobs,
+                  "cache": None if args.no_cache else str(cache_dir)}
+        table, rows = paper_table(runner, plan, header)
+        atomic_write_text(tmp / "paper_numbers.md", table)
+        results = {"meta": {**header, "solve_wall_s": solve_wall, "wall_s": time.perf_counter() - started,
+                            "figures": sorted(f"{name}.png" for name in figures)},
+                   "paper_numbers": rows, "figures": figures,
+                   "runs": [run_summary(r) for r in runner.runs.values()]}
+        atomic_write_text(tmp / "results.json", json.dumps(_clean(results), indent=1, allow_nan=False) + "\n")
     failed = [r for r in runner.runs.values() if r.status in ("error",)]
     print(f"wrote {len(figures)} figures, paper_numbers.md and results.json to {out} "
           f"in {time.perf_counter() - started:.1f} s", flush=True)
@@ -802,4 +799,4 @@ def _clean(value: Any) -> Any:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_cli(main)

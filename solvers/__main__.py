@@ -7,10 +7,14 @@ result JSON; exit code 0 when its plan is feasible, 1 otherwise.
 folder (see ``uav_secure_env.suites.load_suite``), serially, on N worker processes or as Ray tasks
 (a local Ray instance, or the cluster at ADDRESS; put ``--ray`` after NAME|DIR). Writes
 ``DIR/<id>.json`` per scenario (the result JSON, or for a scenario that could not be solved a record
-of status, message, scenario and settings) as each one finishes, then ``DIR/index.json`` (the suite,
-backend, jobs, settings, total wall time and per id: status, asse, asse_exact, feasible, iterations,
-wall_s, cached, message). A failed scenario never stops the others; exit code 0 when every scenario
-was solved to a feasible plan, 1 otherwise. Bad arguments or input: one ``error: ...`` line, exit code 2.
+of status, message, scenario and settings), then ``DIR/index.json`` (the suite, backend, jobs,
+settings, total wall time and per id: status, asse, asse_exact, feasible, iterations, wall_s, cached,
+message). DIR is written whole (``uav_secure_env.outputs``): the results go into a hidden sibling
+folder as each one finishes, which replaces DIR at the end, so a sweep that is stopped part-way leaves
+DIR as it was. A failed scenario never stops the others: a worker that dies is replaced and its
+scenario solved again alone (see ``solvers.sweep``), and where DIR held a good result of the same
+scenario and settings, that result is kept instead of a failure. Exit code 0 when every scenario was
+solved to a feasible plan, 1 otherwise. Bad arguments or input: one ``error: ...`` line, exit code 2.
 """
 
 from __future__ import annotations
@@ -35,8 +39,9 @@ from collections.abc import Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from uav_secure_env.cli import ArgumentParser, check_outputs, load_scenario, path_arg, run_cli  # noqa: E402
-from uav_secure_env.scenario import atomic_write_text  # noqa: E402
+from uav_secure_env.cli import ArgumentParser, load_scenario, path_arg, positive_int_arg, run_cli  # noqa: E402
+from uav_secure_env.outputs import check_output_file, written_whole  # noqa: E402
+from uav_secure_env.scenario import atomic_write_text, read_json  # noqa: E402
 from uav_secure_env.suites import Suite, load_suite  # noqa: E402
 
 from .bcd import SolverSettings  # noqa: E402
@@ -51,17 +56,10 @@ if __name__ == "__main__":
 INDEX = "index.json"
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
 def _add_settings(p: argparse.ArgumentParser) -> None:
     """The solver-settings flags that ``solve`` and ``suite`` share."""
     p.add_argument("--scheme", choices=SCHEMES, default="proposed", help="proposed (default), fuoj, ujnp or uj2d")
-    p.add_argument("--max-iterations", type=_positive_int, default=SolverSettings.max_iterations, metavar="M",
+    p.add_argument("--max-iterations", type=positive_int_arg, default=SolverSettings.max_iterations, metavar="M",
                    help=f"outer iterations (default: {SolverSettings.max_iterations})")
     p.add_argument("--epsilon", type=float, default=SolverSettings.epsilon,
                    help=f"relative-gain stopping threshold (default: {SolverSettings.epsilon:g})")
@@ -72,9 +70,18 @@ def _settings(args: argparse.Namespace) -> SolverSettings:
     return SolverSettings(scheme=args.scheme, max_iterations=args.max_iterations, epsilon=args.epsilon)
 
 
+def _is_result_file(path: Path) -> bool:
+    """Whether ``path`` holds a result JSON (or a suite's failure record): what ``--out`` may replace."""
+    try:
+        data = read_json(path, "result")
+    except ValueError:
+        return False
+    return isinstance(data, dict) and "cache_key" in data
+
+
 def solve_main(args: argparse.Namespace) -> int:
     """``solve``: one scenario, one result JSON."""
-    check_outputs({"--out": args.out}, {"--scenario": args.scenario})
+    check_output_file(args.out, _is_result_file, "result JSON", inputs={"--scenario": args.scenario})
     result = solve(load_scenario(args.scenario), _settings(args), use_cache=not args.no_cache)
     result.save(args.out)
     took = f"{result.timings['total_s']:.1f} s"
@@ -97,6 +104,18 @@ def _check_output(suite: Suite, out: Path) -> None:
             raise ValueError(f"suite {suite.name}: scenario id {entry.id!r} cannot name a result file in --out")
 
 
+def _earlier_result(folder: Path, sid: str, key: str) -> SolveResult | None:
+    """The good result of scenario ``sid`` in an earlier output ``folder`` of the same inputs (cache key), or None."""
+    path = folder / f"{sid}.json"
+    if not path.is_file():
+        return None
+    try:
+        result = SolveResult.load(path)
+    except (ValueError, KeyError, TypeError):  # a failure record, or a damaged file
+        return None
+    return result if result.cache_key == key else None
+
+
 def index_row(outcome: Outcome) -> dict[str, Any]:
     """One scenario's row of ``index.json``; the result fields are None for a scenario that was not solved."""
     result = outcome.get("result") or {}
@@ -111,8 +130,9 @@ def _describe(outcome: Outcome) -> str:
         return f"{outcome['status']}: {outcome['message']}"
     r = outcome["result"]
     took = "cached" if outcome["cached"] else f"{outcome['wall_s']:.1f} s"
+    kept = f" ({outcome['message']})" if outcome.get("message") else ""  # an earlier result kept
     return (f"ASSE {r['asse']:.4f} bps/Hz, {'feasible' if r['feasible'] else 'INFEASIBLE'}, "
-            f"{r['iterations']} iterations, {took}")
+            f"{r['iterations']} iterations, {took}{kept}")
 
 
 def suite_main(args: argparse.Namespace) -> int:
@@ -120,37 +140,44 @@ def suite_main(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite)
     out = Path(args.out)
     _check_output(suite, out)
-    out.mkdir(parents=True, exist_ok=True)
     settings = _settings(args)
     entries = {e.id: e for e in suite.entries}
+    keys = {sid: cache_key(e.scenario, settings) for sid, e in entries.items()}
     use_ray, address = args.ray is not None, args.ray or None
     backend = backend_name(args.jobs, use_ray, len(entries))
     cache = None if args.no_cache else str(default_cache_dir())
-    print(f"suite {suite.name} (version {suite.version}): {len(entries)} scenario(s), {args.scheme}, backend "
-          f"{backend}{f' at {address}' if address else ''}, {args.jobs} job(s), cache {cache or 'off'}", flush=True)
-    done = 0
+    with written_whole(out, "suite's solver results", inputs=suite.inputs()) as tmp:
+        workers = "Ray's CPUs" if use_ray and args.jobs == 1 else f"{args.jobs} job(s)"
+        print(f"suite {suite.name} (version {suite.version}): {len(entries)} scenario(s), {args.scheme}, backend "
+              f"{backend}{f' at {address}' if address else ''}, {workers}, cache {cache or 'off'}", flush=True)
+        done = 0
 
-    def write(sid: str, outcome: Outcome) -> None:
-        nonlocal done
-        done += 1
-        path = out / f"{sid}.json"
-        if outcome["status"] == "ok":
-            SolveResult.from_dict(outcome["result"]).save(path)
-        else:
-            record = {"id": sid, "status": outcome["status"], "message": outcome["message"],
-                      "scenario": entries[sid].scenario.to_dict(), "settings": settings.to_dict(),
-                      "cache_key": cache_key(entries[sid].scenario, settings)}
-            atomic_write_text(path, json.dumps(record, indent=1, allow_nan=False) + "\n")
-        print(f"[{done}/{len(entries)}] {sid}: {_describe(outcome)}", flush=True)
+        def write(sid: str, outcome: Outcome) -> None:
+            nonlocal done
+            done += 1
+            path = tmp / f"{sid}.json"
+            earlier = None if outcome["status"] == "ok" else _earlier_result(out, sid, keys[sid])
+            if earlier is not None:  # never replace a good result of the same inputs with a failure
+                outcome.update(status="ok", result=earlier.to_dict(), cached=True,
+                               message=f"kept the earlier result in {out}: this run's solve failed "
+                                       f"({outcome['status']}: {outcome['message']})")
+            if outcome["status"] == "ok":
+                SolveResult.from_dict(outcome["result"]).save(path)
+            else:
+                record = {"id": sid, "status": outcome["status"], "message": outcome["message"],
+                          "scenario": entries[sid].scenario.to_dict(), "settings": settings.to_dict(),
+                          "cache_key": keys[sid]}
+                atomic_write_text(path, json.dumps(record, indent=1, allow_nan=False) + "\n")
+            print(f"[{done}/{len(entries)}] {sid}: {_describe(outcome)}", flush=True)
 
-    start = time.perf_counter()
-    outcomes = solve_many([(sid, e.scenario, settings) for sid, e in entries.items()], jobs=args.jobs,
-                          use_ray=use_ray, ray_address=address, use_cache=not args.no_cache, on_done=write)
-    wall = time.perf_counter() - start
-    rows = {sid: index_row(outcome) for sid, outcome in outcomes.items()}
-    index = {"suite": suite.name, "version": suite.version, "backend": backend, "ray_address": address,
-             "jobs": args.jobs, "settings": settings.to_dict(), "cache": cache, "wall_s": wall, "scenarios": rows}
-    atomic_write_text(out / INDEX, json.dumps(index, indent=1, allow_nan=False) + "\n")
+        start = time.perf_counter()
+        outcomes = solve_many([(sid, e.scenario, settings) for sid, e in entries.items()], jobs=args.jobs,
+                              use_ray=use_ray, ray_address=address, use_cache=not args.no_cache, on_done=write)
+        wall = time.perf_counter() - start
+        rows = {sid: index_row(outcome) for sid, outcome in outcomes.items()}
+        index = {"suite": suite.name, "version": suite.version, "backend": backend, "ray_address": address,
+                 "jobs": args.jobs, "settings": settings.to_dict(), "cache": cache, "wall_s": wall, "scenarios": rows}
+        atomic_write_text(tmp / INDEX, json.dumps(index, indent=1, allow_nan=False) + "\n")
     bad = {sid: "infeasible" if row["status"] == "ok" else row["status"]
            for sid, row in rows.items() if not (row["status"] == "ok" and row["feasible"])}
     why = "; not: " + ", ".join(f"{sid} ({what})" for sid, what in bad.items()) if bad else ""
@@ -173,7 +200,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("suite", metavar="NAME|DIR",
                    help="a shipped suite's name, or a folder (suite.json or scenario JSONs)")
     p.add_argument("--out", type=path_arg, required=True, metavar="DIR", help="output folder (not the suite's own)")
-    p.add_argument("--jobs", type=_positive_int, default=1, metavar="N",
+    p.add_argument("--jobs", type=positive_int_arg, default=1, metavar="N",
                    help="worker processes (default: 1, in this process); with --ray: a local Ray instance's CPUs")
     p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run the solves as Ray tasks: on a local Ray instance, or on the cluster at ADDRESS")

@@ -8,7 +8,7 @@ import numpy as np
 
 from uav_secure_env import Plan, physics
 from uav_secure_env.policies import axis_order, cruise_track, plan_on_tracks, tour_track
-from uav_secure_env.scenario import Scenario, constant_speed_track
+from uav_secure_env.scenario import Scenario
 
 __all__ = ["initial_plan", "tour_track", "tour_order", "cruise_track", "check_start", "hover_value", "SCHEMES",
            "STARTS"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import os
 import platform
@@ -193,7 +194,12 @@ def solve(scenario: Scenario | None = None, settings: SolverSettings | None = No
                          scenario=scenario, settings=settings, versions=_versions(), cache_key=key)
     result.check_finite()
     if use_cache:
-        result.save(path)
+        try:
+            result.save(path)
+        except OSError as exc:  # a read-only or full cache costs the reuse, never the result
+            logging.getLogger(__name__).warning(
+                "note: the result was not cached: cannot write %s (%s); set UAV_SECURE_ENV_CACHE to a writable folder "
+                "or pass --no-cache", path.parent, exc.strerror or type(exc).__name__)
     return result
 
 

@@ -8,6 +8,11 @@ sweep. The outcome of a task is a dict:
 * ``status``: ``"ok"`` (``result`` holds ``SolveResult.to_dict()``), ``"solver_error"`` (the solver
   refused the scenario, e.g. no feasible starting plan; ``message`` says why) or ``"error"`` (anything
   else, a dead worker included; ``message`` and, where known, ``traceback``);
+
+A worker that dies never takes other tasks with it: the process pool is replaced and the tasks it had
+not finished run again, each task it was solving alone (``_run_pool``), so only a task that kills its
+own worker ends as a dead worker's ``"error"``. Ray retries a task whose worker died itself (its
+``max_retries``, 3 by default) before reporting it.
 * ``wall_s``: seconds the solve took where it ran (absent for a dead worker);
 * ``cached``: whether the result came from the cache (``"ok"`` only).
 
@@ -20,13 +25,17 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Any
 
 from uav_secure_env import Scenario
+from uav_secure_env.cluster import start_ray
 
 from .bcd import SolverError, SolverSettings
 from .result import default_cache_dir, solve
@@ -40,6 +49,8 @@ Outcome = dict[str, Any]
 #: Called in the calling process as each task finishes, with its id and outcome.
 OnDone = Callable[[str, Outcome], None]
 
+#: Shared pools in a row that may break before any task starts before the sweep gives the remaining tasks up.
+_MAX_STALLS = 3
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 _ONE_THREAD = dict.fromkeys(_THREAD_VARS, "1")
 
@@ -105,9 +116,11 @@ def solve_many(tasks: Sequence[Task], *, jobs: int = 1, use_ray: bool = False, r
     return {tid: outcomes[tid] for tid in ids}
 
 
-def _dead_worker(exc: BaseException) -> Outcome:
-    """The outcome of a task whose worker died (killed for memory, a crash) before it could report."""
-    return {"status": "error", "message": f"worker failed: {type(exc).__name__}: {exc}"}
+def _dead_worker(exc: BaseException, alone: bool = False) -> Outcome:
+    """The outcome of a task whose worker died (killed for memory, a crash) before it could report; ``alone``: also
+    when it was solved again in a worker of its own."""
+    again = " (also when it was solved again alone: the solve itself kills its worker)" if alone else ""
+    return {"status": "error", "message": f"worker failed: {type(exc).__name__}: {exc}{again}"}
 
 
 @contextlib.contextmanager
@@ -135,37 +148,83 @@ def _init_worker() -> None:
 
 
 def _run_pool(tasks: Sequence[Task], jobs: int, use_cache: bool, cache: str,
-              finish: Callable[[str, Outcome], None]) -> None:
-    """Solve ``tasks`` on ``jobs`` spawned worker processes, calling ``finish`` as each one ends."""
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=multiprocessing.get_context("spawn"),
+              finish: Callable[[str, Outcome], None], job: Callable[..., Outcome] = solve_job) -> None:
+    """Solve ``tasks`` on ``jobs`` spawned worker processes (each task by ``job``), calling ``finish`` as each ends.
+
+    A worker that dies (killed for memory, a crash) breaks the whole pool: every task without an outcome then runs
+    again in a new pool, and each task that was being solved when it broke (the one that killed it, or a neighbour)
+    runs once more alone, in a pool of its own: where it dies again, it is the one, and its outcome is a dead
+    worker's; the others finish.
+    """
+    by_index = dict(enumerate(tasks))
+    todo, suspects = list(by_index), []  # task indices: for the shared pool, and to run alone
+    stalls = 0  # rounds in a row in which the shared pool broke before any task started
+    with tempfile.TemporaryDirectory(prefix="uav-secure-env-sweep-") as marks:
+        while todo or suspects:
+            alone = not todo
+            batch = [suspects.pop(0)] if alone else todo
+            left, running = _pool_round([(i, by_index[i]) for i in batch], 1 if alone else jobs, use_cache, cache,
+                                        Path(marks), finish, job)
+            if alone:
+                if left:  # its worker died with it alone
+                    finish(by_index[batch[0]][0], _dead_worker(*left.values(), alone=True))
+                continue
+            stalls = stalls + 1 if left and not running and len(left) == len(batch) else 0
+            if stalls == _MAX_STALLS:  # pools that break before any task starts: they cannot run here
+                for i, exc in left.items():
+                    finish(by_index[i][0], _dead_worker(exc))
+                left = {}
+            suspects += [i for i in left if i in running]
+            todo = [i for i in left if i not in running]
+
+
+def _pool_round(batch: list[tuple[int, Task]], jobs: int, use_cache: bool, cache: str, marks: Path,
+                finish: Callable[[str, Outcome], None],
+                job: Callable[..., Outcome]) -> tuple[dict[int, BaseException], set[int]]:
+    """One pool over ``batch`` (index, task): ``finish`` for each task that reports; returns the tasks that did not
+    (index: the pool's error) and which of them had started (their mark in ``marks`` is still there)."""
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(batch)), mp_context=multiprocessing.get_context("spawn"),
                                initializer=_init_worker)
+    left: dict[int, BaseException] = {}
     try:
         with _one_thread_env():  # the workers are spawned in submit and inherit it before numpy loads there
-            futures = {pool.submit(solve_job, scenario, settings, use_cache, cache): tid
-                       for tid, scenario, settings in tasks}
+            futures = {pool.submit(_marked_job, str(marks / str(i)), job, scenario, settings, use_cache, cache):
+                       (i, tid) for i, (tid, scenario, settings) in batch}
         for future in as_completed(futures):
+            i, tid = futures[future]
             try:
                 outcome = future.result()
-            except Exception as exc:  # noqa: BLE001 -- a worker that died
+            except BrokenProcessPool as exc:  # a worker died: this task runs again
+                left[i] = exc
+                continue
+            except Exception as exc:  # noqa: BLE001 -- a result that could not come back
                 outcome = _dead_worker(exc)
-            finish(futures[future], outcome)
+            finish(tid, outcome)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+    running = {i for i in left if (marks / str(i)).exists()}
+    for i in left:
+        (marks / str(i)).unlink(missing_ok=True)
+    return left, running
+
+
+def _marked_job(mark: str, job: Callable[..., Outcome], scenario: Scenario, settings: SolverSettings, use_cache: bool,
+                cache_dir: str) -> Outcome:
+    """``job`` (:func:`solve_job`) with a mark file that exists while it runs (how a broken pool tells which tasks it
+    cut)."""
+    Path(mark).touch()
+    try:
+        return job(scenario, settings, use_cache, cache_dir)
+    finally:
+        Path(mark).unlink(missing_ok=True)
 
 
 def _run_ray(tasks: Sequence[Task], jobs: int, address: str | None, use_cache: bool, cache: str,
              finish: Callable[[str, Outcome], None]) -> None:
     """Solve ``tasks`` as Ray tasks of one CPU each, calling ``finish`` as each one ends (see solve_many)."""
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--ray: Ray is not installed; pip install -e '.[ray]'") from None
-    started = not ray.is_initialized()
-    if started:
-        if address is None:
-            ray.init(num_cpus=jobs if jobs > 1 else None)
-        else:
-            ray.init(address=address)
+    started = start_ray(address, jobs if jobs > 1 else None)  # one line, never a hang, where Ray cannot connect
+    import ray
+
     try:
         remote = ray.remote(num_cpus=1, runtime_env={"env_vars": _ONE_THREAD})(solve_job)
         pending = {remote.remote(scenario, settings, use_cache, cache): tid for tid, scenario, settings in tasks}

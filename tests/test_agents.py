@@ -75,13 +75,13 @@ def test_save_load_round_trip_gives_identical_actions(run, small, tmp_path):
         assert np.array_equal(a1, a2)
 
 
-def test_resume_continues_the_step_count(run):
+def test_resume_continues_the_step_count(run, tmp_path):
     import train
 
     folder, scen = run
     latest = folder / "checkpoints" / "latest"
     before = json.loads((latest / "settings.json").read_text())["num_timesteps"]
-    out = folder / "resumed"
+    out = tmp_path / "resumed"  # a run of its own (never inside the other run's folder)
     code = train.main(["--scenario", str(scen), "--out", str(out), "--resume", str(latest), "--n-envs", "4",
                        "--total-timesteps", str(before + 4000), "--eval-freq", "100000", "--seed", "3"])
     assert code == 0

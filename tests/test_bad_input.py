@@ -182,21 +182,20 @@ def test_two_reports_into_one_folder_are_refused_while_the_first_runs(small, tmp
     import subprocess
     import sys
 
-    from agents.report import LOCK_FILE, resolve_policy, write_report
+    from agents.report import resolve_policy, write_report
 
     out = tmp_path / "out"
-    out.mkdir()
     holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
-        (out / LOCK_FILE).write_text(str(holder.pid))  # a live writer
+        (tmp_path / f".out.partial-{holder.pid}").mkdir()  # a live writer's folder in the making
         with pytest.raises(ValueError, match=f"another run \\(process {holder.pid}\\) is writing"):
             write_report(out, {"small": small}, [resolve_policy("heuristic")], figures=False)
     finally:
         holder.kill()
         holder.wait()
-    # its writer gone, the lock is stale: taken over, and released at the end
+    # its writer gone, its partial folder is stale: removed, and the report written whole
     write_report(out, {"small": small}, [resolve_policy("heuristic")], figures=False)
-    assert not (out / LOCK_FILE).exists() and (out / "report.md").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and (out / "report.md").is_file()
 
 
 def test_ctrl_c_while_train_py_loads_its_libraries_is_one_line():

@@ -192,7 +192,6 @@ def test_aggregate_refuses_runs_of_different_kinds_or_scenarios(tmp_path):
     (["--seeds", "0", "1", "--seed", "3"], "--seeds: not with --seed"),
     (["--seeds", "0", "--resume", "runs/none"], "--seeds: not with --resume"),
     (["--ray"], "--ray: only with --seeds"),
-    (["--force", "--quick"], "--force: only with --seeds"),
 ])
 def test_bad_seed_flags_are_one_line_errors(argv, message):
     with pytest.raises(ValueError, match="^" + message.replace("-", r"\-").replace("+", r"\+")):

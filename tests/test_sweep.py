@@ -117,7 +117,7 @@ def test_a_failed_scenario_is_a_row_of_the_index(tmp_path, small, capsys) -> Non
 
 
 @pytest.mark.parametrize("flags, message", [
-    (["--jobs", "0"], "error: argument --jobs: must be >= 1, got 0"),
+    (["--jobs", "0"], "error: argument --jobs: must be an integer >= 1, got 0"),
     (["--scheme", "nope"], "error: argument --scheme: invalid choice: 'nope'"),
     (["--out-is-input"], "is the suite's own folder"),
     (["--no-such-suite"], "error: suite: 'no-such-suite' is neither a shipped suite"),

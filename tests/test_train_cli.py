@@ -112,7 +112,7 @@ def test_bad_config_files_are_one_line_errors(tmp_path, text, message):
     path.write_text(text)
     with pytest.raises(ValueError, match=message):
         train.parse_args(["--config", str(path)])
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(ValueError, match=r"missing.json: cannot read \(No such file"):
         train.parse_args(["--config", str(tmp_path / "missing.json")])
 
 

@@ -12,16 +12,13 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 from . import PlanPolicy, score_plan, straight_line_plan
-from .cli import ArgumentParser, check_outputs, load_scenario, path_arg, print_json, run_cli, seed_arg
-
-#: what ``demo`` writes into its --out folder
-DEMO_FILES = ("plan.json", "score.json", "episode.png")
+from .cli import ArgumentParser, load_scenario, path_arg, print_json, run_cli, seed_arg
+from .outputs import claim_folder, written_whole
 from .scenario import Scenario, atomic_write_text
 
 
@@ -35,10 +32,9 @@ def _describe() -> str:
 
 
 def _demo(args) -> int:
-    check_outputs({"--out": args.out, **{f"--out ({name})": str(Path(args.out) / name) for name in DEMO_FILES}},
-                  {"--scenario": args.scenario})
+    inputs = {"--scenario": args.scenario}
+    out = claim_folder(args.out, "demo", inputs=inputs)  # before the episode
     scenario = load_scenario(args.scenario)
-    out = Path(args.out)
     env = gym.make("DualUAVSecure-v0", scenario=scenario, render_mode="rgb_array")
     plan = straight_line_plan(scenario)
     policy = PlanPolicy(scenario, plan)
@@ -54,14 +50,12 @@ def _demo(args) -> int:
     elapsed = time.perf_counter() - start
     played = env.unwrapped.episode_plan()
     score = score_plan(scenario, played)
-    out.mkdir(parents=True, exist_ok=True)
-    played.save(out / "plan.json", scenario)  # with its scenario: `evaluate.py score` scores it on that
-    atomic_write_text(out / "score.json", json.dumps(score.to_dict(), indent=2) + "\n")
     from PIL import Image  # matplotlib depends on Pillow
 
-    tmp = out / ".episode.png.tmp"
-    Image.fromarray(env.render()).save(tmp, format="PNG")
-    tmp.replace(out / "episode.png")
+    with written_whole(out, "demo", inputs=inputs) as tmp:
+        played.save(tmp / "plan.json", scenario)  # with its scenario: `evaluate.py score` scores it on that
+        atomic_write_text(tmp / "score.json", json.dumps(score.to_dict(), indent=2) + "\n")
+        Image.fromarray(env.render()).save(tmp / "episode.png", format="PNG")
     env.close()
     gap = abs(episode_return - score.asse)
     print(f"straight-line heuristic on {'the default scenario' if args.scenario is None else args.scenario}")

@@ -8,14 +8,13 @@ import json
 import signal
 import sys
 import zipfile
-from pathlib import Path
 from typing import Any, Callable, NoReturn
 
 from .plan import PlanError
 from .scenario import Scenario, ScenarioError
 
 __all__ = ["load_scenario", "run_cli", "print_json", "ArgumentParser", "USER_ERRORS", "path_arg", "seed_arg",
-           "check_outputs"]
+           "positive_int_arg"]
 
 #: Exceptions that mean "bad input" (a malformed file or argument, a path that is missing, a folder, unreadable):
 #: run_cli reports them as one line. Anything else is a bug and keeps its traceback. JSON and UTF-8 decoding
@@ -37,26 +36,24 @@ def path_arg(text: str) -> str:
     return text
 
 
-def seed_arg(text: str) -> int:
-    """An argparse ``type`` for seeds: an integer >= 0 (what ``reset(seed=...)`` accepts)."""
+def _int_at_least(text: str, low: int) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+        raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text!r}") from None
+    if value < low:
+        raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {value}")
     return value
 
 
-def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None]) -> None:
-    """Refuse an output path that is also an input's: ``outputs`` maps each output flag to the path it writes (for
-    a folder, also each file it writes there, as ``"--out (report.md)"``), ``inputs`` each input flag to its path;
-    None is not given."""
-    sources = {Path(p).resolve(): flag for flag, p in inputs.items() if p is not None}
-    for out_flag, out in outputs.items():
-        if out is not None and Path(out).resolve() in sources:
-            raise ValueError(f"{out_flag} {out}: is also {sources[Path(out).resolve()]}; writing it would overwrite "
-                             "that input")
+def seed_arg(text: str) -> int:
+    """An argparse ``type`` for seeds: an integer >= 0 (what ``reset(seed=...)`` accepts)."""
+    return _int_at_least(text, 0)
+
+
+def positive_int_arg(text: str) -> int:
+    """An argparse ``type`` for counts (jobs, iterations, draws): an integer >= 1."""
+    return _int_at_least(text, 1)
 
 
 def print_json(data: Any) -> None:

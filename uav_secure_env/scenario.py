@@ -43,7 +43,7 @@ import numpy as np
 from . import physics, units
 
 __all__ = ["Scenario", "ScenarioError", "paper_default", "atomic_write_text", "atomic_write_bytes", "fsync_dir",
-           "read_json", "constant_speed_track", "MAX_SLOTS", "MAX_LENGTH_M"]
+           "read_json", "read_text", "constant_speed_track", "MAX_FILE_BYTES", "MAX_GDS", "MAX_SLOTS", "MAX_LENGTH_M"]
 
 
 class ScenarioError(ValueError):
@@ -56,6 +56,13 @@ MAX_GAMMA_W = 1e3
 
 #: Most slots a scenario may have (N = T / delta_t); the registered TimeLimit is far above any N.
 MAX_SLOTS = 100_000
+#: Most ground devices a scenario may have. The paper has K = 4 and sweeps no further than 8; an environment step,
+#: a plan and the solver's scheduling block all grow with K (the solver's as K * N), and K = 100,000 made a
+#: straight-line demo and a solve run for minutes before printing anything.
+MAX_GDS = 64
+#: Largest input file (JSON, YAML, CSV) a command reads: far above any the project writes (a plan of K = MAX_GDS
+#: GDs over MAX_SLOTS slots is about 0.2 GiB), far below what would exhaust a machine's memory when parsed.
+MAX_FILE_BYTES = 256 * 2**20
 #: Largest |coordinate|, altitude, distance or reach in metres (observations are float32).
 MAX_LENGTH_M = 1e9
 
@@ -350,20 +357,34 @@ def fsync_dir(folder: str | os.PathLike) -> None:
         os.close(fd)
 
 
+def read_text(path: str | os.PathLike, what: str, error: type[ValueError] = ValueError,
+              max_bytes: int | None = None) -> str:
+    """The UTF-8 text of ``path``; a missing, unreadable, oversized (over ``max_bytes``, default
+    :data:`MAX_FILE_BYTES`) or non-UTF-8 file raises ``error`` naming ``what``, the path and the reason."""
+    limit = MAX_FILE_BYTES if max_bytes is None else max_bytes
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as exc:
+        raise error(f"{what} file {path}: cannot read ({exc.strerror or exc})") from None
+    except ValueError as exc:  # e.g. an embedded NUL in the path
+        raise error(f"{what} file {path!r}: invalid path ({exc})") from None
+    if len(data) > limit:
+        raise error(f"{what} file {path}: larger than {limit / 2**20:g} MiB, far above any file this project writes "
+                    f"(a scenario of K = {MAX_GDS} GDs and {MAX_SLOTS:,} slots, its plan); is it the right file?")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{what} file {path}: not UTF-8 text (byte {exc.start})") from None
+
+
 def read_json(path: str | os.PathLike, what: str, error: type[ValueError] = ValueError):
     """Parse the JSON file ``path``; an unreadable or malformed file raises ``error`` naming ``what``.
 
-    A missing file, a folder, an unreadable or non-UTF-8 file, malformed JSON (truncated, empty,
-    nested too deeply, numbers too long) all end in ``error`` with the path and the reason.
+    A missing file, a folder, an unreadable, oversized (:func:`read_text`) or non-UTF-8 file, malformed JSON
+    (truncated, empty, nested too deeply, numbers too long) all end in ``error`` with the path and the reason.
     """
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise error(f"{what} file {path}: cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError as exc:
-        raise error(f"{what} file {path}: not UTF-8 text, so not JSON (byte {exc.start})") from None
-    except ValueError as exc:  # e.g. an embedded NUL in the path
-        raise error(f"{what} file {path!r}: invalid path ({exc})") from None
+    text = read_text(path, what, error)
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
@@ -445,6 +466,8 @@ def real_numbers(values, name: str) -> np.ndarray:
 
 def _as_tuple(name: str, value, shape: tuple) -> tuple:
     want = f"[K >= 1, {shape[0]}]" if name == "gd_xy_m" else str(list(shape))
+    if name == "gd_xy_m" and isinstance(value, (list, tuple, np.ndarray)) and len(value) > MAX_GDS:  # before numpy
+        raise ScenarioError(f"scenario.gd_xy_m: must be at most {MAX_GDS} GDs (rows); got K = {len(value)}")
     if isinstance(value, (str, bytes, dict)) or _contains_bool(value):
         raise ScenarioError(f"scenario.{name}: expected numbers of shape {want}, got {_short(value)}")
     try:

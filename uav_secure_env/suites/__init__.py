@@ -28,7 +28,6 @@ seeds give none).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -36,10 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from ..randomizer import ScenarioRandomizer, fingerprint
-from ..scenario import Scenario, ScenarioError
+from ..scenario import Scenario, ScenarioError, read_json
 
-__all__ = ["SUITES_DIR", "SUITE_ENTROPY", "SUITE_STREAMS", "Suite", "SuiteEntry", "available_suites", "load_suite",
-           "draw_suite_scenarios", "fingerprint", "held_out_fingerprints"]
+__all__ = ["SHIPPED_PREFIX", "SUITES_DIR", "SUITE_ENTROPY", "SUITE_STREAMS", "Suite", "SuiteEntry", "available_suites",
+           "load_suite", "shipped_suite", "draw_suite_scenarios", "fingerprint", "held_out_fingerprints"]
 
 #: Where the shipped suites live (one folder each).
 SUITES_DIR = Path(__file__).resolve().parent
@@ -72,6 +71,16 @@ class Suite:
     def scenarios(self) -> dict[str, Scenario]:
         return {e.id: e.scenario for e in self.entries}
 
+    def inputs(self) -> dict[str, Path]:
+        """What the suite is read from, for :func:`~uav_secure_env.outputs.check_not_inputs`: its index (or, for a
+        folder of scenario JSONs, the folder), each folder that holds scenario files and each scenario file."""
+        index = self.folder / "suite.json"
+        inputs = {f"suite {self.name}'s index": index} if index.is_file() else {f"suite {self.name}": self.folder}
+        folders = {e.path.parent for e in self.entries}
+        inputs.update({f"the scenario folder {p} of suite {self.name}": p for p in sorted(folders)})
+        inputs.update({f"scenario {e.id} of suite {self.name}": e.path for e in self.entries})
+        return inputs
+
     def bcd_result_path(self, scenario_id: str) -> Path:
         """Where the shipped BCD result of ``scenario_id`` lives (it may not exist for an ad-hoc suite)."""
         return self.folder / "bcd" / f"{scenario_id}.json"
@@ -82,27 +91,50 @@ def available_suites() -> list[str]:
     return sorted(p.parent.name for p in SUITES_DIR.glob("*/suite.json"))
 
 
-def load_suite(name_or_dir: str | Path) -> Suite:
-    """A shipped suite by name, a suite folder (with ``suite.json``) or a folder of scenario JSONs.
+#: ``--suite shipped:test`` is the shipped suite even where a folder ``./test`` exists.
+SHIPPED_PREFIX = "shipped:"
 
-    Raises ValueError (one line naming what is wrong) for an unknown name, an empty folder or a
-    scenario that does not validate.
+
+def load_suite(name_or_dir: str | Path) -> Suite:
+    """A shipped suite by name (or as ``shipped:NAME``), a suite folder (with ``suite.json``) or a folder of scenario
+    JSONs.
+
+    A path stays a path: text with a ``/`` (``./test``, ``runs/suite``) is always a folder. A bare name that is both a
+    shipped suite and a folder here is an error that says how to write each, as a policy name is. Raises ValueError
+    (one line naming what is wrong) for an unknown name, an empty folder or a scenario that does not validate.
     """
     text = str(name_or_dir)
+    if text.startswith(SHIPPED_PREFIX):
+        return shipped_suite(text[len(SHIPPED_PREFIX):])
     folder = Path(text)
+    shipped = "/" not in text and (SUITES_DIR / text / "suite.json").is_file()
+    if shipped and folder.exists():
+        raise ValueError(f"suite {text!r}: names both the shipped suite {text} and the folder ./{text}; write "
+                         f"./{text} for the folder or {SHIPPED_PREFIX}{text} for the shipped suite")
+    if shipped:
+        return shipped_suite(text)
     if not folder.is_dir():
-        shipped = SUITES_DIR / text
-        if "/" in text or not (shipped / "suite.json").is_file():
-            raise ValueError(f"suite: {text!r} is neither a shipped suite ({', '.join(available_suites())}) "
-                             f"nor a folder")
-        folder = shipped
+        raise ValueError(f"suite: {text!r} is neither a shipped suite ({', '.join(available_suites())}) "
+                         f"nor a folder")
+    return _read_suite(folder)
+
+
+def shipped_suite(name: str) -> Suite:
+    """The shipped suite ``name`` (whatever folders the working directory holds)."""
+    if name not in available_suites():
+        raise ValueError(f"suite: {name!r} is not a shipped suite ({', '.join(available_suites())})")
+    return _read_suite(SUITES_DIR / name)
+
+
+def _read_suite(folder: Path) -> Suite:
+    """The suite in ``folder``: its ``suite.json``, else every scenario JSON in it."""
     index = folder / "suite.json"
     if index.is_file():
+        meta = read_json(index, "suite index")
         try:
-            meta = json.loads(index.read_text())
             items = [(str(item["id"]), folder / item["file"]) for item in meta["scenarios"]]
             name, version, description = str(meta["name"]), meta.get("version"), str(meta.get("description", ""))
-        except (ValueError, KeyError, TypeError) as exc:
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
             raise ValueError(f"suite {index}: not a valid suite index ({type(exc).__name__}: {exc})") from None
     else:
         files = sorted(folder.glob("*.json"))
@@ -138,4 +170,4 @@ def held_out_fingerprints() -> frozenset[str]:
     """Fingerprints of the shipped ``test`` suite's scenarios (empty if it is not shipped)."""
     if not (SUITES_DIR / "test" / "suite.json").is_file():
         return frozenset()
-    return frozenset(fingerprint(e.scenario) for e in load_suite("test").entries)
+    return frozenset(fingerprint(e.scenario) for e in shipped_suite("test").entries)
