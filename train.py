@@ -42,6 +42,7 @@ import dataclasses
 import faulthandler
 import io
 import json
+import os
 import shutil
 import signal
 import sys
@@ -135,6 +136,8 @@ class Args:
         return self.ppo if self.algo == "ppo" else self.sac
 
 
+#: Most environments a run steps at once (PPO's default is 64; the native vector environment bounds its own tables).
+MAX_N_ENVS = 65_536
 #: the nested configurations of Args, each a frozen dataclass
 _SECTIONS = ("ppo", "sac", "env")
 
@@ -287,6 +290,11 @@ def parse(argv: list[str] | None = None) -> tuple[Args, set[str]]:
         value, low = getattr(args, name), 0 if name == "seed" else 1
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"--{name.replace('_', '-')}: must be an integer >= {low}, got {value!r}")
+    if args.n_envs > MAX_N_ENVS:
+        raise ValueError(f"--n-envs: at most {MAX_N_ENVS:,} environments, got {args.n_envs:,}")
+    if args.torch_threads > (os.cpu_count() or 1):
+        raise ValueError(f"--torch-threads: at most the {os.cpu_count() or 1} CPUs of this machine, got "
+                         f"{args.torch_threads}")
     if args.quick:  # flags given explicitly win over the quick mode's values
         for name, value in (("total_timesteps", 20_000), ("eval_freq", 5_000), ("checkpoint_freq", 10_000)):
             if name not in given:

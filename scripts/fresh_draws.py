@@ -31,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from uav_secure_env import Scenario, ScenarioRandomizer, score_plan  # noqa: E402
 from uav_secure_env.policies import tour_plan  # noqa: E402
+from uav_secure_env.cli import ArgumentParser, positive_int_arg, run_cli, seed_arg  # noqa: E402
 from uav_secure_env.suites import held_out_fingerprints  # noqa: E402
 
 
@@ -45,11 +46,12 @@ def _solve(job: tuple[dict, bool]) -> tuple[float, bool, float, bool]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(prog="python scripts/fresh_draws.py", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("agents", nargs="+", help="agent or ensemble folders")
-    parser.add_argument("--n", type=int, default=100, help="fresh draws (default: 100)")
-    parser.add_argument("--seed", type=int, default=20261216, help="the draws' generator seed (default: 20261216)")
-    parser.add_argument("--jobs", type=int, default=2, help="BCD processes (default: 2)")
+    parser.add_argument("--n", type=positive_int_arg, default=100, help="fresh draws (default: 100)")
+    parser.add_argument("--seed", type=seed_arg, default=20261216, help="the draws' generator seed (default: 20261216)")
+    parser.add_argument("--jobs", type=positive_int_arg, default=2, help="BCD processes (default: 2)")
     parser.add_argument("--no-cache", action="store_true",
                         help="solve every draw again (default: reuse BCD results in the solver's cache, which a "
                              "previous run with the same --seed left there)")
@@ -95,4 +97,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_cli(main)

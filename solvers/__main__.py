@@ -97,6 +97,9 @@ def _check_output(suite: Suite, out: Path) -> None:
     """Refuse an output folder that is the suite's own, and scenario ids that are no plain file name there."""
     if out.resolve() == suite.folder.resolve():
         raise ValueError(f"--out: {out} is the suite's own folder; the results would mix with its scenarios")
+    if (out.parent / "suite.json").is_file() and out.parent.resolve() != suite.folder.resolve():
+        raise ValueError(f"--out: {out} is inside another suite's folder ({out.parent}); a suite's folder holds only "
+                         f"its own results (as its bcd/)")
     if not suite.entries:
         raise ValueError(f"suite {suite.name}: it has no scenarios")
     for entry in suite.entries:

@@ -49,6 +49,8 @@ Outcome = dict[str, Any]
 #: Called in the calling process as each task finishes, with its id and outcome.
 OnDone = Callable[[str, Outcome], None]
 
+#: Most worker processes (or local Ray CPUs) a sweep starts on this machine.
+MAX_JOBS = 4 * (os.cpu_count() or 1)
 #: Shared pools in a row that may break before any task starts before the sweep gives the remaining tasks up.
 _MAX_STALLS = 3
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -90,13 +92,17 @@ def solve_many(tasks: Sequence[Task], *, jobs: int = 1, use_ray: bool = False, r
     :func:`~solvers.result.default_cache_dir`) go to :func:`~solvers.result.solve`; on a Ray cluster,
     each node needs this package installed and uses the cache folder at that path on its own disk.
 
-    Raises ValueError for duplicate task ids, ``jobs < 1``, or ``use_ray`` without Ray installed.
+    Raises ValueError for duplicate task ids, ``jobs`` below 1 or above :data:`MAX_JOBS` (but for a Ray cluster, whose
+    CPUs are its own), or ``use_ray`` without Ray installed.
     """
     ids = [tid for tid, _, _ in tasks]
     if len(set(ids)) != len(ids):
         raise ValueError(f"solve_many: task ids must be unique, got {ids}")
     if jobs < 1:
         raise ValueError(f"solve_many: jobs must be >= 1, got {jobs}")
+    if jobs > MAX_JOBS and not (use_ray and ray_address):
+        raise ValueError(f"--jobs: at most {MAX_JOBS} (4 per CPU of this machine) worker processes, got {jobs}: more "
+                         "only share the CPUs, and each one loads the solver's libraries")
     cache = str(cache_dir if cache_dir is not None else default_cache_dir())
     outcomes: dict[str, Outcome] = {}
 

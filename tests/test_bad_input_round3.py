@@ -517,3 +517,22 @@ def test_seeds_train_an_unfinished_seed_anew_in_a_folder_of_its_own(tmp_path, mo
     (tmp_path / "mine" / "notes.txt").write_text("mine")
     with pytest.raises(ValueError, match=r"mine: holds files that are not a set of seeds \(notes.txt\)"):
         train.main(["--seeds", "1", "--out", str(tmp_path / "mine")])
+
+
+def test_counts_and_batches_are_bounded(small, tmp_path, capsys):
+    """(f): every count a command takes has a bound with its reason; one suite's results never go into another
+    suite's folder (the shipped layout, SUITE/bcd)."""
+    from solvers.sweep import MAX_JOBS, solve_many
+    from uav_secure_env.vector_env import MAX_SLOT_ROWS, DualUAVSecureVectorEnv
+
+    with pytest.raises(ValueError, match=f"--jobs: at most {MAX_JOBS} .*got {MAX_JOBS + 1}"):
+        solve_many(_tasks(small, 2), jobs=MAX_JOBS + 1)
+    with pytest.raises(ValueError, match=f"num_envs: at most {MAX_SLOT_ROWS // small.n_slots:,} environments"):
+        DualUAVSecureVectorEnv(num_envs=MAX_SLOT_ROWS // small.n_slots + 1, scenario=small)
+    with pytest.raises(ValueError, match="--n-envs: at most 65,536 environments"):
+        train.parse_args(["--n-envs", "65537"])
+    with pytest.raises(ValueError, match="--torch-threads: at most the"):
+        train.parse_args(["--torch-threads", str((os.cpu_count() or 1) + 1)])
+    other = _indexed_suite(tmp_path / "other", {"a": small})
+    code, _, err = _cli(solvers_main, ["suite", "paper", "--out", str(other / "bcd")], capsys)
+    _one_line(code, err, "is inside another suite's folder")

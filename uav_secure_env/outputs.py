@@ -47,10 +47,11 @@ KINDS: dict[str, tuple[str | tuple[str, ...], ...]] = {
 }
 #: The kinds an output folder of a kind may be written inside (``train.py`` writes its report into the run's
 #: ``eval/``, ``--seeds`` its runs into the set, the shipped suites hold their BCD results in ``bcd/``); inside any
-#: other kind of output it is refused.
+#: other kind of output, at any depth, it is refused, and an output file inside any kind of output folder.
 CONTAINERS: dict[str, tuple[str, ...]] = {
     "report": ("training run", "set of seeds"),
     "training run": ("set of seeds",),
+    "ensemble": ("set of seeds",),
     "suite's solver results": ("suite",),
 }
 
@@ -130,10 +131,10 @@ def claim_folder(folder: str | os.PathLike, kind: str, *, flag: str = "--out",
     check_not_inputs(path, inputs, flag, replace)
     if path.exists() and not path.is_dir():
         raise OutputError(f"{flag} {folder}: is a file, not a folder")
-    around = folder_kind(path.parent)
-    if around is not None and around not in CONTAINERS.get(kind, ()):
-        raise OutputError(f"{flag} {folder}: is inside {_a(around)} ({path.parent}); {_a(kind)} written there would "
-                          f"mix into it (choose another {flag})")
+    around = _enclosing(path, CONTAINERS.get(kind, ()))
+    if around is not None:
+        raise OutputError(f"{flag} {folder}: is inside {_a(around[1])} ({around[0]}); {_a(kind)} written there "
+                          f"would mix into it (choose another {flag})")
     if path.is_dir():
         found = folder_kind(path)
         if found is not None and found != kind:
@@ -156,14 +157,25 @@ def check_output_file(path: str | os.PathLike, is_same_kind: Callable[[Path], bo
     check_not_inputs(path, inputs, flag)
     if path.is_dir():
         raise OutputError(f"{flag} {path}: is a folder; give the {what} file to write")
-    found = folder_kind(path.parent)
-    if found is not None:
-        raise OutputError(f"{flag} {path}: is inside {_a(found)} ({path.parent}); writing there would mix "
+    around = _enclosing(path, ())
+    if around is not None:
+        raise OutputError(f"{flag} {path}: is inside {_a(around[1])} ({around[0]}); writing there would mix "
                           f"{_a(what)} into it (choose another {flag})")
     if path.exists() and not is_same_kind(path):
         raise OutputError(f"{flag} {path}: exists and is not {_a(what)}; writing would replace it (choose another "
                           f"{flag})")
     return path
+
+
+def _enclosing(path: Path, allowed: tuple[str, ...]) -> tuple[Path, str] | None:
+    """The nearest folder above ``path`` that holds a kind of output not in ``allowed``, and that kind; None if no
+    folder above it does. Above an allowed container (a run's ``eval/`` report) the search goes on (the run's own
+    set of seeds)."""
+    for folder in _resolved(path).parents:
+        kind = folder_kind(folder)
+        if kind is not None and kind not in allowed:
+            return folder, kind
+    return None
 
 
 def _pid_of(name: str) -> int | None:

@@ -60,8 +60,8 @@ MAX_SLOTS = 100_000
 #: a plan and the solver's scheduling block all grow with K (the solver's as K * N), and K = 100,000 made a
 #: straight-line demo and a solve run for minutes before printing anything.
 MAX_GDS = 64
-#: Largest input file (JSON, YAML, CSV) a command reads: far above any the project writes (a plan of K = MAX_GDS
-#: GDs over MAX_SLOTS slots is about 0.2 GiB), far below what would exhaust a machine's memory when parsed.
+#: Largest input file (JSON, YAML, CSV) a command reads: far above any the project writes, far below what would
+#: exhaust a machine's memory when parsed.
 MAX_FILE_BYTES = 256 * 2**20
 #: Largest |coordinate|, altitude, distance or reach in metres (observations are float32).
 MAX_LENGTH_M = 1e9
@@ -370,8 +370,8 @@ def read_text(path: str | os.PathLike, what: str, error: type[ValueError] = Valu
     except ValueError as exc:  # e.g. an embedded NUL in the path
         raise error(f"{what} file {path!r}: invalid path ({exc})") from None
     if len(data) > limit:
-        raise error(f"{what} file {path}: larger than {limit / 2**20:g} MiB, far above any file this project writes "
-                    f"(a scenario of K = {MAX_GDS} GDs and {MAX_SLOTS:,} slots, its plan); is it the right file?")
+        raise error(f"{what} file {path}: larger than {limit / 2**20:g} MiB, far above any file this project writes; "
+                    "is it the right file?")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -15,7 +15,12 @@ from .env import DualUAVSecureEnv, observation_layout
 from .randomizer import ScenarioRandomizer
 from .scenario import Scenario, is_seed, real_numbers
 
-__all__ = ["DualUAVSecureVectorEnv"]
+__all__ = ["DualUAVSecureVectorEnv", "MAX_SLOT_ROWS"]
+
+#: Most rows (environments times slots) of the batch's per-slot tables (E's track and channels, the residual base
+#: plan): about 320 bytes per row at K = 4 (measured with tracemalloc, 4,096 environments), so about 1.3 GiB at the
+#: bound; 104,857 environments of the paper's N = 40.
+MAX_SLOT_ROWS = 2**22
 
 _INFO_FLOAT_KEYS = ("sse", "sse_exact", "rate_u", "rate_u_expected", "rate_e", "interference_w", "p_hor_u_w",
                     "p_ver_u_w", "p_hor_j_w", "p_ver_j_w", "p_gd_w", "p_j_w", "reward_sse", "penalty_it",
@@ -80,6 +85,11 @@ class DualUAVSecureVectorEnv(VectorEnv):
         if max_episode_steps is not None and max_episode_steps < 1:
             raise ValueError(f"max_episode_steps: must be >= 1 or None, got {max_episode_steps}")
         self._proto = DualUAVSecureEnv(scenario=scenario, config=config, randomizer=randomizer)
+        n = self._proto.scenario.n_slots
+        if num_envs * n > MAX_SLOT_ROWS:
+            raise ValueError(f"num_envs: at most {MAX_SLOT_ROWS // n:,} environments of this scenario's N = {n} "
+                             f"slots (the batch keeps per-slot tables of num_envs * N rows, at most "
+                             f"{MAX_SLOT_ROWS:,}); got {num_envs:,}")
         self.num_envs = int(num_envs)
         self.render_mode = None
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
