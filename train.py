@@ -343,7 +343,7 @@ def prepare_run_folder(run_dir: Path, args: Args) -> Path:
     finishes again. Any other run needs a new folder, one that holds nothing but the run's own input files, or one
     holding a run that ``--force`` replaces whole; the folder is never one of the run's inputs and never another
     kind of output (:func:`uav_secure_env.outputs.claim_folder`)."""
-    own = args.resume is not None and _resolved(args.resume).is_relative_to(_resolved(run_dir))
+    own = args.resume is not None and Path(args.resume).resolve().is_relative_to(run_dir.resolve())
     inputs = {"--config": args.config} if own else {"--config": args.config, "--resume": args.resume,
                                                    "--scenario": args.scenario}
     claim_folder(run_dir, "training run", inputs=inputs, replace=False)
@@ -359,10 +359,6 @@ def prepare_run_folder(run_dir: Path, args: Args) -> Path:
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     return run_dir
-
-
-def _resolved(path: str | Path) -> Path:
-    return Path(path).expanduser().resolve()
 
 
 def _resume_source(path: str) -> tuple[Path, dict]:

@@ -206,9 +206,9 @@ def _tidy(path: Path, flag: str) -> None:
         if not item.name.startswith(prefix):
             continue
         rest = item.name[len(prefix):]
-        if not rest.startswith((_PARTIAL, _OLD)) or _pid_of(rest) is None:
+        pid = _pid_of(rest) if rest.startswith((_PARTIAL, _OLD)) else None
+        if pid is None:
             continue
-        pid = _pid_of(rest)
         if pid != os.getpid() and _alive(pid):
             raise OutputError(f"{flag} {path}: another run (process {pid}) is writing it; wait for it or choose "
                               f"another {flag}")
