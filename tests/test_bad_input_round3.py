@@ -511,7 +511,7 @@ def test_seeds_train_an_unfinished_seed_anew_in_a_folder_of_its_own(tmp_path, mo
     monkeypatch.setattr(seeds_mod, "_run_logged", lambda cmd, log: calls.append(cmd) or 3)
     assert train.main(["--seeds", "1", "2", "--out", str(out), "--quick"]) == 1
     assert [cmd[-1] == "--force" for cmd in calls] == [True, False]  # seed 2's folder does not exist
-    with pytest.raises(ValueError, match="ppo-seed1: is inside a set of seeds"):
+    with pytest.raises(ValueError, match="ppo-seed1: holds a training run, not a set of seeds"):
         train.main(["--seeds", "1", "--out", str(out / "ppo-seed1")])
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("mine")
@@ -536,3 +536,17 @@ def test_counts_and_batches_are_bounded(small, tmp_path, capsys):
     other = _indexed_suite(tmp_path / "other", {"a": small})
     code, _, err = _cli(solvers_main, ["suite", "paper", "--out", str(other / "bcd")], capsys)
     _one_line(code, err, "is inside another suite's folder")
+
+
+def test_the_default_layout_of_runs_is_no_kind_of_output(small, tmp_path, monkeypatch):
+    """runs/ holds train.py's runs (runs/ppo-seed0), evaluate.py's runs/eval and the demo's runs/demo side by side:
+    a folder of runs is not itself a set of seeds, so none of them refuses the others."""
+    from uav_secure_env.outputs import claim_folder, folder_kind
+
+    monkeypatch.chdir(tmp_path)
+    _fake_run(tmp_path / "runs" / "ppo-seed0")
+    _fake_run(tmp_path / "runs" / "ppo-quick-seed0")
+    assert folder_kind("runs") is None
+    for out, kind in (("runs/demo", "demo"), ("runs/eval", "report"), ("runs/ppo-seed1", "training run"),
+                      ("runs/bcd-test", "suite's solver results"), ("runs/ppo-seeds", "set of seeds")):
+        assert claim_folder(out, kind) == Path(out)

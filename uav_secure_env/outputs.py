@@ -38,13 +38,16 @@ KINDS: dict[str, tuple[str | tuple[str, ...], ...]] = {
     "ensemble": ("ensemble.json",),
     "agent": ("model.zip",),
     "training run": ("learning_curve.csv", "checkpoints/latest"),
-    "set of seeds": ("seeds.json", "seeds.md", "*-seed*.log", "*-seed*/learning_curve.csv"),
+    "set of seeds": ("seeds.json", "seeds.md", "*-seed*.log"),
     "suite": ("suite.json",),
     "suite's solver results": ("index.json",),
     "report": (("metrics.json", "report.md"),),
     "demo": (("plan.json", "score.json"),),
     "paper reproduction": ("paper_numbers.md",),
 }
+#: The kind of the folders a kind of output is made of: a set of seeds is its seeds' run folders (and their logs and
+#: aggregate), which a claim of it does not count as foreign files.
+MEMBERS: dict[str, str] = {"set of seeds": "training run"}
 #: The kinds an output folder of a kind may be written inside (``train.py`` writes its report into the run's
 #: ``eval/``, ``--seeds`` its runs into the set, the shipped suites hold their BCD results in ``bcd/``); inside any
 #: other kind of output, at any depth, it is refused, and an output file inside any kind of output folder.
@@ -141,7 +144,8 @@ def claim_folder(folder: str | os.PathLike, kind: str, *, flag: str = "--out",
             raise OutputError(f"{flag} {folder}: holds {_a(found)}, not {_a(kind)}; writing there would mix the two "
                               f"(choose another {flag})")
         own = set() if replace else {_resolved(p) for p in (inputs or {}).values() if p is not None}
-        names = [n for n in _entries(path) if (path / n).resolve() not in own]
+        names = [n for n in _entries(path) if (path / n).resolve() not in own
+                 and not (kind in MEMBERS and folder_kind(path / n) == MEMBERS[kind])]
         if found is None and names:
             shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
             raise OutputError(f"{flag} {folder}: holds files that are not {_a(kind)} ({shown}); choose a new or "
