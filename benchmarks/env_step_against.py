@@ -1,7 +1,16 @@
 """The single environment's episode against an earlier revision of the code: the same actions, the same plans bit
-for bit, the time of each side by side in one run.
+for bit, the time of each side by side in one run; with ``--vector B``, the native vector environment's steps.
 
-Run: ``python benchmarks/env_step_against.py REV [--suite test] [--n 16] [--repeats 7] [--config JSON]``.
+Run: ``python benchmarks/env_step_against.py REV [--suite test] [--n 16] [--repeats 7] [--config JSON]
+[--vector B [--steps S]]``.
+
+With ``--vector B`` each revision steps ``DualUAVSecureVectorEnv(num_envs=B, config, randomizer=ScenarioRandomizer())``
+reset with seed 0 through ``--steps`` steps of the same actions (drawn once, uniform in [-0.5, 0.5]; episodes end and
+autoreset on the way, and every reset draws a new scenario), ``--repeats`` times, alternating; it prints each side's
+median time per step of the batch and whether the observations, rewards, flags and every ``info`` array are the same
+bit for bit. ``--callgrind`` (with ``--vector``) also counts each side's instructions per batch step under valgrind's
+callgrind: a run of ``--steps`` steps less a run of none, one each; unlike the time, the count does not move with the
+load of a shared machine.
 
 The generalist's environment (``--config``, by default ``models/ppo-general/seed0``'s: the budget projections and
 the tour's residual, where most of a step's time goes) plays the first ``--n`` scenarios of ``--suite`` with
@@ -52,6 +61,28 @@ for i, env in enumerate(envs):
 np.savez(out, times=np.array(times), **plans)
 """
 
+# the same for the vector environment (argv: B, steps, config JSON, actions .npy, output .npz): time the steps once
+_REPLAY_VECTOR = r"""
+import hashlib, json, sys, time, warnings
+import numpy as np
+warnings.simplefilter("ignore")
+from uav_secure_env import ScenarioRandomizer
+from uav_secure_env.vector_env import DualUAVSecureVectorEnv
+b, steps, config, out = int(sys.argv[1]), int(sys.argv[2]), json.loads(sys.argv[3]), sys.argv[5]
+actions = np.load(sys.argv[4])
+env = DualUAVSecureVectorEnv(num_envs=b, config=config, randomizer=ScenarioRandomizer())
+digest = hashlib.sha256()
+obs, info = env.reset(seed=0)
+start = time.perf_counter()
+for t in range(steps):
+    obs, reward, terminated, truncated, info = env.step(actions[t])
+    if t % 7 == 0:  # a sample of the steps, hashed outside the timing of most of them
+        for x in (obs, reward, terminated, truncated, *(info[k] for k in sorted(info))):
+            digest.update(np.ascontiguousarray(x).tobytes())
+elapsed = time.perf_counter() - start
+np.savez(out, times=np.array([elapsed / max(steps, 1)]), digest=np.frombuffer(digest.digest(), dtype=np.uint8))
+"""
+
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -60,6 +91,10 @@ def main() -> int:
     parser.add_argument("--n", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--config", default=None, help="EnvConfig as JSON (default: models/ppo-general/seed0's)")
+    parser.add_argument("--vector", type=int, default=None, metavar="B",
+                        help="time the native vector environment of B environments instead")
+    parser.add_argument("--steps", type=int, default=400, help="with --vector: steps of the batch (default: 400)")
+    parser.add_argument("--callgrind", action="store_true", help="with --vector: instructions per step, by valgrind")
     args = parser.parse_args()
     if args.n < 1 or args.repeats < 1:
         parser.error("--n and --repeats must be at least 1")
@@ -81,6 +116,9 @@ def main() -> int:
             from uav_secure_env.suites import load_suite
 
             entries = load_suite(args.suite).entries[:args.n]
+            if args.vector is not None:
+                np.save(tmp / "actions.npy", rng.uniform(-0.5, 0.5, (args.steps, args.vector, 9 + 4))
+                        .astype(np.float32))
             np.savez(tmp / "actions.npz", **{f"s{i}": rng.uniform(-0.5, 0.5, (e.scenario.n_slots, 9 + e.scenario.n_gds))
                                              .astype(np.float32) for i, e in enumerate(entries)})
             sides = {"this tree": ROOT, args.rev: old}
@@ -89,21 +127,45 @@ def main() -> int:
             for r in range(args.repeats):
                 for side, (name, folder) in enumerate(sides.items()):
                     out = tmp / f"side{side}-repeat{r}.npz"
-                    subprocess.run([sys.executable, "-c", _REPLAY, args.suite, str(args.n), config,
-                                    str(tmp / "actions.npz"), str(out)], cwd=folder, check=True, env=env_env)
+                    if args.vector is not None:
+                        cmd = [_REPLAY_VECTOR, str(args.vector), str(args.steps), config, str(tmp / "actions.npy")]
+                    else:
+                        cmd = [_REPLAY, args.suite, str(args.n), config, str(tmp / "actions.npz")]
+                    subprocess.run([sys.executable, "-c", *cmd, str(out)], cwd=folder, check=True, env=env_env)
                     data = np.load(out)
                     times[name] += data["times"].tolist()
                     plans.setdefault(name, {k: data[k] for k in data.files if k != "times"})
+            counts = {}
+            if args.callgrind:
+                for name, folder in sides.items():
+                    runs = []
+                    for steps in (0, args.steps):
+                        res = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={tmp}/cg.out",
+                                              sys.executable, "-c", _REPLAY_VECTOR, str(args.vector), str(steps),
+                                              config, str(tmp / "actions.npy"), str(tmp / "cg.npz")],
+                                             cwd=folder, check=True, env=env_env, capture_output=True, text=True)
+                        runs.append(int(res.stderr.split("Collected :")[1].split()[0]))
+                    counts[name] = (runs[1] - runs[0]) / args.steps
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=ROOT, capture_output=True)
     print(describe(np))
-    print(f"{len(entries)} scenarios of {args.suite}, {args.repeats} interleaved repeats, config {config}")
     medians = {name: statistics.median(t) for name, t in times.items()}
-    for name, med in medians.items():
-        print(f"  {name:>12}: {med * 1e3:.3f} ms per episode (reset + {entries[0].scenario.n_slots} steps)")
+    if args.vector is not None:
+        print(f"the vector environment, B = {args.vector}, {args.steps} steps over ScenarioRandomizer() draws, "
+              f"{args.repeats} interleaved repeats, config {config}")
+        for name, med in medians.items():
+            count = f", {counts[name]:,.0f} instructions per batch step" if counts else ""
+            print(f"  {name:>12}: {med * 1e6:.1f} us per batch step ({args.vector / med:,.0f} env steps/s){count}")
+    else:
+        print(f"{len(entries)} scenarios of {args.suite}, {args.repeats} interleaved repeats, config {config}")
+        for name, med in medians.items():
+            print(f"  {name:>12}: {med * 1e3:.3f} ms per episode (reset + {entries[0].scenario.n_slots} steps)")
     (new, rev), (t_new, t_rev) = medians.keys(), medians.values()
     same = all(np.array_equal(plans[new][k], plans[rev][k]) for k in plans[new])
-    print(f"  {rev} / this tree: {t_rev / t_new:.2f}x; plans and returns the same bit for bit: {same}")
+    what = "observations, rewards, flags and infos" if args.vector is not None else "plans and returns"
+    print(f"  {rev} / this tree: {t_rev / t_new:.2f}x; {what} the same bit for bit: {same}")
+    if counts:
+        print(f"  instructions, this tree / {rev}: {counts[new] / counts[rev]:.4f}")
     return 0
 
 

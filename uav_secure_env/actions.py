@@ -28,8 +28,8 @@ import numpy as np
 
 from .xp import namespace, scalar
 
-__all__ = ["action_size", "decode_velocity", "decode_power", "decode_action", "encode_action", "project_horizontal_xy",
-           "project_vertical", "cap_power", "IDX_U_VEL", "IDX_J_VEL", "IDX_P_GD", "IDX_P_J",
+__all__ = ["action_size", "decode_velocity", "decode_power", "decode_action", "decode_action_values", "encode_action",
+           "project_horizontal_xy", "project_vertical", "cap_power", "IDX_U_VEL", "IDX_J_VEL", "IDX_P_GD", "IDX_P_J",
            "IDX_SCHEDULE"]
 
 IDX_U_VEL = slice(0, 3)
@@ -65,16 +65,21 @@ def decode_action(scenario, action: np.ndarray):
     ``[B, 9 + K]`` batch with it; the single environment decodes its floats entry by entry with
     :func:`decode_velocity` and :func:`decode_power`.
     """
-    a = np.minimum(np.maximum(np.asarray(action, dtype=float), -1.0), 1.0)  # np.clip, at half the cost
     s = scenario
+    return decode_action_values(action, s.v_xy_max_mps, s.v_z_max_mps, s.p_gd_max_w, s.p_j_max_w)
+
+
+def decode_action_values(action, v_xy_max: float, v_z_max: float, p_gd_max: float, p_j_max: float):
+    """:func:`decode_action` with the scenario's limits given as numbers (the transition's constants); K is the
+    action's length less 9."""
+    a = np.minimum(np.maximum(np.asarray(action, dtype=float), -1.0), 1.0)  # np.clip, at half the cost
     # both UAVs at once: entries (0, 1, 2) and (3, 4, 5) as [..., 2] arrays, stacked to [..., 2, 3]
-    v = np.stack(decode_velocity(a[..., 0:6:3], a[..., 1:6:3], a[..., 2:6:3], s.v_xy_max_mps, s.v_z_max_mps),
-                 axis=-1)
+    v = np.stack(decode_velocity(a[..., 0:6:3], a[..., 1:6:3], a[..., 2:6:3], v_xy_max, v_z_max), axis=-1)
     v_u, v_j = v[..., 0, :], v[..., 1, :]
-    p_gd = decode_power(a[..., IDX_P_GD], s.p_gd_max_w)
-    p_j = decode_power(a[..., IDX_P_J], s.p_j_max_w)
+    p_gd = decode_power(a[..., IDX_P_GD], p_gd_max)
+    p_j = decode_power(a[..., IDX_P_J], p_j_max)
     k = np.argmax(a[..., IDX_SCHEDULE:], axis=-1)
-    schedule = np.where(k == s.n_gds, -1, k)
+    schedule = np.where(k == a.shape[-1] - 1 - IDX_SCHEDULE, -1, k)
     return v_u, v_j, p_gd, p_j, schedule
 
 

@@ -9,7 +9,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from . import actions, core, physics
+from . import core, physics, transition
 from .config import EnvConfig, gd_order
 from .env import DualUAVSecureEnv, observation_layout
 from .randomizer import ScenarioRandomizer
@@ -30,9 +30,11 @@ _INFO_FLOAT_KEYS = ("sse", "sse_exact", "rate_u", "rate_u_expected", "rate_e", "
 class DualUAVSecureVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~uav_secure_env.env.DualUAVSecureEnv` in one batched step.
 
-    The state of all B environments lives in ``[B, ...]`` arrays and one :meth:`step` runs the
-    shared slot dynamics (:mod:`uav_secure_env.core`, :mod:`uav_secure_env.physics`) on them
-    together, with no per-environment Python loop. Environment ``i`` behaves exactly like a
+    A shell around the pure transition of :mod:`uav_secure_env.transition`: the parameters and state
+    of all B environments live in ``[B, ...]`` arrays (:class:`~uav_secure_env.transition.EnvParams`,
+    :class:`~uav_secure_env.transition.EnvState`) and one :meth:`step` runs the slot dynamics on them
+    together, with no per-environment Python loop; this class adds the spaces, seeding, scenario draws,
+    autoreset and ``info``. Environment ``i`` behaves exactly like a
     single ``DualUAVSecure-v0`` seeded with ``seed + i``: the same observations, rewards, flags and
     info values (to floating-point rounding), which ``tests/test_vector_env.py`` checks against
     ``SyncVectorEnv``.
@@ -102,47 +104,23 @@ class DualUAVSecureVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         base = self._proto.scenario
-        self._c = core.StepConstants.of(base)
         self._k = base.n_gds
         self._layout = observation_layout(self._k, self.config.residual_to != "none")
         self._scenarios = [base] * self.num_envs
-        b, n = self.num_envs, base.n_slots
-        self._e_track = np.broadcast_to(base.e_track, (b, n, 3)).copy()
-        self._gd_xy = np.broadcast_to(base.gd_xy, (b, self._k, 2)).copy()
-        self._gain = np.broadcast_to(base.gd_pu_mean_gain, (b, self._k)).copy()
-        self._pu = np.broadcast_to(base.pu_xy, (b, 2)).copy()
-        table = physics.eavesdropper_channel_table(physics.ChannelConstants.of(base), base.e_track, base.gd_xy)
-        self._e_channel = np.broadcast_to(table[:, None], (3, b, *table.shape[1:])).copy()  # [3, B, N, K]
-        self._rngs = [seeding.np_random()[0] for _ in range(b)]
-        self._slot = np.zeros(b, dtype=np.int64)
-        self._elapsed = np.zeros(b, dtype=np.int64)
-        self._u = np.zeros((b, 3))
-        self._j = np.zeros((b, 3))
-        self._energy = np.zeros((b, 4))
-        self._spent = np.zeros((b, 2))
-        self._gd_sse = np.zeros((b, self._k))
-        self._autoreset = np.zeros(b, dtype=bool)
-        self._rows = np.arange(b)
-        self._sorted = self.config.gd_order != "scenario"  # else the order is the identity: no gathers
-        self._order = np.broadcast_to(np.arange(self._k), (b, self._k)).copy()  # [B, K] as the single env's
-        self._residual = self.config.residual_to != "none"  # residual_to: each environment's heuristic plan
-        self._base_u, self._base_j = np.zeros((b, n, 3)), np.zeros((b, n, 3))
-        self._base_fixed = np.zeros((b, n, actions.action_size(self._k)))
-        self._base_of: list[Scenario | None] = [None] * b
-        # U and J of all environments move as one batch of 2B UAVs (rows 0..B-1: U, B..2B-1: J)
-        c = self._c
-        uj = lambda u_value, j_value: np.repeat(np.array([u_value, j_value], dtype=float), b)  # noqa: E731
-        self._uj_target = tuple(uj(tu, tj) for tu, tj in zip(c.u_end, c.j_end))
-        self._uj_rotor = tuple(uj(ru, rj) for ru, rj in zip(c.rotor_u, c.rotor_j))
-        self._uj_weight = uj(c.weight_u, c.weight_j)
-        self._uj_v_star = uj(c.v_star_u, c.v_star_j)
-        self._allowed, self._totals, self._norms = (np.array(v) for v in (self._c.energy_allowed,
-                                                                          self._c.energy_totals, self._c.energy_norm))
+        self._params = transition.EnvParams.of(base, self.config, self.num_envs)  # rows overwritten by resets
+        self._c = self._params.c
+        self._state = transition.initial_state(self._params)
+        self._rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
+        self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._base_of: list[Scenario | None] = [None] * self.num_envs
         self._needs_reset = True
 
     # ------------------------------------------------------------------ state
     def _reset_envs(self, mask: np.ndarray) -> None:
-        """Put the environments in ``mask`` at slot 1, drawing new scenarios if there is a randomizer."""
+        """Put the environments in ``mask`` at slot 1, drawing new scenarios if there is a randomizer (their rows of
+        the transition's parameters, which this shell owns, are written in place)."""
+        p = self._params
         if self.randomizer is not None:
             for i in np.flatnonzero(mask):
                 s = self.randomizer.sample(self._scenarios[i], self._rngs[i])
@@ -150,80 +128,24 @@ class DualUAVSecureVectorEnv(VectorEnv):
                     raise ValueError("randomizer: changed more than the GDs, E's track and P; the vector "
                                      "environment shares every other scenario number across environments")
                 self._scenarios[i] = s
-                self._e_track[i], self._gd_xy[i] = s.e_track, s.gd_xy
-                self._gain[i], self._pu[i] = s.gd_pu_mean_gain, s.pu_xy
-                self._e_channel[:, i] = physics.eavesdropper_channel_table(self._c.channel, s.e_track, s.gd_xy)
-        if self._sorted:
+                p.e_track[i], p.gd_xy[i] = s.e_track, s.gd_xy
+                p.gain[i], p.pu[i] = s.gd_pu_mean_gain, s.pu_xy
+                p.e_channel[:, i] = physics.eavesdropper_channel_table(self._c.channel, s.e_track, s.gd_xy)
+        if self.config.gd_order != "scenario":
             for i in np.flatnonzero(mask):
-                self._order[i] = gd_order(self._gd_xy[i], self.config.gd_order)
-        if self._residual:
+                p.order[i] = gd_order(p.gd_xy[i], self.config.gd_order)
+        if self.config.residual_to != "none":
             for i in np.flatnonzero(mask):
                 if self._base_of[i] is not self._scenarios[i]:
                     base = core.residual_base(self._scenarios[i], self.config)
-                    self._base_u[i], self._base_j[i], self._base_fixed[i] = base.u, base.j, base.fixed
+                    p.base_u[i], p.base_j[i], p.base_fixed[i] = base.u, base.j, base.fixed
                     self._base_of[i] = self._scenarios[i]
-        c = self._c
-        self._slot[mask] = 0
+        self._state = transition.reset_rows(p, self._state, mask)
         self._elapsed[mask] = 0
-        self._u[mask] = c.u_start
-        self._j[mask] = c.j_start
-        self._energy[mask] = 0.0
-        self._spent[mask] = 0.0
-        self._gd_sse[mask] = 0.0
         self._autoreset[mask] = False
 
     def _observations(self) -> np.ndarray:
-        """The single environment's observation formulas, on all rows at once.
-
-        Built feature-major (``[D, B]``, so every write is contiguous); returned as its transpose.
-        """
-        c, lay = self._c, self._layout
-        n_slots = c.n_slots
-        n = np.minimum(self._slot, n_slots - 1)
-        scale = self.config.position_scale_m
-        z_mid, z_half = c.z_mid, c.z_half
-        e_now = self._per_slot(self._e_track, n)
-        e_next = self._per_slot(self._e_track, np.minimum(n + 1, n_slots - 1))
-        obs = np.empty((self.single_observation_space.shape[0], self.num_envs))
-        obs[0] = (n_slots - 1 - n) / (n_slots - 1)
-        for name, p in (("u", self._u), ("j", self._j), ("e_now", e_now), ("e_next", e_next)):
-            start = lay[name].start
-            np.divide(p[:, 0], scale, out=obs[start])
-            np.divide(p[:, 1], scale, out=obs[start + 1])
-            np.divide(p[:, 2] - z_mid, z_half, out=obs[start + 2])
-        gd_xy, gd_sse = self._gd_xy, self._gd_sse
-        if self._sorted:
-            gd_xy, gd_sse = gd_xy[self._rows[:, None], self._order], gd_sse[self._rows[:, None], self._order]
-        obs[lay["u_to_gd"]] = ((self._u[:, None, :2] - gd_xy) / scale).reshape(self.num_envs, -1).T
-        pu = lay["j_to_pu"].start
-        np.divide(self._j[:, 0] - self._pu[:, 0], scale, out=obs[pu])
-        np.divide(self._j[:, 1] - self._pu[:, 1], scale, out=obs[pu + 1])
-        obs[lay["energy_left"]] = np.minimum(np.maximum(1.0 - self._energy / self._norms, -1.0), 1.0).T
-        totals = np.array(c.power_totals)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            left = np.where(totals > 0, 1.0 - self._spent / totals, 0.0)
-        obs[lay["power_left"]] = np.minimum(np.maximum(left, 0.0), 1.0).T
-        target = n_slots * c.r_min
-        obs[lay["rmin_progress"]] = np.minimum(gd_sse / target, 1.0).T if target > 0 else 1.0
-        if self._residual:  # the heuristic's next move and its powers, as the single environment's
-            following = np.minimum(n + 1, n_slots - 1)
-            for name, pos, base in (("base_u", self._u, self._base_u), ("base_j", self._j, self._base_j)):
-                wp, start = base[self._rows, following], lay[name].start
-                obs[start] = (wp[:, 0] - pos[:, 0]) / scale
-                obs[start + 1] = (wp[:, 1] - pos[:, 1]) / scale
-                obs[start + 2] = (wp[:, 2] - pos[:, 2]) / z_half
-            fixed = self._base_fixed[self._rows, n]
-            obs[lay["base_powers"]] = fixed[:, actions.IDX_P_GD:actions.IDX_P_J + 1].T
-        # [B, D] in Fortran order: a transposed view of the float32 cast (a C-order copy would cost a
-        # fifth of the step); np.ascontiguousarray gives C order where a consumer needs it
-        return obs.astype(np.float32).T
-
-    def _per_slot(self, table: np.ndarray, slot: np.ndarray) -> np.ndarray:
-        """``table[i, slot[i]]`` for every environment i; a plain slice when all are in the same slot."""
-        first = slot[0]
-        if (slot == first).all():
-            return table[:, first]
-        return table[self._rows, slot]
+        return transition.observe(self._params, self._state, self._layout)
 
     # ------------------------------------------------------------------ VectorEnv API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -275,97 +197,27 @@ class DualUAVSecureVectorEnv(VectorEnv):
             bad = ~np.isfinite(a).all(axis=1)
         if bad.any():
             raise ValueError(f"actions: must be finite, got NaN or inf in environments {np.flatnonzero(bad).tolist()}")
-        c, cfg = self._c, self.config
-        n_slots = c.n_slots
-        if self.autoreset_mode is AutoresetMode.DISABLED and (self._slot >= n_slots).any():
-            raise RuntimeError(f"step(): environments {np.flatnonzero(self._slot >= n_slots).tolist()} have ended; "
-                               f"reset them with options={{'reset_mask': ...}}")
+        n_slots = self._c.n_slots
+        if self.autoreset_mode is AutoresetMode.DISABLED and (self._state.slot >= n_slots).any():
+            raise RuntimeError(f"step(): environments {np.flatnonzero(self._state.slot >= n_slots).tolist()} have "
+                               f"ended; reset them with options={{'reset_mask': ...}}")
         resetting = self._autoreset.copy()
         if resetting.any():
             self._reset_envs(resetting)
         stepping = ~resetting
-        n = self._slot
-        slot = np.minimum(n, n_slots - 1)
-        if self._residual:  # a correction to each environment's heuristic action
-            following = np.minimum(n + 1, n_slots - 1)
-            a = core.residual_action(c, np.minimum(np.maximum(a, -1.0), 1.0), self._base_fixed[self._rows, slot],
-                                     self._u, self._j, self._base_u[self._rows, following],
-                                     self._base_j[self._rows, following])
-        v_u, v_j, p_gd, p_j, k = actions.decode_action(self._proto.scenario, a)
-        if self._sorted:  # the scores follow config.gd_order
-            k = np.where(k >= 0, self._order[self._rows, np.maximum(k, 0)], -1)
-        active = k >= 0
-        k0 = np.maximum(k, 0)
-        p_gd = np.where(active, actions.cap_power(p_gd, self._spent[:, 0], c.power_totals[0]), 0.0)
-        p_j = actions.cap_power(p_j, self._spent[:, 1], c.power_totals[1])
-        u, j = self._u, self._j
-        e_now = self._per_slot(self._e_track, slot)
-        w = self._gd_xy[self._rows, k0]
-        enforce = cfg.enforce_budgets
-        if enforce:
-            p_gd, p_j = core.enforce_interference(c, p_gd, p_j, j[:, 0], j[:, 1], j[:, 2], self._pu[:, 0],
-                                                  self._pu[:, 1], self._gain[self._rows, k0])
-        rate_u, rate_u_exp, rate_e, sse, sse_exact, interference = physics.slot_kernel(
-            c.channel, u[:, 0], u[:, 1], u[:, 2], j[:, 0], j[:, 1], j[:, 2], e_now[:, 0], e_now[:, 1], e_now[:, 2],
-            w[:, 0], w[:, 1], self._gain[self._rows, k0], self._pu[:, 0], self._pu[:, 1], p_gd, p_j, active,
-            self._e_channel[:, self._rows, slot, k0])
-        penalty_it = core.penalty_it(c, cfg, interference)
-        penalty_dist = np.broadcast_to(core.penalty_distance(c, cfg, u.T, j.T, e_now.T), (self.num_envs,))
-        # slot n's outcome; then the move to slot n + 1 (none after the last slot)
         all_stepping = bool(stepping.all())
-        if all_stepping:
-            self._spent[:, 0] += p_gd
-            self._spent[:, 1] += p_j
-        else:
-            self._spent[:, 0] += np.where(stepping, p_gd, 0.0)
-            self._spent[:, 1] += np.where(stepping, p_j, 0.0)
-        self._gd_sse[self._rows, k0] += np.where(stepping & active, sse, 0.0)  # one GD per row: no repeats
-        left = n_slots - 2 - n
-        moving = stepping & (left >= 0)
-        b = self.num_envs
-        pos, vel = np.concatenate((u, j)), np.concatenate((v_u, v_j))  # [2B, 3]: U rows, then J rows
-        energy_left = None
-        if enforce:  # [2B] rows, U's then J's, as pos
-            left_u, left_j = core.energy_left(c, self._energy.T, "u"), core.energy_left(c, self._energy.T, "j")
-            energy_left = tuple(np.concatenate((a, b_)) for a, b_ in zip(left_u, left_j))
-        *moved, p_hor, p_ver = core.move_towards(c, self._uj_target, self._uj_rotor, self._uj_weight, pos[:, 0],
-                                                 pos[:, 1], pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2],
-                                                 np.concatenate((left, left)), energy_left, self._uj_v_star)
-        moved = np.stack(moved, axis=1)
-        if enforce and c.d_min > 0.0:
-            e_next = self._per_slot(self._e_track, np.minimum(n + 1, n_slots - 1))
-            moved[:b, 2], moved[b:, 2] = core.keep_apart(c, u.T, j.T, moved[:b].T, moved[b:].T, e_next.T, left,
-                                                         self._energy.T)
-            p_ver = self._uj_weight * np.maximum((moved[:, 2] - pos[:, 2]) / c.slot_s, 0.0)
-        powers = np.stack((p_hor[:b], p_ver[:b], p_hor[b:], p_ver[b:]), axis=1)  # U hor, U ver, J hor, J ver
-        if not moving.all():  # some environments are resetting or in their last slot: they stay put
-            moved = np.where(np.concatenate((moving, moving))[:, None], moved, pos)
-            powers = np.where(moving[:, None], powers, 0.0)
-        u[:], j[:] = moved[:b], moved[b:]
-        before = self._energy.copy()
-        self._energy += powers
-        growth = core.energy_overrun_growth(before, self._energy, self._allowed, self._totals, self._norms)
-        penalty_energy = cfg.energy_penalty * growth.sum(axis=1)
-        self._slot = np.where(stepping, n + 1, n)
+        n = self._state.slot
+        self._state, reward, terminated, values = transition.step(self._params, self._state, a,
+                                                                  None if all_stepping else stepping)
         self._elapsed += stepping
-        terminated = stepping & (self._slot >= n_slots)
-        penalty_rmin = np.zeros(self.num_envs)
-        if c.r_min > 0.0 and terminated.any():
-            shortfall = core.rmin_shortfall(c, self._gd_sse[terminated] / n_slots).sum(axis=1)
-            penalty_rmin[terminated] = cfg.rmin_penalty * shortfall
-        reward_sse = sse / n_slots
-        reward = reward_sse - penalty_it - penalty_dist - penalty_energy - penalty_rmin
         truncated = np.zeros(self.num_envs, dtype=bool)
         if self.max_episode_steps is not None:
             truncated = stepping & (self._elapsed >= self.max_episode_steps)
         if self.autoreset_mode is AutoresetMode.NEXT_STEP:
             self._autoreset = terminated | truncated
-        info_values = dict(zip(_INFO_FLOAT_KEYS, (sse, sse_exact, rate_u, rate_u_exp, rate_e, interference,
-                                                  powers[:, 0], powers[:, 1], powers[:, 2], powers[:, 3], p_gd, p_j,
-                                                  reward_sse, penalty_it, penalty_dist, penalty_energy,
-                                                  penalty_rmin)))
+        info_values = {key: getattr(values, key) for key in _INFO_FLOAT_KEYS}
         infos: dict[str, Any] = {"slot": np.where(stepping, n + 1, 1), "_slot": np.ones(self.num_envs, dtype=bool)}
-        info_values["scheduled"] = k
+        info_values["scheduled"] = values.scheduled
         ended = terminated | truncated
         same_step = self.autoreset_mode is AutoresetMode.SAME_STEP and bool(ended.any())
         reported = stepping & ~ended if same_step else stepping  # SAME_STEP: an ended row reports its reset info
@@ -379,8 +231,7 @@ class DualUAVSecureVectorEnv(VectorEnv):
             infos["slot"] = np.where(ended, 1, infos["slot"])  # its reset info
             self._reset_envs(ended)
             observations = self._observations()
-        return (observations, reward if all_stepping else np.where(stepping, reward, 0.0), terminated, truncated,
-                infos)
+        return observations, reward, terminated, truncated, infos
 
     def _final_infos(self, ended: np.ndarray, observations: np.ndarray, slot: np.ndarray,
                      info_values: dict[str, np.ndarray]) -> dict[str, Any]:

@@ -1,0 +1,295 @@
+"""The environment's transition, written once: pure functions of explicit parameters and state (issue #22).
+
+gymnax's design (``EnvParams``, ``EnvState``, pure ``step`` and ``reset``): :class:`EnvParams` holds what a step needs
+from the scenarios of a batch of B environments, :class:`EnvState` where each one is, and :func:`step` maps a state
+and a ``[B, 9 + K]`` batch of actions to the next state, the observations, the rewards and the step's values, without
+writing into its arguments. :class:`~uav_secure_env.vector_env.DualUAVSecureVectorEnv` is a shell around it (spaces,
+seeding, scenario draws, autoreset, ``info``).
+
+Every number is the one the single environment's step computes, in the same operations (the vector environment's
+tests compare the two to the last bit): the physics of :mod:`~uav_secure_env.physics`, the projections and penalties
+of :mod:`~uav_secure_env.core`, slot n's outcome, then the move to slot n + 1 (none after the last slot).
+
+Rows that do not step (``stepping`` False: an environment being reset this call) keep their state; their outcome is
+computed and discarded. A few numpy shortcuts take one branch of a ``where`` when every row takes it (all rows in the
+same slot, all rows moving); they give the same floats.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import actions, core, physics
+from .config import EnvConfig
+from .scenario import Scenario
+
+__all__ = ["EnvParams", "EnvState", "StepValues", "initial_state", "observe", "reset_rows", "step"]
+
+
+@dataclass(frozen=True)
+class EnvParams:
+    """A batch of B environments' scenario data: the numbers all share (``c``, the configuration) and each one's
+    geometry (the arrays, leading axis B, but ``e_channel``'s second).
+
+    Attributes:
+        c: the scenario numbers every environment shares (:class:`~uav_secure_env.core.StepConstants`).
+        config: the environment's configuration.
+        e_track: ``[B, N, 3]`` E's estimated track.
+        gd_xy: ``[B, K, 2]`` the GDs' positions.
+        gain: ``[B, K]`` each GD's mean channel gain to P.
+        pu: ``[B, 2]`` P's position.
+        e_channel: ``[3, B, N, K]`` E's channel table per slot and GD
+            (:func:`~uav_secure_env.physics.eavesdropper_channel_table`).
+        order: ``[B, K]`` the GDs in the observation's order (``config.gd_order``).
+        base_u, base_j: ``[B, N, 3]`` the heuristic plan a residual action corrects (``config.residual_to``; zeros
+            otherwise), and ``base_fixed`` ``[B, N, 9 + K]`` the action entries it fixes per slot.
+        uj_target, uj_rotor, uj_weight, uj_v_star: U's and J's final position, rotor constants, weight and speed of
+            least power as ``[2B]`` rows (U's, then J's): the move treats the UAVs of all environments as one batch.
+        energy_allowed, energy_totals, energy_norm: ``[4]`` the propulsion budgets' allowances, totals and units.
+    """
+
+    c: core.StepConstants
+    config: EnvConfig
+    e_track: np.ndarray
+    gd_xy: np.ndarray
+    gain: np.ndarray
+    pu: np.ndarray
+    e_channel: np.ndarray
+    order: np.ndarray
+    base_u: np.ndarray
+    base_j: np.ndarray
+    base_fixed: np.ndarray
+    uj_target: tuple[np.ndarray, np.ndarray, np.ndarray]
+    uj_rotor: tuple[np.ndarray, ...]
+    uj_weight: np.ndarray
+    uj_v_star: np.ndarray
+    energy_allowed: np.ndarray
+    energy_totals: np.ndarray
+    energy_norm: np.ndarray
+
+    @property
+    def num_envs(self) -> int:
+        return self.e_track.shape[0]
+
+    @classmethod
+    def of(cls, scenario: Scenario, config: EnvConfig, num_envs: int) -> "EnvParams":
+        """``num_envs`` copies of ``scenario``'s data (the shell writes other draws into their rows)."""
+        b, n, k = num_envs, scenario.n_slots, scenario.n_gds
+        table = physics.eavesdropper_channel_table(physics.ChannelConstants.of(scenario), scenario.e_track,
+                                                   scenario.gd_xy)
+        c = core.StepConstants.of(scenario)
+        uj = lambda u_value, j_value: np.repeat(np.array([u_value, j_value], dtype=float), b)  # noqa: E731
+        return cls(c=c, config=config,
+                   e_track=np.broadcast_to(scenario.e_track, (b, n, 3)).copy(),
+                   gd_xy=np.broadcast_to(scenario.gd_xy, (b, k, 2)).copy(),
+                   gain=np.broadcast_to(scenario.gd_pu_mean_gain, (b, k)).copy(),
+                   pu=np.broadcast_to(scenario.pu_xy, (b, 2)).copy(),
+                   e_channel=np.broadcast_to(table[:, None], (3, b, *table.shape[1:])).copy(),
+                   order=np.broadcast_to(np.arange(k), (b, k)).copy(),
+                   base_u=np.zeros((b, n, 3)), base_j=np.zeros((b, n, 3)),
+                   base_fixed=np.zeros((b, n, actions.action_size(k))),
+                   uj_target=tuple(uj(tu, tj) for tu, tj in zip(c.u_end, c.j_end)),
+                   uj_rotor=tuple(uj(ru, rj) for ru, rj in zip(c.rotor_u, c.rotor_j)),
+                   uj_weight=uj(c.weight_u, c.weight_j), uj_v_star=uj(c.v_star_u, c.v_star_j),
+                   energy_allowed=np.array(c.energy_allowed), energy_totals=np.array(c.energy_totals),
+                   energy_norm=np.array(c.energy_norm))
+
+
+@dataclass(frozen=True)
+class EnvState:
+    """Where each of B environments is: ``slot`` ``[B]`` (slots played), U's and J's positions ``u``, ``j`` ``[B, 3]``,
+    the propulsion energy spent ``energy`` ``[B, 4]`` (U hor, U ver, J hor, J ver, W x intervals), the transmit
+    energy ``spent`` ``[B, 2]`` (GDs, J) and each GD's summed secrecy SE ``gd_sse`` ``[B, K]``."""
+
+    slot: np.ndarray
+    u: np.ndarray
+    j: np.ndarray
+    energy: np.ndarray
+    spent: np.ndarray
+    gd_sse: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepValues:
+    """What a step computed for each environment, ``[B]`` arrays, ``info``'s keys and the reward's parts."""
+
+    sse: np.ndarray
+    sse_exact: np.ndarray
+    rate_u: np.ndarray
+    rate_u_expected: np.ndarray
+    rate_e: np.ndarray
+    interference_w: np.ndarray
+    p_hor_u_w: np.ndarray
+    p_ver_u_w: np.ndarray
+    p_hor_j_w: np.ndarray
+    p_ver_j_w: np.ndarray
+    p_gd_w: np.ndarray
+    p_j_w: np.ndarray
+    reward_sse: np.ndarray
+    penalty_it: np.ndarray
+    penalty_distance: np.ndarray
+    penalty_energy: np.ndarray
+    penalty_rmin: np.ndarray
+    scheduled: np.ndarray
+
+
+def initial_state(params: EnvParams) -> EnvState:
+    """Every environment at its first slot: U and J at q^I, nothing spent."""
+    b, k, c = params.num_envs, params.gd_xy.shape[1], params.c
+    return EnvState(slot=np.zeros(b, dtype=np.int64), u=np.broadcast_to(np.array(c.u_start), (b, 3)).copy(),
+                    j=np.broadcast_to(np.array(c.j_start), (b, 3)).copy(), energy=np.zeros((b, 4)),
+                    spent=np.zeros((b, 2)), gd_sse=np.zeros((b, k)))
+
+
+def reset_rows(params: EnvParams, state: EnvState, mask: np.ndarray) -> EnvState:
+    """``state`` with the rows in ``mask`` at their first slot."""
+    fresh = initial_state(params)
+    return EnvState(**{name: np.where(mask.reshape(-1, *([1] * (getattr(state, name).ndim - 1))),
+                                      getattr(fresh, name), getattr(state, name))
+                       for name in ("slot", "u", "j", "energy", "spent", "gd_sse")})
+
+
+def _per_slot(table: np.ndarray, slot: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``table[i, slot[i]]`` for every environment i; a plain slice when all are in the same slot."""
+    first = slot[0]
+    if (slot == first).all():
+        return table[:, first]
+    return table[rows, slot]
+
+
+def step(params: EnvParams, state: EnvState, action: np.ndarray, stepping: np.ndarray | None = None
+         ) -> tuple[EnvState, np.ndarray, np.ndarray, StepValues]:
+    """One slot of every environment: ``(next state, rewards [B], terminated [B], the step's values)``.
+
+    ``action`` is the ``[B, 9 + K]`` batch (finite; clipped here); ``stepping`` (default all) the rows that step.
+    """
+    c, cfg = params.c, params.config
+    n_slots, b = c.n_slots, params.num_envs
+    rows = np.arange(b)
+    all_stepping = stepping is None or bool(stepping.all())
+    stepping = np.ones(b, dtype=bool) if stepping is None else stepping
+    n = state.slot
+    slot = np.minimum(n, n_slots - 1)
+    a = action
+    if cfg.residual_to != "none":  # a correction to each environment's heuristic action
+        following = np.minimum(n + 1, n_slots - 1)
+        a = core.residual_action(c, np.minimum(np.maximum(a, -1.0), 1.0), params.base_fixed[rows, slot],
+                                 state.u, state.j, params.base_u[rows, following], params.base_j[rows, following])
+    v_u, v_j, p_gd, p_j, k = actions.decode_action_values(a, c.v_xy_max, c.v_z_max, c.p_gd_max, c.p_j_max)
+    if cfg.gd_order != "scenario":  # the scores follow config.gd_order
+        k = np.where(k >= 0, params.order[rows, np.maximum(k, 0)], -1)
+    active = k >= 0
+    k0 = np.maximum(k, 0)
+    p_gd = np.where(active, actions.cap_power(p_gd, state.spent[:, 0], c.power_totals[0]), 0.0)
+    p_j = actions.cap_power(p_j, state.spent[:, 1], c.power_totals[1])
+    u, j = state.u, state.j
+    e_now = _per_slot(params.e_track, slot, rows)
+    w = params.gd_xy[rows, k0]
+    gain = params.gain[rows, k0]
+    enforce = cfg.enforce_budgets
+    if enforce:
+        p_gd, p_j = core.enforce_interference(c, p_gd, p_j, j[:, 0], j[:, 1], j[:, 2], params.pu[:, 0],
+                                              params.pu[:, 1], gain)
+    rate_u, rate_u_exp, rate_e, sse, sse_exact, interference = physics.slot_kernel(
+        c.channel, u[:, 0], u[:, 1], u[:, 2], j[:, 0], j[:, 1], j[:, 2], e_now[:, 0], e_now[:, 1], e_now[:, 2],
+        w[:, 0], w[:, 1], gain, params.pu[:, 0], params.pu[:, 1], p_gd, p_j, active,
+        params.e_channel[:, rows, slot, k0])
+    penalty_it = core.penalty_it(c, cfg, interference)
+    penalty_dist = np.broadcast_to(core.penalty_distance(c, cfg, u.T, j.T, e_now.T), (b,))
+    # slot n's outcome; then the move to slot n + 1 (none after the last slot)
+    if all_stepping:
+        spent = state.spent + np.stack((p_gd, p_j), axis=1)
+    else:
+        spent = state.spent + np.stack((np.where(stepping, p_gd, 0.0), np.where(stepping, p_j, 0.0)), axis=1)
+    gd_sse = state.gd_sse.copy()
+    gd_sse[rows, k0] += np.where(stepping & active, sse, 0.0)  # one GD per row: no repeats
+    left = n_slots - 2 - n
+    moving = stepping & (left >= 0)
+    pos, vel = np.concatenate((u, j)), np.concatenate((v_u, v_j))  # [2B, 3]: U rows, then J rows
+    energy_left = None
+    if enforce:  # [2B] rows, U's then J's, as pos
+        left_u, left_j = core.energy_left(c, state.energy.T, "u"), core.energy_left(c, state.energy.T, "j")
+        energy_left = tuple(np.concatenate((x, y)) for x, y in zip(left_u, left_j))
+    p = params
+    *moved, p_hor, p_ver = core.move_towards(c, p.uj_target, p.uj_rotor, p.uj_weight, pos[:, 0], pos[:, 1],
+                                             pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2], np.concatenate((left, left)),
+                                             energy_left, p.uj_v_star)
+    moved = np.stack(moved, axis=1)
+    if enforce and c.d_min > 0.0:
+        e_next = _per_slot(params.e_track, np.minimum(n + 1, n_slots - 1), rows)
+        moved[:b, 2], moved[b:, 2] = core.keep_apart(c, u.T, j.T, moved[:b].T, moved[b:].T, e_next.T, left,
+                                                     state.energy.T)
+        p_ver = p.uj_weight * np.maximum((moved[:, 2] - pos[:, 2]) / c.slot_s, 0.0)
+    powers = np.stack((p_hor[:b], p_ver[:b], p_hor[b:], p_ver[b:]), axis=1)  # U hor, U ver, J hor, J ver
+    if not moving.all():  # some environments are resetting or in their last slot: they stay put
+        moved = np.where(np.concatenate((moving, moving))[:, None], moved, pos)
+        powers = np.where(moving[:, None], powers, 0.0)
+    energy = state.energy + powers
+    growth = core.energy_overrun_growth(state.energy, energy, p.energy_allowed, p.energy_totals, p.energy_norm)
+    penalty_energy = cfg.energy_penalty * growth.sum(axis=1)
+    next_slot = np.where(stepping, n + 1, n)
+    terminated = stepping & (next_slot >= n_slots)
+    penalty_rmin = np.zeros(b)
+    if c.r_min > 0.0 and terminated.any():
+        shortfall = core.rmin_shortfall(c, gd_sse[terminated] / n_slots).sum(axis=1)
+        penalty_rmin[terminated] = cfg.rmin_penalty * shortfall
+    reward_sse = sse / n_slots
+    reward = reward_sse - penalty_it - penalty_dist - penalty_energy - penalty_rmin
+    values = StepValues(sse, sse_exact, rate_u, rate_u_exp, rate_e, interference, powers[:, 0], powers[:, 1],
+                        powers[:, 2], powers[:, 3], p_gd, p_j, reward_sse, penalty_it, penalty_dist, penalty_energy,
+                        penalty_rmin, k)
+    new = EnvState(slot=next_slot, u=moved[:b], j=moved[b:], energy=energy, spent=spent, gd_sse=gd_sse)
+    return new, (reward if all_stepping else np.where(stepping, reward, 0.0)), terminated, values
+
+
+def observe(params: EnvParams, state: EnvState, layout: dict) -> np.ndarray:
+    """The observations ``[B, D]`` (float32) of every environment: the single environment's formulas on all rows.
+
+    Built feature-major (``[D, B]``, so every write is contiguous) and returned as its transpose; ``layout`` is
+    :func:`~uav_secure_env.env.observation_layout`'s.
+    """
+    c, cfg = params.c, params.config
+    b = params.num_envs
+    rows = np.arange(b)
+    n_slots = c.n_slots
+    n = np.minimum(state.slot, n_slots - 1)
+    scale = cfg.position_scale_m
+    z_mid, z_half = c.z_mid, c.z_half
+    e_now = _per_slot(params.e_track, n, rows)
+    e_next = _per_slot(params.e_track, np.minimum(n + 1, n_slots - 1), rows)
+    size = max(s.stop for s in layout.values())
+    obs = np.empty((size, b))
+    obs[0] = (n_slots - 1 - n) / (n_slots - 1)
+    for name, p in (("u", state.u), ("j", state.j), ("e_now", e_now), ("e_next", e_next)):
+        start = layout[name].start
+        np.divide(p[:, 0], scale, out=obs[start])
+        np.divide(p[:, 1], scale, out=obs[start + 1])
+        np.divide(p[:, 2] - z_mid, z_half, out=obs[start + 2])
+    gd_xy, gd_sse = params.gd_xy, state.gd_sse
+    if cfg.gd_order != "scenario":
+        gd_xy, gd_sse = gd_xy[rows[:, None], params.order], gd_sse[rows[:, None], params.order]
+    obs[layout["u_to_gd"]] = ((state.u[:, None, :2] - gd_xy) / scale).reshape(b, -1).T
+    pu = layout["j_to_pu"].start
+    np.divide(state.j[:, 0] - params.pu[:, 0], scale, out=obs[pu])
+    np.divide(state.j[:, 1] - params.pu[:, 1], scale, out=obs[pu + 1])
+    obs[layout["energy_left"]] = np.minimum(np.maximum(1.0 - state.energy / params.energy_norm, -1.0), 1.0).T
+    totals = np.array(c.power_totals)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        left = np.where(totals > 0, 1.0 - state.spent / totals, 0.0)
+    obs[layout["power_left"]] = np.minimum(np.maximum(left, 0.0), 1.0).T
+    target = n_slots * c.r_min
+    obs[layout["rmin_progress"]] = np.minimum(gd_sse / target, 1.0).T if target > 0 else 1.0
+    if cfg.residual_to != "none":  # the heuristic's next move and its powers, as the single environment's
+        following = np.minimum(n + 1, n_slots - 1)
+        for name, pos, base in (("base_u", state.u, params.base_u), ("base_j", state.j, params.base_j)):
+            wp, start = base[rows, following], layout[name].start
+            obs[start] = (wp[:, 0] - pos[:, 0]) / scale
+            obs[start + 1] = (wp[:, 1] - pos[:, 1]) / scale
+            obs[start + 2] = (wp[:, 2] - pos[:, 2]) / z_half
+        fixed = params.base_fixed[rows, n]
+        obs[layout["base_powers"]] = fixed[:, actions.IDX_P_GD:actions.IDX_P_J + 1].T
+    # [B, D] in Fortran order: a transposed view of the float32 cast (a C-order copy would cost a
+    # fifth of the step); np.ascontiguousarray gives C order where a consumer needs it
+    return obs.astype(np.float32).T
