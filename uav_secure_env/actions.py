@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .xp import namespace, scalar
+from .xp import any_true, namespace, scalar, traced
 
 __all__ = ["action_size", "decode_velocity", "decode_power", "decode_action", "decode_action_values", "encode_action",
            "project_horizontal_xy", "project_vertical", "cap_power", "IDX_U_VEL", "IDX_J_VEL", "IDX_P_GD", "IDX_P_J",
@@ -69,17 +69,23 @@ def decode_action(scenario, action: np.ndarray):
     return decode_action_values(action, s.v_xy_max_mps, s.v_z_max_mps, s.p_gd_max_w, s.p_j_max_w)
 
 
-def decode_action_values(action, v_xy_max: float, v_z_max: float, p_gd_max: float, p_j_max: float):
+def decode_action_values(action, v_xy_max: float, v_z_max: float, p_gd_max: float, p_j_max: float, gd_mask=None):
     """:func:`decode_action` with the scenario's limits given as numbers (the transition's constants); K is the
-    action's length less 9."""
-    a = np.minimum(np.maximum(np.asarray(action, dtype=float), -1.0), 1.0)  # np.clip, at half the cost
+    action's length less 9. ``gd_mask`` (``[..., K]``, default all) marks the real GDs: the others are never
+    scheduled (a padded batch, :func:`~uav_secure_env.transition.scenario_params`)."""
+    xp = namespace(action)
+    a = action if traced(xp) else np.asarray(action, dtype=float)
+    a = xp.minimum(xp.maximum(a, -1.0), 1.0)  # np.clip, at half the cost
     # both UAVs at once: entries (0, 1, 2) and (3, 4, 5) as [..., 2] arrays, stacked to [..., 2, 3]
-    v = np.stack(decode_velocity(a[..., 0:6:3], a[..., 1:6:3], a[..., 2:6:3], v_xy_max, v_z_max), axis=-1)
+    v = xp.stack(decode_velocity(a[..., 0:6:3], a[..., 1:6:3], a[..., 2:6:3], v_xy_max, v_z_max), axis=-1)
     v_u, v_j = v[..., 0, :], v[..., 1, :]
     p_gd = decode_power(a[..., IDX_P_GD], p_gd_max)
     p_j = decode_power(a[..., IDX_P_J], p_j_max)
-    k = np.argmax(a[..., IDX_SCHEDULE:], axis=-1)
-    schedule = np.where(k == a.shape[-1] - 1 - IDX_SCHEDULE, -1, k)
+    scores = a[..., IDX_SCHEDULE:]
+    if gd_mask is not None:
+        scores = xp.concatenate((xp.where(gd_mask, scores[..., :-1], -xp.inf), scores[..., -1:]), axis=-1)
+    k = xp.argmax(scores, axis=-1)
+    schedule = xp.where(k == a.shape[-1] - 1 - IDX_SCHEDULE, -1, k)
     return v_u, v_j, p_gd, p_j, schedule
 
 
@@ -113,7 +119,7 @@ def project_horizontal_xy(cx, cy, px, py, tx, ty, max_step: float, intervals_lef
     outside = ee > radius * radius
     if xp is scalar and not (outside and intervals_left > 0):  # the common cases, without the general formula
         return (tx, ty) if intervals_left <= 0 else (px, py)
-    if xp is not scalar and not xp.any(outside):
+    if xp is not scalar and not any_true(xp, outside):
         done = intervals_left <= 0
         return xp.where(done, tx, px), xp.where(done, ty, py)
     dx, dy = tx - cx, ty - cy

@@ -57,7 +57,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import physics
-from .xp import namespace, scalar
+from .xp import any_true, namespace, scalar
 
 __all__ = ["FALSE_POSITION_STEPS", "minimum_power_speed", "horizontal_power_is_convex_above_minimum", "energy_to_go",
            "safe_horizontal_step", "project_horizontal_energy", "vertical_energy_interval", "interference_scale",
@@ -192,7 +192,7 @@ def project_horizontal_energy(cx, cy, px, py, tx, ty, energy_left, intervals_lef
                 + energy_to_go(xp.sqrt(gx * gx + gy * gy), intervals_left, slot_s, rotor, v_star))
 
     over = (cost(px, py) > energy_left) & (intervals_left > 0)
-    if not xp.any(over):
+    if not any_true(xp, over):
         return px, py
     sx, sy = safe_horizontal_step(cx, cy, tx, ty, px, py, intervals_left, slot_s, v_star)
     # the excess f(t) = cost - energy_left along the segment, t = 0 at the proposal (f > 0) and 1 at the safe
@@ -316,7 +316,7 @@ def separate_vertically(za, zb, horizontal_distance, d_min: float, a_range, b_ra
     a_above = za >= zb
     gap = xp.where(a_above, za - zb, zb - za)
     deficit = xp.maximum(gap_needed - gap, 0.0)
-    if not xp.any(deficit > 0.0):
+    if not any_true(xp, deficit > 0.0):  # (the moves below are zero there)
         return za, zb
     a_low, a_high = a_range
     b_low, b_high = b_range

@@ -18,7 +18,7 @@ from .config import EnvConfig, gd_order
 from .plan import tolerance
 from .policies import tour_plan
 from .scenario import Scenario
-from .xp import namespace
+from .xp import any_true, namespace, traced
 
 __all__ = ["StepConstants", "move", "move_towards", "enforce_interference", "energy_left", "keep_apart",
            "ResidualBase", "residual_base", "residual_action", "residual_action_floats", "penalty_it",
@@ -172,8 +172,8 @@ def keep_apart(c: StepConstants, u, j, u_next, j_next, e_next, intervals_left, s
     """
     xp = namespace(u[0])
     clear = c.d_min * c.d_min * (1.0 + 1e-9)  # pairs this far apart are left as they are, bit for bit
-    if not (xp.any(_distance_sq(u_next, j_next) <= clear) or xp.any(_distance_sq(u_next, e_next) <= clear)
-            or xp.any(_distance_sq(j_next, e_next) <= clear)):
+    if not (any_true(xp, _distance_sq(u_next, j_next) <= clear) or any_true(xp, _distance_sq(u_next, e_next) <= clear)
+            or any_true(xp, _distance_sq(j_next, e_next) <= clear)):
         return u_next[2], j_next[2]
     ranges = []
     for uav, now, target, weight in (("u", u, c.u_end, c.weight_u), ("j", j, c.j_end, c.weight_j)):
@@ -230,13 +230,13 @@ def residual_action(c: StepConstants, action: np.ndarray, fixed: np.ndarray, u, 
     entries of the sum are clipped to [-1, 1]; the scores (in [-1.5, 1.5]) are divided by 1.5, which
     keeps them in the action box without changing their argmax.
     """
-    scale = np.array([c.v_xy_max, c.v_xy_max, c.v_z_max]) * c.slot_s
+    xp = namespace(action)
+    scale = xp.asarray([c.v_xy_max, c.v_xy_max, c.v_z_max]) * c.slot_s
     out = action + fixed
-    out[..., 0:3] += (np.asarray(u_target) - np.asarray(u)) / scale
-    out[..., 3:6] += (np.asarray(j_target) - np.asarray(j)) / scale
-    out[..., :actions.IDX_SCHEDULE] = np.minimum(np.maximum(out[..., :actions.IDX_SCHEDULE], -1.0), 1.0)
-    out[..., actions.IDX_SCHEDULE:] /= 1.5
-    return out
+    u, j, u_target, j_target = (xp.asarray(v) for v in (u, j, u_target, j_target))
+    velocities = out[..., 0:6] + xp.concatenate(((u_target - u) / scale, (j_target - j) / scale), axis=-1)
+    head = xp.concatenate((velocities, out[..., 6:actions.IDX_SCHEDULE]), axis=-1)
+    return xp.concatenate((xp.minimum(xp.maximum(head, -1.0), 1.0), out[..., actions.IDX_SCHEDULE:] / 1.5), axis=-1)
 
 
 def residual_action_floats(c: StepConstants, action: list, fixed: list, u, j, u_target, j_target) -> list:
@@ -268,11 +268,11 @@ def penalty_distance(c: StepConstants, cfg: EnvConfig, u, j, e):
     xp = namespace(u[0])
     breach = 0.0
     limit = c.d_min - c.tol_dist
-    if limit > 0.0:
+    if traced(xp) or limit > 0.0:  # (with limit <= 0 no pair breaches it)
         for a, b in ((u, j), (u, e), (j, e)):
             dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
             d_sq = dx * dx + dy * dy + dz * dz
-            if xp.any(d_sq < 1.000001 * limit * limit):  # a cheap pre-check; the test itself is on d
+            if any_true(xp, d_sq < 1.000001 * limit * limit):  # a cheap pre-check; the test itself is on d
                 d = xp.sqrt(d_sq)
                 breach = breach + xp.where(d < limit, 1.0 - d / c.d_min, 0.0)
     return cfg.distance_penalty * breach / c.n_slots

@@ -15,7 +15,20 @@ from .plan import Plan
 from .randomizer import ScenarioRandomizer
 from .scenario import Scenario, is_seed, real_numbers
 
-__all__ = ["DualUAVSecureEnv", "observation_layout", "validated_action"]
+__all__ = ["DualUAVSecureEnv", "observation_bounds", "observation_layout", "validated_action"]
+
+
+def observation_bounds(layout: dict[str, slice], position_bound: float) -> tuple[np.ndarray, np.ndarray]:
+    """The observation space's ``(low, high)`` (float32) for ``layout``: fractions in their ranges, positions and
+    offsets within ``position_bound`` (the single environment's ``_position_extent``)."""
+    size = max(s.stop for s in layout.values())
+    low = np.full(size, -position_bound)
+    high = np.full(size, position_bound)
+    for name, lo in (("time_left", 0.0), ("energy_left", -1.0), ("power_left", 0.0), ("rmin_progress", 0.0),
+                     ("base_powers", -1.0)):
+        if name in layout:
+            low[layout[name]], high[layout[name]] = lo, 1.0
+    return low.astype(np.float32), high.astype(np.float32)
 
 
 def observation_layout(n_gds: int, residual: bool = False) -> dict[str, slice]:
@@ -180,15 +193,7 @@ class DualUAVSecureEnv(gym.Env):
         return max(2.0 * (max_abs_coordinate + reach) / self.config.position_scale_m, z_extent, 1.0)
 
     def _observation_bounds(self):
-        lay = self._layout
-        size = max(s.stop for s in lay.values())
-        low = np.full(size, -self._position_bound)
-        high = np.full(size, self._position_bound)
-        for name, lo in (("time_left", 0.0), ("energy_left", -1.0), ("power_left", 0.0), ("rmin_progress", 0.0),
-                         ("base_powers", -1.0)):
-            if name in lay:
-                low[lay[name]], high[lay[name]] = lo, 1.0
-        return low.astype(np.float32), high.astype(np.float32)
+        return observation_bounds(self._layout, self._position_bound)
 
     def _set_scenario(self, s: Scenario) -> None:
         if s.n_gds != self.scenario.n_gds:

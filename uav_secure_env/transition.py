@@ -17,15 +17,17 @@ same slot, all rows moving); they give the same floats.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from . import actions, core, physics
-from .config import EnvConfig
+from .config import EnvConfig, gd_order
 from .scenario import Scenario
+from .xp import any_true, namespace, traced
 
-__all__ = ["EnvParams", "EnvState", "StepValues", "initial_state", "observe", "reset_rows", "step"]
+__all__ = ["EnvParams", "EnvState", "StepValues", "initial_state", "observe", "pad_action", "reset_rows",
+           "scenario_params", "step", "unpad_observation"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,9 @@ class EnvParams:
         uj_target, uj_rotor, uj_weight, uj_v_star: U's and J's final position, rotor constants, weight and speed of
             least power as ``[2B]`` rows (U's, then J's): the move treats the UAVs of all environments as one batch.
         energy_allowed, energy_totals, energy_norm: ``[4]`` the propulsion budgets' allowances, totals and units.
+        gd_mask: ``[B, K]`` which GDs are real where scenarios of fewer GDs are padded to K (:func:`scenario_params`
+            with ``k_max``); None where every GD is (no padding). A padded GD is never scheduled, counts in no
+            R_min shortfall and shows as zeros in the observation, so a padded environment steps as its own K does.
     """
 
     c: core.StepConstants
@@ -68,6 +73,7 @@ class EnvParams:
     energy_allowed: np.ndarray
     energy_totals: np.ndarray
     energy_norm: np.ndarray
+    gd_mask: np.ndarray | None = None
 
     @property
     def num_envs(self) -> int:
@@ -95,6 +101,53 @@ class EnvParams:
                    uj_weight=uj(c.weight_u, c.weight_j), uj_v_star=uj(c.v_star_u, c.v_star_j),
                    energy_allowed=np.array(c.energy_allowed), energy_totals=np.array(c.energy_totals),
                    energy_norm=np.array(c.energy_norm))
+
+
+def scenario_params(scenario: Scenario, config: EnvConfig, k_max: int | None = None) -> EnvParams:
+    """One environment's complete parameters (B = 1): ``scenario``'s data, its GD order and, under
+    ``config.residual_to``, its heuristic plan; with ``k_max`` (>= K) padded to ``k_max`` GDs with a ``gd_mask``
+    (the padded GDs at the origin with zero gains and channels; their actions' scores between the real GDs'
+    and "no GD"'s, as :func:`pad_action` places them)."""
+    k = scenario.n_gds
+    params = EnvParams.of(scenario, config, 1)
+    base = core.residual_base(scenario, config)
+    order = gd_order(scenario.gd_xy, config.gd_order)
+    fields = dict(order=np.asarray(order)[None], base_u=params.base_u, base_j=params.base_j,
+                  base_fixed=params.base_fixed)
+    if base is not None:
+        fields.update(base_u=base.u[None], base_j=base.j[None], base_fixed=base.fixed[None])
+    if k_max is not None:
+        if k_max < k:
+            raise ValueError(f"k_max: must be at least the scenario's K = {k}, got {k_max}")
+        extra = k_max - k
+        pad = lambda x, axis: np.concatenate(  # noqa: E731
+            (x, np.zeros((*x.shape[:axis], extra, *x.shape[axis + 1:]), dtype=x.dtype)), axis=axis)
+        fixed = fields["base_fixed"]
+        fields.update(gd_xy=pad(params.gd_xy, 1), gain=pad(params.gain, 1), e_channel=pad(params.e_channel, 3),
+                      order=np.concatenate((fields["order"], np.arange(k, k_max)[None]), axis=1),
+                      base_fixed=pad_action(fixed, k, k_max), gd_mask=(np.arange(k_max) < k)[None])
+    return replace(params, **fields)
+
+
+def pad_action(action, k: int, k_max: int):
+    """An action of K GDs (``[..., 9 + K]``) as the padded environment's (``[..., 9 + k_max]``): the padded GDs'
+    scores (-1, masked anyway) go between the real GDs' and "no GD"'s."""
+    a = np.asarray(action)
+    filler = np.full((*a.shape[:-1], k_max - k), -1.0, dtype=a.dtype)
+    return np.concatenate((a[..., :-1], filler, a[..., -1:]), axis=-1)
+
+
+def unpad_observation(observation, k: int, k_max: int, residual: bool = False):
+    """The entries of a padded environment's observation (``[..., D(k_max)]``) that an environment of K GDs has."""
+    from .env import observation_layout
+
+    padded, own = observation_layout(k_max, residual), observation_layout(k, residual)
+    obs = np.asarray(observation)
+    parts = []
+    for name, where in own.items():
+        wide = padded[name]
+        parts.append(obs[..., wide.start:wide.start + (where.stop - where.start)])
+    return np.concatenate(parts, axis=-1)
 
 
 @dataclass(frozen=True)
@@ -136,56 +189,61 @@ class StepValues:
 
 
 def initial_state(params: EnvParams) -> EnvState:
-    """Every environment at its first slot: U and J at q^I, nothing spent."""
-    b, k, c = params.num_envs, params.gd_xy.shape[1], params.c
-    return EnvState(slot=np.zeros(b, dtype=np.int64), u=np.broadcast_to(np.array(c.u_start), (b, 3)).copy(),
-                    j=np.broadcast_to(np.array(c.j_start), (b, 3)).copy(), energy=np.zeros((b, 4)),
-                    spent=np.zeros((b, 2)), gd_sse=np.zeros((b, k)))
+    """Every environment at its first slot: U and J at q^I, nothing spent (in the parameters' float type)."""
+    xp = namespace(params.e_track)
+    b, c, dtype = params.num_envs, params.c, params.e_track.dtype
+    rows = lambda values: xp.broadcast_to(xp.asarray(values, dtype=dtype), (b, len(values)))  # noqa: E731
+    return EnvState(slot=xp.zeros(b, dtype=int), u=rows(c.u_start), j=rows(c.j_start), energy=xp.zeros((b, 4), dtype),
+                    spent=xp.zeros((b, 2), dtype), gd_sse=xp.zeros_like(params.gain))
 
 
-def reset_rows(params: EnvParams, state: EnvState, mask: np.ndarray) -> EnvState:
+def reset_rows(params: EnvParams, state: EnvState, mask) -> EnvState:
     """``state`` with the rows in ``mask`` at their first slot."""
+    xp = namespace(state.u)
     fresh = initial_state(params)
-    return EnvState(**{name: np.where(mask.reshape(-1, *([1] * (getattr(state, name).ndim - 1))),
+    return EnvState(**{name: xp.where(mask.reshape(-1, *([1] * (getattr(state, name).ndim - 1))),
                                       getattr(fresh, name), getattr(state, name))
                        for name in ("slot", "u", "j", "energy", "spent", "gd_sse")})
 
 
-def _per_slot(table: np.ndarray, slot: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """``table[i, slot[i]]`` for every environment i; a plain slice when all are in the same slot."""
-    first = slot[0]
-    if (slot == first).all():
-        return table[:, first]
+def _per_slot(xp, table, slot, rows):
+    """``table[i, slot[i]]`` for every environment i; for numpy, a plain slice when all are in the same slot."""
+    if not traced(xp):
+        first = slot[0]
+        if (slot == first).all():
+            return table[:, first]
     return table[rows, slot]
 
 
-def step(params: EnvParams, state: EnvState, action: np.ndarray, stepping: np.ndarray | None = None
-         ) -> tuple[EnvState, np.ndarray, np.ndarray, StepValues]:
+def step(params: EnvParams, state: EnvState, action, stepping=None) -> tuple[EnvState, object, object, StepValues]:
     """One slot of every environment: ``(next state, rewards [B], terminated [B], the step's values)``.
 
     ``action`` is the ``[B, 9 + K]`` batch (finite; clipped here); ``stepping`` (default all) the rows that step.
+    The arrays may be numpy's or JAX's (:func:`~uav_secure_env.xp.namespace` of the state).
     """
+    xp = namespace(state.u)
     c, cfg = params.c, params.config
     n_slots, b = c.n_slots, params.num_envs
-    rows = np.arange(b)
-    all_stepping = stepping is None or bool(stepping.all())
-    stepping = np.ones(b, dtype=bool) if stepping is None else stepping
+    rows = xp.arange(b)
+    all_stepping = stepping is None or (not traced(xp) and bool(stepping.all()))
+    stepping = xp.ones(b, dtype=bool) if stepping is None else stepping
     n = state.slot
-    slot = np.minimum(n, n_slots - 1)
+    slot = xp.minimum(n, n_slots - 1)
     a = action
     if cfg.residual_to != "none":  # a correction to each environment's heuristic action
-        following = np.minimum(n + 1, n_slots - 1)
-        a = core.residual_action(c, np.minimum(np.maximum(a, -1.0), 1.0), params.base_fixed[rows, slot],
+        following = xp.minimum(n + 1, n_slots - 1)
+        a = core.residual_action(c, xp.minimum(xp.maximum(a, -1.0), 1.0), params.base_fixed[rows, slot],
                                  state.u, state.j, params.base_u[rows, following], params.base_j[rows, following])
-    v_u, v_j, p_gd, p_j, k = actions.decode_action_values(a, c.v_xy_max, c.v_z_max, c.p_gd_max, c.p_j_max)
+    v_u, v_j, p_gd, p_j, k = actions.decode_action_values(a, c.v_xy_max, c.v_z_max, c.p_gd_max, c.p_j_max,
+                                                          params.gd_mask)
     if cfg.gd_order != "scenario":  # the scores follow config.gd_order
-        k = np.where(k >= 0, params.order[rows, np.maximum(k, 0)], -1)
+        k = xp.where(k >= 0, params.order[rows, xp.maximum(k, 0)], -1)
     active = k >= 0
-    k0 = np.maximum(k, 0)
-    p_gd = np.where(active, actions.cap_power(p_gd, state.spent[:, 0], c.power_totals[0]), 0.0)
+    k0 = xp.maximum(k, 0)
+    p_gd = xp.where(active, actions.cap_power(p_gd, state.spent[:, 0], c.power_totals[0]), 0.0)
     p_j = actions.cap_power(p_j, state.spent[:, 1], c.power_totals[1])
     u, j = state.u, state.j
-    e_now = _per_slot(params.e_track, slot, rows)
+    e_now = _per_slot(xp, params.e_track, slot, rows)
     w = params.gd_xy[rows, k0]
     gain = params.gain[rows, k0]
     enforce = cfg.enforce_budgets
@@ -197,99 +255,106 @@ def step(params: EnvParams, state: EnvState, action: np.ndarray, stepping: np.nd
         w[:, 0], w[:, 1], gain, params.pu[:, 0], params.pu[:, 1], p_gd, p_j, active,
         params.e_channel[:, rows, slot, k0])
     penalty_it = core.penalty_it(c, cfg, interference)
-    penalty_dist = np.broadcast_to(core.penalty_distance(c, cfg, u.T, j.T, e_now.T), (b,))
+    penalty_dist = xp.broadcast_to(core.penalty_distance(c, cfg, u.T, j.T, e_now.T), (b,))
     # slot n's outcome; then the move to slot n + 1 (none after the last slot)
     if all_stepping:
-        spent = state.spent + np.stack((p_gd, p_j), axis=1)
+        spent = state.spent + xp.stack((p_gd, p_j), axis=1)
     else:
-        spent = state.spent + np.stack((np.where(stepping, p_gd, 0.0), np.where(stepping, p_j, 0.0)), axis=1)
-    gd_sse = state.gd_sse.copy()
-    gd_sse[rows, k0] += np.where(stepping & active, sse, 0.0)  # one GD per row: no repeats
+        spent = state.spent + xp.stack((xp.where(stepping, p_gd, 0.0), xp.where(stepping, p_j, 0.0)), axis=1)
+    scheduled = (k0[:, None] == xp.arange(state.gd_sse.shape[1])) & (stepping & active)[:, None]  # one GD per row
+    gd_sse = xp.where(scheduled, state.gd_sse + sse[:, None], state.gd_sse)
     left = n_slots - 2 - n
     moving = stepping & (left >= 0)
-    pos, vel = np.concatenate((u, j)), np.concatenate((v_u, v_j))  # [2B, 3]: U rows, then J rows
+    pos, vel = xp.concatenate((u, j)), xp.concatenate((v_u, v_j))  # [2B, 3]: U rows, then J rows
     energy_left = None
     if enforce:  # [2B] rows, U's then J's, as pos
         left_u, left_j = core.energy_left(c, state.energy.T, "u"), core.energy_left(c, state.energy.T, "j")
-        energy_left = tuple(np.concatenate((x, y)) for x, y in zip(left_u, left_j))
+        energy_left = tuple(xp.concatenate((x, y)) for x, y in zip(left_u, left_j))
     p = params
-    *moved, p_hor, p_ver = core.move_towards(c, p.uj_target, p.uj_rotor, p.uj_weight, pos[:, 0], pos[:, 1],
-                                             pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2], np.concatenate((left, left)),
-                                             energy_left, p.uj_v_star)
-    moved = np.stack(moved, axis=1)
-    if enforce and c.d_min > 0.0:
-        e_next = _per_slot(params.e_track, np.minimum(n + 1, n_slots - 1), rows)
-        moved[:b, 2], moved[b:, 2] = core.keep_apart(c, u.T, j.T, moved[:b].T, moved[b:].T, e_next.T, left,
-                                                     state.energy.T)
-        p_ver = p.uj_weight * np.maximum((moved[:, 2] - pos[:, 2]) / c.slot_s, 0.0)
-    powers = np.stack((p_hor[:b], p_ver[:b], p_hor[b:], p_ver[b:]), axis=1)  # U hor, U ver, J hor, J ver
-    if not moving.all():  # some environments are resetting or in their last slot: they stay put
-        moved = np.where(np.concatenate((moving, moving))[:, None], moved, pos)
-        powers = np.where(moving[:, None], powers, 0.0)
+    mx, my, mz, p_hor, p_ver = core.move_towards(c, p.uj_target, p.uj_rotor, p.uj_weight, pos[:, 0], pos[:, 1],
+                                                 pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2],
+                                                 xp.concatenate((left, left)), energy_left, p.uj_v_star)
+    if enforce and (traced(xp) or c.d_min > 0.0):  # (with D_min = 0 it moves nothing)
+        e_next = _per_slot(xp, params.e_track, xp.minimum(n + 1, n_slots - 1), rows)
+        moved = xp.stack((mx, my, mz), axis=1)
+        mz = xp.concatenate(core.keep_apart(c, u.T, j.T, moved[:b].T, moved[b:].T, e_next.T, left, state.energy.T))
+        p_ver = p.uj_weight * xp.maximum((mz - pos[:, 2]) / c.slot_s, 0.0)
+    moved = xp.stack((mx, my, mz), axis=1)
+    powers = xp.stack((p_hor[:b], p_ver[:b], p_hor[b:], p_ver[b:]), axis=1)  # U hor, U ver, J hor, J ver
+    if traced(xp) or not moving.all():  # some environments are resetting or in their last slot: they stay put
+        moved = xp.where(xp.concatenate((moving, moving))[:, None], moved, pos)
+        powers = xp.where(moving[:, None], powers, 0.0)
     energy = state.energy + powers
     growth = core.energy_overrun_growth(state.energy, energy, p.energy_allowed, p.energy_totals, p.energy_norm)
     penalty_energy = cfg.energy_penalty * growth.sum(axis=1)
-    next_slot = np.where(stepping, n + 1, n)
+    next_slot = xp.where(stepping, n + 1, n)
     terminated = stepping & (next_slot >= n_slots)
-    penalty_rmin = np.zeros(b)
-    if c.r_min > 0.0 and terminated.any():
-        shortfall = core.rmin_shortfall(c, gd_sse[terminated] / n_slots).sum(axis=1)
-        penalty_rmin[terminated] = cfg.rmin_penalty * shortfall
+    penalty_rmin = xp.zeros_like(sse)
+    if traced(xp) or (c.r_min > 0.0 and any_true(xp, terminated)):  # (with R_min = 0 no GD falls short)
+        shortfall = core.rmin_shortfall(c, gd_sse / n_slots)
+        if params.gd_mask is not None:
+            shortfall = xp.where(params.gd_mask, shortfall, 0.0)
+        shortfall = shortfall.sum(axis=1)
+        penalty_rmin = xp.where(terminated, cfg.rmin_penalty * shortfall, 0.0)
     reward_sse = sse / n_slots
     reward = reward_sse - penalty_it - penalty_dist - penalty_energy - penalty_rmin
     values = StepValues(sse, sse_exact, rate_u, rate_u_exp, rate_e, interference, powers[:, 0], powers[:, 1],
                         powers[:, 2], powers[:, 3], p_gd, p_j, reward_sse, penalty_it, penalty_dist, penalty_energy,
                         penalty_rmin, k)
     new = EnvState(slot=next_slot, u=moved[:b], j=moved[b:], energy=energy, spent=spent, gd_sse=gd_sse)
-    return new, (reward if all_stepping else np.where(stepping, reward, 0.0)), terminated, values
+    return new, (reward if all_stepping else xp.where(stepping, reward, 0.0)), terminated, values
 
 
-def observe(params: EnvParams, state: EnvState, layout: dict) -> np.ndarray:
-    """The observations ``[B, D]`` (float32) of every environment: the single environment's formulas on all rows.
+def observe(params: EnvParams, state: EnvState, layout: dict, dtype=np.float32):
+    """The observations ``[B, D]`` of every environment: the single environment's formulas on all rows, cast to
+    ``dtype`` (float32, the observation space's; None keeps the computation's float type, for parity checks).
 
-    Built feature-major (``[D, B]``, so every write is contiguous) and returned as its transpose; ``layout`` is
-    :func:`~uav_secure_env.env.observation_layout`'s.
+    Built feature-major (``[D, B]``, a row per entry) and returned as its transpose; ``layout`` is
+    :func:`~uav_secure_env.env.observation_layout`'s. Padded GDs (``params.gd_mask``) show as zeros.
     """
+    xp = namespace(state.u)
     c, cfg = params.c, params.config
     b = params.num_envs
-    rows = np.arange(b)
+    rows = xp.arange(b)
     n_slots = c.n_slots
-    n = np.minimum(state.slot, n_slots - 1)
+    n = xp.minimum(state.slot, n_slots - 1)
     scale = cfg.position_scale_m
     z_mid, z_half = c.z_mid, c.z_half
-    e_now = _per_slot(params.e_track, n, rows)
-    e_next = _per_slot(params.e_track, np.minimum(n + 1, n_slots - 1), rows)
-    size = max(s.stop for s in layout.values())
-    obs = np.empty((size, b))
-    obs[0] = (n_slots - 1 - n) / (n_slots - 1)
-    for name, p in (("u", state.u), ("j", state.j), ("e_now", e_now), ("e_next", e_next)):
-        start = layout[name].start
-        np.divide(p[:, 0], scale, out=obs[start])
-        np.divide(p[:, 1], scale, out=obs[start + 1])
-        np.divide(p[:, 2] - z_mid, z_half, out=obs[start + 2])
+    e_now = _per_slot(xp, params.e_track, n, rows)
+    e_next = _per_slot(xp, params.e_track, xp.minimum(n + 1, n_slots - 1), rows)
+    parts = [((n_slots - 1 - n) / (n_slots - 1))[None]]
+    for p in (state.u, state.j, e_now, e_next):
+        parts.append(xp.stack((p[:, 0] / scale, p[:, 1] / scale, (p[:, 2] - z_mid) / z_half)))
     gd_xy, gd_sse = params.gd_xy, state.gd_sse
     if cfg.gd_order != "scenario":
         gd_xy, gd_sse = gd_xy[rows[:, None], params.order], gd_sse[rows[:, None], params.order]
-    obs[layout["u_to_gd"]] = ((state.u[:, None, :2] - gd_xy) / scale).reshape(b, -1).T
-    pu = layout["j_to_pu"].start
-    np.divide(state.j[:, 0] - params.pu[:, 0], scale, out=obs[pu])
-    np.divide(state.j[:, 1] - params.pu[:, 1], scale, out=obs[pu + 1])
-    obs[layout["energy_left"]] = np.minimum(np.maximum(1.0 - state.energy / params.energy_norm, -1.0), 1.0).T
-    totals = np.array(c.power_totals)
+    offsets = (state.u[:, None, :2] - gd_xy) / scale
+    if params.gd_mask is not None:  # the padded GDs sit after the real ones in every order
+        offsets = xp.where(params.gd_mask[:, :, None], offsets, 0.0)
+    parts.append(offsets.reshape(b, -1).T)
+    parts.append(xp.stack(((state.j[:, 0] - params.pu[:, 0]) / scale, (state.j[:, 1] - params.pu[:, 1]) / scale)))
+    parts.append(xp.minimum(xp.maximum(1.0 - state.energy / params.energy_norm, -1.0), 1.0).T)
+    totals = xp.asarray(c.power_totals)
     with np.errstate(divide="ignore", invalid="ignore"):
-        left = np.where(totals > 0, 1.0 - state.spent / totals, 0.0)
-    obs[layout["power_left"]] = np.minimum(np.maximum(left, 0.0), 1.0).T
+        left = xp.where(totals > 0, 1.0 - state.spent / totals, 0.0)
+    parts.append(xp.minimum(xp.maximum(left, 0.0), 1.0).T)
     target = n_slots * c.r_min
-    obs[layout["rmin_progress"]] = np.minimum(gd_sse / target, 1.0).T if target > 0 else 1.0
+    if traced(xp):  # R_min may be a traced number: no branch on it
+        progress = xp.where(target > 0, xp.minimum(gd_sse / xp.where(target > 0, target, 1.0), 1.0), 1.0)
+    else:
+        progress = xp.minimum(gd_sse / target, 1.0) if target > 0 else xp.ones_like(gd_sse)
+    if params.gd_mask is not None:
+        progress = xp.where(params.gd_mask, progress, 0.0)
+    parts.append(progress.T)
     if cfg.residual_to != "none":  # the heuristic's next move and its powers, as the single environment's
-        following = np.minimum(n + 1, n_slots - 1)
-        for name, pos, base in (("base_u", state.u, params.base_u), ("base_j", state.j, params.base_j)):
-            wp, start = base[rows, following], layout[name].start
-            obs[start] = (wp[:, 0] - pos[:, 0]) / scale
-            obs[start + 1] = (wp[:, 1] - pos[:, 1]) / scale
-            obs[start + 2] = (wp[:, 2] - pos[:, 2]) / z_half
+        following = xp.minimum(n + 1, n_slots - 1)
+        for pos, base in ((state.u, params.base_u), (state.j, params.base_j)):
+            wp = base[rows, following]
+            parts.append(xp.stack(((wp[:, 0] - pos[:, 0]) / scale, (wp[:, 1] - pos[:, 1]) / scale,
+                                   (wp[:, 2] - pos[:, 2]) / z_half)))
         fixed = params.base_fixed[rows, n]
-        obs[layout["base_powers"]] = fixed[:, actions.IDX_P_GD:actions.IDX_P_J + 1].T
+        parts.append(fixed[:, actions.IDX_P_GD:actions.IDX_P_J + 1].T)
+    obs = xp.concatenate(parts)
     # [B, D] in Fortran order: a transposed view of the float32 cast (a C-order copy would cost a
     # fifth of the step); np.ascontiguousarray gives C order where a consumer needs it
-    return obs.astype(np.float32).T
+    return (obs if dtype is None else obs.astype(dtype)).T

@@ -20,7 +20,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["scalar", "namespace"]
+__all__ = ["scalar", "namespace", "traced", "any_true"]
 
 
 # Conditionals rather than the builtins max/min, which cost five times more; like numpy's, they
@@ -55,8 +55,25 @@ _SCALAR_TYPES = frozenset((float, int, bool))
 
 
 def namespace(*values):
-    """``scalar`` when every value is a Python number (or a numpy float64 scalar), else :mod:`numpy`."""
+    """``scalar`` when every value is a Python number (or a numpy float64 scalar), :mod:`jax.numpy` when one is a JAX
+    array (or a tracer, under ``jit`` or ``vmap``), else :mod:`numpy`."""
     for v in values:
         if type(v) not in _SCALAR_TYPES and not isinstance(v, (float, int)):
+            if type(v).__module__.startswith("jax"):  # the first array decides: a step's arrays are all of one kind
+                import jax.numpy
+
+                return jax.numpy
             return np
     return scalar
+
+
+def traced(xp) -> bool:
+    """Whether ``xp`` is :mod:`jax.numpy`: a formula may then take no branch on its data (a shortcut that skips a
+    ``where`` whose every row takes one side is for numpy and floats only)."""
+    return xp is not np and xp is not scalar
+
+
+def any_true(xp, condition) -> bool:
+    """``xp.any(condition)`` as a Python bool where a branch on it is allowed, True under JAX: guards a shortcut
+    (``if any_true(xp, over): <the masked computation>``) whose skipped side gives the same values."""
+    return True if traced(xp) else bool(xp.any(condition))

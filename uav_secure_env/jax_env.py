@@ -1,0 +1,258 @@
+"""DualUAVSecure-v0 in JAX, with gymnax's ``Environment`` interface (issue #22).
+
+The same transition as the numpy environments (:mod:`uav_secure_env.transition`, written once against the array
+namespace), run on :mod:`jax.numpy`: ``jax.jit`` compiles it, ``jax.vmap`` batches it, ``jax.lax.scan`` rolls it out,
+on a CPU or an accelerator. gymnax's wrappers (``LogWrapper``, ``FlattenObservationWrapper``, ...) and PureJaxRL-style
+training code run on it unchanged::
+
+    import jax
+    from uav_secure_env.jax_env import DualUAVSecureJaxEnv
+
+    env = DualUAVSecureJaxEnv()                       # the paper's scenario, EnvConfig()
+    params = env.default_params
+    obs, state = env.reset(jax.random.key(0), params)
+    action = env.action_space(params).sample(jax.random.key(1))
+    obs, state, reward, terminated, truncated, info = env.step(jax.random.key(2), state, action, params)
+
+**Parameters are scenarios.** :class:`Params` holds a *bank* of M scenarios (their :class:`transition.EnvParams`,
+stacked: every scenario number is an array, the budgets and rotor constants included); a reset draws one of them
+uniformly with its key and the episode plays it. ``M = 1`` is a fixed scenario (:meth:`~DualUAVSecureJaxEnv.params_of`);
+:meth:`~DualUAVSecureJaxEnv.bank` pre-draws M scenarios from a :class:`~uav_secure_env.randomizer.ScenarioRandomizer`
+with a seed, with their heuristic plans where ``EnvConfig.residual_to`` needs one, so a reset inside ``jit`` samples
+the randomizer's distribution (the draws are rejection sampling over a Python model of the scenario, and the
+climbing tour solves its altitudes numerically: both stay in numpy, once per bank, not per reset). Stacking
+``params_of`` of B scenarios (:meth:`~DualUAVSecureJaxEnv.batch`) and ``jax.vmap`` over it steps B different scenarios
+at once; with ``k_max`` they may have different K (each padded with a GD mask, stepping exactly as its own K does).
+
+**What is static.** The number of slots N, the padded K and the :class:`~uav_secure_env.config.EnvConfig` (its
+options change the computation's shape, not only its numbers) are part of the environment; everything else is data.
+
+**Floats.** JAX computes in float32 unless ``jax.config.update("jax_enable_x64", True)`` is set before the first
+array is made; then the episodes equal the numpy environment's to about 1e-12 (``benchmarks/jax_env.py`` measures
+it; ``tests/test_jax_env.py`` checks 1e-9). Observations are float32 either way, as the observation space says;
+``DualUAVSecureJaxEnv(observation_dtype=None)`` keeps the computation's type.
+
+``info`` holds the numpy environment's keys (``slot``, ``scheduled``, the reward's parts and the physics values), and
+gymnax's ``step`` adds ``terminated``, ``truncated`` and ``final_observation``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from gymnax.environments import environment, spaces
+
+from . import core, physics, transition
+from .config import EnvConfig
+from .env import DualUAVSecureEnv, observation_bounds, observation_layout
+from .randomizer import ScenarioRandomizer
+from .scenario import Scenario
+
+__all__ = ["DualUAVSecureJaxEnv", "Params", "State", "Trajectory", "INFO_KEYS", "rollout"]
+
+#: The step's values that ``info`` carries, as the numpy environments' ``info`` (plus ``slot`` and ``scheduled``).
+INFO_KEYS = tuple(f.name for f in dataclasses.fields(transition.StepValues))
+
+
+def _register(cls, meta: tuple[str, ...] = ()) -> None:
+    names = [f.name for f in dataclasses.fields(cls)]
+    jax.tree_util.register_dataclass(cls, data_fields=[n for n in names if n not in meta], meta_fields=list(meta))
+
+
+# the transition's dataclasses as pytrees: every number a leaf, but the slot count (a shape) and the configuration
+_register(physics.ChannelConstants)
+_register(core.StepConstants, meta=("n_slots",))
+_register(transition.EnvParams, meta=("config",))
+_register(transition.EnvState)
+
+
+@struct.dataclass
+class Params(environment.EnvParams):
+    """A bank of M scenarios (``bank``: :class:`~uav_secure_env.transition.EnvParams` of one environment each, every
+    leaf stacked on a leading axis of M) and gymnax's time limit (N slots by default: an episode ends by itself)."""
+
+    bank: transition.EnvParams | None = None
+
+    @property
+    def size(self) -> int:
+        """M, the scenarios in the bank."""
+        return self.bank.e_track.shape[0]
+
+
+@struct.dataclass
+class State(environment.EnvState):
+    """gymnax's state: ``time`` (steps taken), ``env`` (the transition's :class:`~uav_secure_env.transition.EnvState`
+    of one environment, without a batch axis) and ``scenario`` (the bank row the episode plays)."""
+
+    env: transition.EnvState
+    scenario: jax.Array
+
+
+class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
+    """The dual-UAV secure data collection environment as a gymnax ``Environment`` (see the module docstring).
+
+    Args:
+        scenario: the default scenario (the paper's); ``default_params`` holds it alone.
+        config: the :class:`~uav_secure_env.config.EnvConfig` (static: one per environment object).
+        k_max: pad every scenario to this many GDs (default: the scenario's K); the action then has
+            ``9 + k_max`` entries (:func:`~uav_secure_env.transition.pad_action` places an action of K GDs in it).
+        randomizer: only for the observation bounds (the farthest a draw can reach), as the single environment.
+        observation_dtype: the observation's float type, float32 (the space's) or None (the computation's).
+    """
+
+    def __init__(self, scenario: Scenario | None = None, config: EnvConfig | dict | None = None,
+                 k_max: int | None = None, randomizer: ScenarioRandomizer | None = None,
+                 observation_dtype: Any = jnp.float32):
+        proto = DualUAVSecureEnv(scenario=scenario, config=config, randomizer=randomizer)
+        self.scenario, self.config = proto.scenario, proto.config
+        k = self.scenario.n_gds
+        if k_max is not None and (isinstance(k_max, bool) or not isinstance(k_max, (int, np.integer)) or k_max < k):
+            raise ValueError(f"k_max: must be an integer >= the scenario's K = {k}, got {k_max!r}")
+        self.k_max = int(k_max if k_max is not None else k)
+        self.n_slots = self.scenario.n_slots
+        self._residual = self.config.residual_to != "none"
+        self.layout = observation_layout(self.k_max, self._residual)
+        self._position_bound = proto._position_bound
+        self.observation_dtype = observation_dtype
+        proto.close()
+
+    # ------------------------------------------------------------------ parameters
+    def params_of(self, scenario: Scenario) -> Params:
+        """The parameters of one scenario (a bank of one): its numbers, GD order and heuristic plan as arrays."""
+        return self._params([scenario])
+
+    def bank(self, randomizer: ScenarioRandomizer, size: int, seed: int, base: Scenario | None = None) -> Params:
+        """A bank of ``size`` scenarios drawn from ``randomizer`` around ``base`` (default: this environment's
+        scenario) with ``numpy.random.default_rng(seed)``: a reset samples one of them (inside ``jit``)."""
+        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+            raise ValueError(f"size: must be an integer >= 1, got {size!r}")
+        rng = np.random.default_rng(seed)
+        base = self.scenario if base is None else base
+        return self._params([randomizer.sample(base, rng) for _ in range(int(size))])
+
+    def batch(self, scenarios: list[Scenario]) -> Params:
+        """B scenarios' parameters stacked on a leading axis, for ``jax.vmap(env.reset)(keys, params)`` and
+        ``jax.vmap(env.step)(keys, states, actions, params)``: environment i plays scenario i."""
+        return jax.tree.map(lambda *leaves: jnp.stack(leaves), *[self.params_of(s) for s in scenarios])
+
+    def _params(self, scenarios: list[Scenario]) -> Params:
+        rows = []
+        for s in scenarios:
+            if s.n_slots != self.n_slots:
+                raise ValueError(f"scenario: has N = {s.n_slots} slots; this environment is built for "
+                                 f"N = {self.n_slots} (a shape): make another environment for it")
+            if s.n_gds > self.k_max:
+                raise ValueError(f"scenario: has K = {s.n_gds} GDs, more than this environment's k_max = "
+                                 f"{self.k_max}; make it with a larger k_max")
+            padded = s.n_gds < self.k_max or self.k_max != self.scenario.n_gds
+            rows.append(transition.scenario_params(s, self.config, self.k_max if padded else None))
+        if any(r.gd_mask is not None for r in rows):  # one tree structure: every row with its mask
+            rows = [r if r.gd_mask is not None else dataclasses.replace(r, gd_mask=np.ones((1, self.k_max), bool))
+                    for r in rows]
+        bank = jax.tree.map(lambda *leaves: jnp.asarray(np.stack([np.asarray(v) for v in leaves])), *rows)
+        return Params(max_steps_in_episode=self.n_slots, bank=bank)
+
+    @property
+    def default_params(self) -> Params:
+        return self.params_of(self.scenario)
+
+    # ------------------------------------------------------------------ gymnax API
+    def step_env(self, key: jax.Array, state: State, action: jax.Array, params: Params):
+        p = _row(params.bank, state.scenario)
+        s = jax.tree.map(lambda x: x[None], state.env)
+        a = jnp.asarray(action, dtype=p.e_track.dtype)[None]
+        new, reward, terminated, values = transition.step(p, s, a)
+        obs = transition.observe(p, new, self.layout, self.observation_dtype)[0]
+        info = {name: getattr(values, name)[0] for name in INFO_KEYS}
+        info["slot"] = state.env.slot + 1
+        new_state = State(time=state.time + 1, env=jax.tree.map(lambda x: x[0], new), scenario=state.scenario)
+        obs, new_state = self._apply_transition_gradient_policy(obs, new_state)
+        return obs, new_state, reward[0], terminated[0], info
+
+    def reset_env(self, key: jax.Array, params: Params):
+        index = jax.random.randint(key, (), 0, params.size) if params.size > 1 else jnp.zeros((), jnp.int32)
+        p = _row(params.bank, index)
+        s = transition.initial_state(p)
+        obs = transition.observe(p, s, self.layout, self.observation_dtype)[0]
+        return obs, State(time=jnp.zeros((), jnp.int32), env=jax.tree.map(lambda x: x[0], s), scenario=index)
+
+    def get_obs(self, state: State, params: Params | None = None, key: jax.Array | None = None) -> jax.Array:
+        params = self.default_params if params is None else params
+        p = _row(params.bank, state.scenario)
+        return transition.observe(p, jax.tree.map(lambda x: x[None], state.env), self.layout,
+                                  self.observation_dtype)[0]
+
+    def is_terminated(self, state: State, params: Params) -> jax.Array:
+        return state.env.slot >= self.n_slots
+
+    @property
+    def name(self) -> str:
+        return "DualUAVSecure-v0"
+
+    @property
+    def num_actions(self) -> int:
+        return 9 + self.k_max
+
+    def action_space(self, params: Params | None = None) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (self.num_actions,), jnp.float32)
+
+    def observation_space(self, params: Params | None = None) -> spaces.Box:
+        low, high = observation_bounds(self.layout, self._position_bound)
+        return spaces.Box(jnp.asarray(low), jnp.asarray(high), low.shape, jnp.float32)
+
+
+def _row(bank: transition.EnvParams, index) -> transition.EnvParams:
+    """Scenario ``index`` of a bank: one environment's parameters (B = 1)."""
+    return jax.tree.map(lambda x: x[index], bank)
+
+
+@struct.dataclass
+class Trajectory:
+    """What :func:`rollout` records per step (leading axes ``[T, B]``): the observation after the step (in the
+    computation's float type), reward, termination, ``info`` and U's and J's positions during the slot."""
+
+    obs: jax.Array
+    reward: jax.Array
+    terminated: jax.Array
+    info: dict
+    u: jax.Array
+    j: jax.Array
+
+    def plan(self, i: int):
+        """Environment i's played episode as a :class:`~uav_secure_env.plan.Plan` (the first N steps), for
+        :func:`~uav_secure_env.plan.score_plan`."""
+        from .plan import Plan
+
+        n = self.u.shape[0]
+        value = lambda x: np.asarray(x[:n, i], dtype=float)  # noqa: E731
+        return Plan(u=value(self.u), j=value(self.j), p_gd=value(self.info["p_gd_w"]), p_j=value(self.info["p_j_w"]),
+                    schedule=np.asarray(self.info["scheduled"][:n, i], dtype=int))
+
+
+def rollout(env: DualUAVSecureJaxEnv, params: Params, actions: jax.Array, key: jax.Array | None = None) -> Trajectory:
+    """Play a batch of B environments (``params`` with a leading B axis, :meth:`DualUAVSecureJaxEnv.batch`) from
+    their resets through ``actions`` ``[T, B, A]`` (T <= N: no autoreset), compiled as one ``lax.scan`` of a
+    ``vmap``-ed step."""
+    key = jax.random.key(0) if key is None else key
+    return _rollout(env, params, jnp.asarray(actions), key)
+
+
+def _rollout_fn(env, params, actions, key):
+    b = actions.shape[1]
+    keys = jax.random.split(key, b)
+    _, state = jax.vmap(env.reset_env)(keys, params)
+
+    def one(state, a):
+        obs, new, reward, terminated, info = jax.vmap(env.step_env)(keys, state, a, params)
+        return new, Trajectory(obs=obs, reward=reward, terminated=terminated, info=info, u=state.env.u,
+                               j=state.env.j)
+
+    return jax.lax.scan(one, state, actions)[1]
+
+
+_rollout = jax.jit(_rollout_fn, static_argnums=0)
