@@ -207,8 +207,9 @@ def speed(batches: list[int], episodes: int, repeats: int, gpu_batch: int | None
             jax.block_until_ready(limit(jnp.ones(b)))
             jax.block_until_ready(step_once(keys, state, action, params))
             on_gpu = b == gpu_batch
-            venv = None if on_gpu else gym.make_vec("DualUAVSecure-v0", num_envs=b, vectorization_mode="vector_entry_point",
-                                                   config=config, randomizer=ScenarioRandomizer())
+            venv = None if on_gpu else gym.make_vec("DualUAVSecure-v0", num_envs=b, config=config,
+                                                   vectorization_mode="vector_entry_point",
+                                                   randomizer=ScenarioRandomizer())
             np_action = np.asarray(action)
             t = {"numpy": [], "scan": [], "step": [], "limit": []}
             run_keys = [jax.random.key(r) for r in range(repeats + 1)]

@@ -232,33 +232,3 @@ def test_the_projected_move_fits_and_lies_at_the_boundary(cx, cy, heading, speed
     closer = t + 1e-6
     if closer < 1.0:
         assert cost(sx + closer * (px - sx), sy + closer * (py - sy)) > energy
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.floats(-250, 250), st.floats(-150, 150), st.floats(0, 2 * math.pi), st.floats(0.0, 1.0),
-       st.integers(0, 39), st.floats(0.0, 1.2), st.floats(-1e-9, 1e-9), st.sampled_from(["u", "j"]))
-def test_the_single_environments_float_path_is_the_array_path_bit_for_bit(cx, cy, heading, speed, left, share,
-                                                                        jitter, uav):
-    """The step's scalar projection (one float per coordinate, each ``where`` taking one branch) returns exactly
-    the floats the vector environment's array path computes, on every branch: fits, the line search, the safe point
-    itself, the last intervals (0, 1) and a UAV at its endpoint (``jitter``)."""
-    rotor, v_star = (C.rotor_u, C.v_star_u) if uav == "u" else (C.rotor_j, C.v_star_j)
-    tx, ty = (200.0, 0.0) if abs(jitter) > 5e-10 else (cx + jitter, cy)
-    px, py = cx + 25.0 * speed * math.cos(heading), cy + 25.0 * speed * math.sin(heading)
-    sx, sy = budgets.safe_horizontal_step(cx, cy, tx, ty, px, py, left, DT, v_star)
-
-    def cost(x, y):
-        return (physics._propulsion_horizontal(math, math.hypot(x - cx, y - cy) / DT, *rotor)
-                + budgets.energy_to_go(math.hypot(tx - x, ty - y), left, DT, rotor, v_star))
-
-    # below the safe point's cost (it is taken), between it and the proposal's (the line search), above (it fits)
-    energy = cost(sx, sy) + (share - 0.1) * (cost(px, py) - cost(sx, sy))
-    arrays = [np.array([v]) for v in (cx, cy, px, py, tx, ty, energy)]
-    x, y = budgets.project_horizontal_energy(cx, cy, px, py, tx, ty, energy, left, DT, rotor, v_star)
-    xa, ya = budgets.project_horizontal_energy(*arrays[:6], arrays[6], np.array([left]), DT, rotor, v_star)
-    assert type(x) is float and (x, y) == (xa[0], ya[0])
-    sa = budgets.safe_horizontal_step(*(arrays[i] for i in (0, 1, 4, 5, 2, 3)), np.array([left]), DT, v_star)
-    assert (sx, sy) == (sa[0][0], sa[1][0])
-    speeds = np.array([0.0, speed * 25.0, v_star, 25.0])
-    fast = physics.scalar_horizontal_power(rotor)
-    assert [fast(float(v)) for v in speeds] == physics._propulsion_horizontal(np, speeds, *rotor).tolist()

@@ -3,10 +3,10 @@
 x64 (``jax.enable_x64``) for the parity checks: float64 on both sides, compared to 1e-9 relative (measured about
 1e-13 here). Not bit for bit: XLA on this CPU contracts ``a * b + c`` into one fused multiply-add (one rounding
 instead of two; numpy rounds twice), so the two sides differ in the last bits. With ``enforce_budgets`` those last
-bits grow: the budget projection solves ``cost(t) = energy left`` for a point near the least-power speed, where
-the cost is flat and a root moves by about the square root of a rounding (1e-8 to 2e-7 relative measured, on the UAVs'
-positions and what depends on them); those configurations are compared at 1e-6 (ENFORCED_RTOL). Every case compiles once; the batches are
-small so the compile counts stay low (the 100-scenario tables are benchmarks/jax_env.py's).
+bits grow: the budget projection solves ``cost(t) = energy left`` for a point near the least-power speed, where the
+cost is flat and a root moves by about the square root of a rounding (1e-8 to 2e-7 relative measured, on the UAVs'
+positions and what depends on them); those configurations are compared at 1e-6 (ENFORCED_RTOL). Every case compiles
+once; the batches are small so the compile counts stay low (the 100-scenario tables are benchmarks/jax_env.py's).
 """
 
 from __future__ import annotations

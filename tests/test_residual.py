@@ -55,7 +55,7 @@ def test_a_correction_moves_the_uav_and_overrules_the_schedule():
     assert info["scheduled"] == wanted
     v = (tour.u[1, :2] - tour.u[0, :2]) / PAPER.slot_s + np.array([0.0, 5.0])
     v *= min(1.0, PAPER.v_xy_max_mps / np.hypot(*v))  # the speed disc (p01k)
-    np.testing.assert_allclose(env.unwrapped._u[:2], tour.u[0, :2] + v * PAPER.slot_s, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(env.unwrapped._state.u[:2], tour.u[0, :2] + v * PAPER.slot_s, rtol=0, atol=1e-9)
     with pytest.raises(ValueError, match="residual_to: fixed when the environment is made"):
         env.reset(options={"config": {"residual_to": "none"}})
 
@@ -153,19 +153,3 @@ def test_tour_track_is_the_straightforward_search_bit_for_bit():
         fast, reference = policies.tour_track(s), _reference_tour_track(s)
         assert (fast is None) == (reference is None)
         assert fast is None or np.array_equal(fast, reference)
-
-
-def test_the_single_environments_residual_action_is_the_array_path_bit_for_bit():
-    """``residual_action_floats`` (the single environment's step) computes ``residual_action``'s floats exactly,
-    clipping included, on random corrections, heuristic rows and positions."""
-    from uav_secure_env import core
-
-    s = Scenario.paper_default()
-    c = core.StepConstants.of(s)
-    rng = np.random.default_rng(3)
-    for _ in range(200):
-        action = np.clip(rng.normal(0.0, 0.8, 9 + s.n_gds), -1.0, 1.0)
-        fixed = rng.uniform(-1.0, 1.0, 9 + s.n_gds)
-        u, j, ut, jt = (tuple(rng.uniform(-200.0, 200.0, 3)) for _ in range(4))
-        out = core.residual_action_floats(c, action.tolist(), fixed.tolist(), u, j, ut, jt)
-        assert out == core.residual_action(c, action, fixed, u, j, ut, jt).tolist()

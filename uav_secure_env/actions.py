@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .xp import any_true, namespace, scalar, traced
+from .xp import any_true, namespace, traced
 
 __all__ = ["action_size", "decode_velocity", "decode_power", "decode_action", "decode_action_values", "encode_action",
            "project_horizontal_xy", "project_vertical", "cap_power", "IDX_U_VEL", "IDX_J_VEL", "IDX_P_GD", "IDX_P_J",
@@ -117,10 +117,10 @@ def project_horizontal_xy(cx, cy, px, py, tx, ty, max_step: float, intervals_lef
     ex, ey = px - tx, py - ty
     ee = ex * ex + ey * ey
     outside = ee > radius * radius
-    if xp is scalar and not (outside and intervals_left > 0):  # the common cases, without the general formula
-        return (tx, ty) if intervals_left <= 0 else (px, py)
-    if xp is not scalar and not any_true(xp, outside):
-        done = intervals_left <= 0
+    done = intervals_left <= 0
+    if not any_true(xp, outside):  # the common cases, without the general formula
+        if not any_true(xp, done):
+            return px, py
         return xp.where(done, tx, px), xp.where(done, ty, py)
     dx, dy = tx - cx, ty - cy
     dist = xp.sqrt(dx * dx + dy * dy)
@@ -130,7 +130,6 @@ def project_horizontal_xy(cx, cy, px, py, tx, ty, max_step: float, intervals_lef
     eg = ex * gx + ey * gy
     disc = xp.maximum(eg * eg - gg * (ee - radius * radius), 0.0)
     t = xp.clip((-eg - xp.sqrt(disc)) / xp.maximum(gg, 1e-300), 0.0, 1.0)
-    done = intervals_left <= 0
     x = xp.where(done, tx, xp.where(outside, px + t * gx, px))
     y = xp.where(done, ty, xp.where(outside, py + t * gy, py))
     return x, y
@@ -143,13 +142,6 @@ def project_vertical(proposed, target, max_step: float, intervals_left, h_min: f
     """
     xp = namespace(proposed)
     reach = intervals_left * max_step
-    if xp is scalar:  # the same clamp with conditionals (the single environment's step)
-        if intervals_left <= 0:
-            return target
-        lo, hi = target - reach, target + reach
-        lo, hi = (lo if lo > h_min else h_min), (hi if hi < h_max else h_max)
-        hi = hi if hi > lo else lo
-        return lo if proposed < lo else (hi if proposed > hi else proposed)
     lo = xp.maximum(h_min, target - reach)
     hi = xp.minimum(h_max, target + reach)
     clipped = xp.minimum(xp.maximum(proposed, lo), xp.maximum(lo, hi))  # np.clip costs twice as much

@@ -125,8 +125,6 @@ def safe_horizontal_step(cx, cy, tx, ty, px, py, intervals_left, slot_s: float, 
     point ``v* dt`` from both ``q`` and ``q^F`` on the side of the proposal ``(px, py)``.
     """
     xp = namespace(cx)
-    if xp is scalar:
-        return _safe_horizontal_step_scalar(cx, cy, tx, ty, px, py, intervals_left, slot_s, v_star)
     dx, dy = tx - cx, ty - cy
     dist = xp.sqrt(dx * dx + dy * dy)
     total = intervals_left + 1
@@ -149,41 +147,25 @@ def safe_horizontal_step(cx, cy, tx, ty, px, py, intervals_left, slot_s: float, 
     return xp.where(last, tx, sx), xp.where(last, ty, sy)
 
 
-def _safe_horizontal_step_scalar(cx, cy, tx, ty, px, py, intervals_left, slot_s, v_star):
-    """:func:`safe_horizontal_step` on Python floats, bit for bit: each ``where`` takes only its branch."""
-    if intervals_left <= 0:
-        return tx, ty
-    sqrt = math.sqrt
-    dx, dy = tx - cx, ty - cy
-    dist = sqrt(dx * dx + dy * dy)
-    total = intervals_left + 1
-    step = v_star * slot_s
-    if dist / total >= step:
-        return cx + dx / total, cy + dy / total
-    ox, oy = px - cx, py - cy
-    if dist > 1e-12:
-        ux, uy = dx / dist, dy / dist
-    else:
-        od = sqrt(ox * ox + oy * oy)
-        ux, uy = (ox / od, oy / od) if od > 1e-12 else (1.0, 0.0)
-    if intervals_left != 1:
-        return cx + ux * step, cy + uy * step
-    half = step if step < dist / 2.0 else dist / 2.0
-    gap = step * step - half * half
-    h = sqrt(0.0 if 0.0 > gap else gap)
-    side = 1.0 if ux * oy - uy * ox >= 0.0 else -1.0
-    return cx + ux * half - side * uy * h, cy + uy * half + side * ux * h
-
-
 def project_horizontal_energy(cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s: float, rotor, v_star):
     """The next horizontal position: the proposal ``(px, py)`` if the move and :func:`energy_to_go` from it fit
     in ``energy_left``, else the first point found on the segment to :func:`safe_horizontal_step` that does
     (the safe point itself where nothing fits). Floats or arrays of one shape; ``rotor`` a tuple of
-    floats or of arrays, ``v_star`` a float or an array."""
+    floats or of arrays, ``v_star`` a float or an array.
+
+    On Python floats it runs :func:`uav_secure_env.float_step.project_horizontal_energy`, the same operations with
+    each ``where`` taking one branch (a third of the single environment's episode in the generalist's
+    configuration, ``benchmarks/float_fast_paths.py``)."""
     xp = namespace(cx)
     if xp is scalar:
-        return _project_horizontal_energy_scalar(cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s, rotor,
-                                                 v_star)
+        from .float_step import project_horizontal_energy as on_floats
+
+        return on_floats(cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s, rotor, v_star)
+    return _project_horizontal_energy(xp, cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s, rotor, v_star)
+
+
+def _project_horizontal_energy(xp, cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s, rotor, v_star):
+    """:func:`project_horizontal_energy`'s formula in the namespace ``xp`` (numpy, JAX, or floats)."""
 
     def cost(x, y):
         mx, my = x - cx, y - cy
@@ -214,60 +196,6 @@ def project_horizontal_energy(cx, cy, px, py, tx, ty, energy_left, intervals_lef
     # hi = 1 (the safe point) where nothing on the segment fits; exactly sx there (no rounding of p + (s - p))
     x, y = xp.where(hi >= 1.0, sx, x), xp.where(hi >= 1.0, sy, y)
     return xp.where(over, x, px), xp.where(over, y, py)
-
-
-def _project_horizontal_energy_scalar(cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s, rotor, v_star):
-    """:func:`project_horizontal_energy` on Python floats (the single environment's step), bit for bit: the same
-    operations in the same order, with each ``where`` taking only its branch, ``energy_to_go``'s branch chosen once
-    (``intervals_left`` is fixed) and the proposal's cost computed once (``tests/test_budgets.py`` checks it
-    against the array path)."""
-    if intervals_left <= 0:
-        return px, py
-    power = physics.scalar_horizontal_power(rotor)
-    sqrt = math.sqrt
-    m = intervals_left  # energy_to_go's max(intervals, 1), with intervals_left >= 1 here
-    m_dt = m * slot_s
-    last_move = intervals_left == 1
-
-    def cost(x, y):
-        mx, my = x - cx, y - cy
-        gx, gy = tx - x, ty - y
-        go = sqrt(gx * gx + gy * gy)
-        if last_move:
-            to_go = power(go / slot_s)
-        else:
-            v = go / m_dt
-            to_go = m * power(v_star if v_star > v else v)
-        return power(sqrt(mx * mx + my * my) / slot_s) + to_go
-
-    f_lo = cost(px, py) - energy_left
-    if not f_lo > 0.0:
-        return px, py
-    sx, sy = safe_horizontal_step(cx, cy, tx, ty, px, py, intervals_left, slot_s, v_star)
-    lo, hi = 0.0 * cx, 1.0 + 0.0 * cx
-    f_hi = cost(sx, sy) - energy_left
-    side = 0.0 * cx
-    for _ in range(FALSE_POSITION_STEPS):
-        gap = f_lo - f_hi
-        if gap > 0.0:
-            t = lo + (hi - lo) * f_lo / (gap if gap > 1e-300 else 1e-300)
-        else:
-            t = (lo + hi) / 2.0
-        floor, ceiling = lo + (hi - lo) * 1e-3, hi - (hi - lo) * 1e-3
-        t = floor if floor > t else t
-        t = ceiling if ceiling < t else t
-        f = cost(px + t * (sx - px), py + t * (sy - py)) - energy_left
-        if f <= 0.0:
-            if side < 0.0:
-                f_lo = f_lo / 2.0
-            f_hi, side, hi = f, -1.0, t
-        else:
-            if side > 0.0:
-                f_hi = f_hi / 2.0
-            f_lo, side, lo = f, 1.0, t
-    if hi >= 1.0:
-        return sx, sy
-    return px + hi * (sx - px), py + hi * (sy - py)
 
 
 def vertical_energy_interval(z, target_z, energy_left, weight: float, slot_s: float):

@@ -1,8 +1,8 @@
-"""One slot of the environment's dynamics, shared by the single and the vector environment.
+"""One slot of the environment's dynamics: the pieces of the transition.
 
-:class:`~uav_secure_env.env.DualUAVSecureEnv` calls these functions with Python floats (one
-environment) and :class:`~uav_secure_env.vector_env.DualUAVSecureVectorEnv` with ``[B]`` arrays
-(B environments at once); :mod:`uav_secure_env.xp` makes the same code run on both. The physics
+:mod:`~uav_secure_env.transition` calls these functions with ``[B]`` arrays (numpy or JAX) and
+:mod:`~uav_secure_env.float_step` with Python floats (one environment); :mod:`uav_secure_env.xp` makes the
+same code run on each. The physics
 itself (rates, interference, propulsion) comes from :mod:`uav_secure_env.physics`; this module adds
 the kinematic projections, the budget caps and the penalties of the reward.
 """
@@ -20,8 +20,8 @@ from .policies import tour_plan
 from .scenario import Scenario
 from .xp import any_true, namespace, traced
 
-__all__ = ["StepConstants", "move", "move_towards", "enforce_interference", "energy_left", "keep_apart",
-           "ResidualBase", "residual_base", "residual_action", "residual_action_floats", "penalty_it",
+__all__ = ["StepConstants", "move_towards", "enforce_interference", "energy_left", "keep_apart",
+           "ResidualBase", "residual_base", "residual_action", "penalty_it",
            "penalty_distance", "energy_overrun_growth", "rmin_shortfall"]
 
 
@@ -97,31 +97,18 @@ def _rotor_tuple(rotor: dict) -> tuple[float, ...]:
     return tuple(float(rotor[name]) for name in _ROTOR_ORDER)
 
 
-def move(c: StepConstants, uav: str, x, y, z, vx, vy, vz, intervals_left, energy_left=None):
-    """The move of ``uav`` ('u' or 'j') to the next slot at velocity ``(vx, vy, vz)``, and its propulsion powers.
-
-    The speed limits are already in the velocity (:func:`~uav_secure_env.actions.decode_velocity`);
-    the projections keep the endpoint reachable in ``intervals_left`` further intervals and the
-    altitude in band (p01n-p01p). With ``energy_left`` (the horizontal and vertical energy left before
-    the budget limit, W x intervals) the move is also projected onto the propulsion budgets
-    (:mod:`~uav_secure_env.budgets`). Returns ``(x', y', z', P_hor, P_ver)``: the horizontal power at
-    the realised speed (speedxy) and the vertical power at the realised climb rate (speedz).
-    """
-    if uav == "u":
-        return move_towards(c, c.u_end, c.rotor_u, c.weight_u, x, y, z, vx, vy, vz, intervals_left, energy_left,
-                            c.v_star_u)
-    return move_towards(c, c.j_end, c.rotor_j, c.weight_j, x, y, z, vx, vy, vz, intervals_left, energy_left,
-                        c.v_star_j)
-
-
 def move_towards(c: StepConstants, target, rotor, weight, x, y, z, vx, vy, vz, intervals_left, energy_left=None,
                  v_star=None):
-    """:func:`move` with the UAV's constants given: its final position ``target`` (a triple), its rotor
-    constants (in ``StepConstants.rotor_u``'s order), its weight and, with ``energy_left``, its speed
-    of least power ``v_star``.
+    """The move of a UAV to the next slot at velocity ``(vx, vy, vz)``: ``(x', y', z', P_hor, P_ver)``.
 
-    The constants may be floats or arrays of the state's shape: the vector environment moves U and J
-    of all its environments as one batch of 2B UAVs.
+    The speed limits are already in the velocity (:func:`~uav_secure_env.actions.decode_velocity`); the
+    projections keep the final position ``target`` (a triple) reachable in ``intervals_left`` further intervals
+    and the altitude in band (p01n-p01p). With ``energy_left`` (the horizontal and vertical energy left before the
+    budget limit, W x intervals) the move is also projected onto the propulsion budgets
+    (:mod:`~uav_secure_env.budgets`), with the UAV's ``rotor`` constants (in ``StepConstants.rotor_u``'s order),
+    ``weight`` and speed of least power ``v_star``. P_hor is the horizontal power at the realised speed (speedxy),
+    P_ver the vertical power at the realised climb rate (speedz). Floats, or arrays of the state's shape (the
+    constants too): the vector environment moves U and J of all its environments as one batch of 2B UAVs.
     """
     xp = namespace(x)
     dt = c.slot_s
@@ -237,20 +224,6 @@ def residual_action(c: StepConstants, action: np.ndarray, fixed: np.ndarray, u, 
     velocities = out[..., 0:6] + xp.concatenate(((u_target - u) / scale, (j_target - j) / scale), axis=-1)
     head = xp.concatenate((velocities, out[..., 6:actions.IDX_SCHEDULE]), axis=-1)
     return xp.concatenate((xp.minimum(xp.maximum(head, -1.0), 1.0), out[..., actions.IDX_SCHEDULE:] / 1.5), axis=-1)
-
-
-def residual_action_floats(c: StepConstants, action: list, fixed: list, u, j, u_target, j_target) -> list:
-    """:func:`residual_action` on Python floats, for the single environment's step: ``action`` (clipped) and
-    ``fixed`` are lists, the positions triples; the same operations in the same order, so the same floats bit for
-    bit (``tests/test_residual.py``) at a fraction of numpy's per-call cost on a 13-entry vector."""
-    dt = c.slot_s
-    scale = (c.v_xy_max * dt, c.v_xy_max * dt, c.v_z_max * dt)
-    out = [a + f for a, f in zip(action, fixed)]
-    for i in range(3):
-        out[i] += (u_target[i] - u[i]) / scale[i]
-        out[3 + i] += (j_target[i] - j[i]) / scale[i]
-    head = [1.0 if x > 1.0 else (-1.0 if x < -1.0 else x) for x in out[:actions.IDX_SCHEDULE]]
-    return head + [x / 1.5 for x in out[actions.IDX_SCHEDULE:]]
 
 
 def penalty_it(c: StepConstants, cfg: EnvConfig, interference):

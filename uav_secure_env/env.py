@@ -9,8 +9,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import actions, budgets, core, physics
-from .config import EnvConfig, gd_order
+from . import actions, budgets, core, float_step
+from .config import EnvConfig
 from .plan import Plan
 from .randomizer import ScenarioRandomizer
 from .scenario import Scenario, is_seed, real_numbers
@@ -160,7 +160,7 @@ class DualUAVSecureEnv(gym.Env):
         low, high = self._observation_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._figure = None
-        self._base, self._base_of = None, None
+        self._geometry, self._geometry_of = None, None  # built at a reset (float_step.geometry), kept per scenario
         self._set_scenario(self.scenario)
         self._check_budget_projection()
         self._reset_state()
@@ -204,39 +204,14 @@ class DualUAVSecureEnv(gym.Env):
                              "allow; make a new environment with it (or raise config.position_scale_m)")
         self.scenario = s
         self._c = core.StepConstants.of(s)
-        # the geometry as Python floats: the step computes with math on scalars (uav_secure_env.xp)
-        self._e_list = [tuple(p) for p in s.e_track.tolist()]
-        self._gd_list = [tuple(p) for p in s.gd_xy.tolist()]
-        self._gain_list = s.gd_pu_mean_gain.tolist()
-        table = physics.eavesdropper_channel_table(self._c.channel, s.e_track, s.gd_xy)  # [3, N, K]
-        self._e_channel = [[tuple(v) for v in per_slot] for per_slot in np.moveaxis(table, 0, -1).tolist()]
-        self._pu = tuple(s.pu_xy.tolist())
-        # the observation entries that depend on the slot only: time_left, e_now and e_next
-        n_slots, scale = s.n_slots, self.config.position_scale_m
-        c = self._c
-        e_obs = [(p[0] / scale, p[1] / scale, (p[2] - c.z_mid) / c.z_half) for p in self._e_list]
-        self._slot_obs = [((n_slots - 1 - n) / (n_slots - 1), *e_obs[n], *e_obs[min(n + 1, n_slots - 1)])
-                          for n in range(n_slots)]
 
     def _reset_state(self) -> None:
-        c = self._c
-        self._slot = 0  # 0-based index of the current slot
-        self._u = c.u_start
-        self._j = c.j_start
-        self._energy = [0.0] * 4  # W x slots spent: U hor, U ver, J hor, J ver
-        self._power_spent = [0.0, 0.0]  # W x slots: GDs, J
-        self._gd_sse = [0.0] * self.scenario.n_gds  # sum over slots of each GD's SSE
-        self._order = gd_order(self._gd_list, self.config.gd_order)  # observation/score position -> GD index
-        if self.config.residual_to == "none":
-            self._base = None
-        elif self._base_of is None or self._base_of[0] is not self.scenario or self._base_of[1] != self.config.gd_order:
-            # one heuristic plan per scenario (and GD order), built at its first reset
-            base = core.residual_base(self.scenario, self.config)
-            self._base_of = (self.scenario, self.config.gd_order)
-            # its action rows and U's and J's positions as Python floats for the step and the observation
-            # (per-entry numpy scalars cost ~10x more)
-            self._base = (base.fixed.tolist(), [tuple(p) for p in base.u.tolist()],
-                          [tuple(p) for p in base.j.tolist()])
+        g, s, cfg = self._geometry, self.scenario, self.config
+        if g is None or self._geometry_of[0] is not s or self._geometry_of[1] != cfg.gd_order:
+            # one geometry (and heuristic plan) per scenario and GD order, built at its first reset
+            g = float_step.geometry(s, cfg, core.residual_base(s, cfg), self._c)
+            self._geometry, self._geometry_of = g, (s, cfg.gd_order)
+        self._state = float_step.initial_state(g)
         self._hist_u, self._hist_j, self._hist_p, self._hist_k = [], [], [], []
 
     # ------------------------------------------------------------------ Gymnasium API
@@ -272,76 +247,15 @@ class DualUAVSecureEnv(gym.Env):
         return self._observation(), self._reset_info()
 
     def step(self, action):
-        c, cfg = self._c, self.config
-        n_slots, n = c.n_slots, self._slot
-        if n >= n_slots:
+        if self._state.slot >= self._c.n_slots:
             raise RuntimeError("step() called after the episode ended; call reset()")
         a = validated_action(action, self.action_space.shape)
-        if self._base is not None:  # residual_to: a correction to the heuristic's action
-            following = min(n + 1, n_slots - 1)
-            fixed, base_u, base_j = self._base
-            a = core.residual_action_floats(c, a, fixed[n], self._u, self._j, base_u[following], base_j[following])
-        vux, vuy, vuz = actions.decode_velocity(a[0], a[1], a[2], c.v_xy_max, c.v_z_max)
-        vjx, vjy, vjz = actions.decode_velocity(a[3], a[4], a[5], c.v_xy_max, c.v_z_max)
-        scores = a[actions.IDX_SCHEDULE:]
-        best = scores.index(max(scores))  # the first maximum, as np.argmax
-        k = -1 if best == len(self._gd_list) else self._order[best]  # scores follow config.gd_order
-        spent = self._power_spent
-        p_gd = actions.cap_power(actions.decode_power(a[actions.IDX_P_GD], c.p_gd_max), spent[0], c.power_totals[0])
-        p_gd = p_gd if k >= 0 else 0.0
-        p_j = actions.cap_power(actions.decode_power(a[actions.IDX_P_J], c.p_j_max), spent[1], c.power_totals[1])
-        u, j, e_now = self._u, self._j, self._e_list[n]
-        w = self._gd_list[max(k, 0)]
-        enforce = cfg.enforce_budgets
-        if enforce:
-            p_gd, p_j = core.enforce_interference(c, p_gd, p_j, j[0], j[1], j[2], self._pu[0], self._pu[1],
-                                                  self._gain_list[max(k, 0)])
-        rate_u, rate_u_exp, rate_e, sse, sse_exact, interference = physics.slot_kernel(
-            c.channel, u[0], u[1], u[2], j[0], j[1], j[2], e_now[0], e_now[1], e_now[2], w[0], w[1],
-            self._gain_list[max(k, 0)], self._pu[0], self._pu[1], p_gd, p_j, k >= 0, self._e_channel[n][max(k, 0)])
-        penalty_it = core.penalty_it(c, cfg, interference)
-        penalty_dist = core.penalty_distance(c, cfg, u, j, e_now)
-        # record slot n, then move to slot n + 1
-        self._hist_u.append(u)
-        self._hist_j.append(j)
+        before = self._state
+        self._state, reward, terminated, info, (p_gd, p_j, k) = float_step.step(self._geometry, self.config, before, a)
+        self._hist_u.append(before.u)
+        self._hist_j.append(before.j)
         self._hist_p.append((p_gd, p_j))
         self._hist_k.append(k)
-        self._power_spent = [spent[0] + p_gd, spent[1] + p_j]
-        if k >= 0:
-            self._gd_sse[k] += sse
-        powers = (0.0, 0.0, 0.0, 0.0)
-        if n < n_slots - 1:
-            left = n_slots - 2 - n
-            spent_e = self._energy
-            *self._u, p_hor_u, p_ver_u = core.move(c, "u", u[0], u[1], u[2], vux, vuy, vuz, left,
-                                                   core.energy_left(c, spent_e, "u") if enforce else None)
-            *self._j, p_hor_j, p_ver_j = core.move(c, "j", j[0], j[1], j[2], vjx, vjy, vjz, left,
-                                                   core.energy_left(c, spent_e, "j") if enforce else None)
-            if enforce and c.d_min > 0.0:
-                self._u[2], self._j[2] = core.keep_apart(c, u, j, self._u, self._j, self._e_list[n + 1], left, spent_e)
-                p_ver_u = c.weight_u * max((self._u[2] - u[2]) / c.slot_s, 0.0)  # as move_towards computes it
-                p_ver_j = c.weight_j * max((self._j[2] - j[2]) / c.slot_s, 0.0)
-            powers = (p_hor_u, p_ver_u, p_hor_j, p_ver_j)
-        growth = 0.0
-        before = self._energy
-        self._energy = [before[0] + powers[0], before[1] + powers[1], before[2] + powers[2], before[3] + powers[3]]
-        for i in range(4):
-            if self._energy[i] > c.energy_allowed[i]:  # spending only grows: otherwise no overrun before or after
-                growth += core.energy_overrun_growth(before[i], self._energy[i], c.energy_allowed[i],
-                                                     c.energy_totals[i], c.energy_norm[i])
-        penalty_energy = cfg.energy_penalty * growth
-        self._slot = n + 1
-        terminated = self._slot >= n_slots
-        penalty_rmin = 0.0
-        if terminated and c.r_min > 0.0:
-            penalty_rmin = cfg.rmin_penalty * sum(core.rmin_shortfall(c, g / n_slots) for g in self._gd_sse)
-        reward_sse = sse / n_slots
-        reward = reward_sse - penalty_it - penalty_dist - penalty_energy - penalty_rmin
-        info = {"slot": n + 1, "sse": sse, "sse_exact": sse_exact, "rate_u": rate_u, "rate_u_expected": rate_u_exp,
-                "rate_e": rate_e, "interference_w": interference, "p_hor_u_w": powers[0], "p_ver_u_w": powers[1],
-                "p_hor_j_w": powers[2], "p_ver_j_w": powers[3], "p_gd_w": p_gd, "p_j_w": p_j, "scheduled": k,
-                "reward_sse": reward_sse, "penalty_it": penalty_it, "penalty_distance": penalty_dist,
-                "penalty_energy": penalty_energy, "penalty_rmin": penalty_rmin}
         if self.render_mode == "human":
             self.render()
         return self._observation(), float(reward), bool(terminated), False, info
@@ -350,48 +264,19 @@ class DualUAVSecureEnv(gym.Env):
         return {"slot": 1}
 
     def _observation(self) -> np.ndarray:
-        c = self._c
-        n_slots = c.n_slots
-        n = min(self._slot, n_slots - 1)
-        scale = self.config.position_scale_m
-        z_mid, z_half = c.z_mid, c.z_half
-        u, j = self._u, self._j
-        time_left, *e_now_next = self._slot_obs[n]
-        obs = [time_left, u[0] / scale, u[1] / scale, (u[2] - z_mid) / z_half, j[0] / scale, j[1] / scale,
-               (j[2] - z_mid) / z_half, *e_now_next]
-        gd = self._gd_list
-        for i in self._order:
-            obs += ((u[0] - gd[i][0]) / scale, (u[1] - gd[i][1]) / scale)
-        obs += ((j[0] - self._pu[0]) / scale, (j[1] - self._pu[1]) / scale)
-        # clipped fractions, with conditionals in place of function calls (this runs every step)
-        for e, norm in zip(self._energy, c.energy_norm):
-            x = 1.0 - e / norm
-            obs.append(-1.0 if x < -1.0 else (1.0 if x > 1.0 else x))
-        for p, total in zip(self._power_spent, c.power_totals):
-            x = 1.0 - p / total if total > 0 else 0.0
-            obs.append(0.0 if x < 0.0 else (1.0 if x > 1.0 else x))
-        target = n_slots * c.r_min
-        sse = self._gd_sse
-        for i in self._order:
-            x = sse[i] / target if target > 0 else 1.0
-            obs.append(1.0 if x > 1.0 else x)
-        if self._base is not None:  # the heuristic's next move and its powers (residual_to)
-            (fixed, base_u, base_j), following = self._base, min(n + 1, n_slots - 1)
-            for pos, wp in ((u, base_u[following]), (j, base_j[following])):
-                obs += ((wp[0] - pos[0]) / scale, (wp[1] - pos[1]) / scale, (wp[2] - pos[2]) / z_half)
-            obs += (fixed[n][actions.IDX_P_GD], fixed[n][actions.IDX_P_J])
-        return np.array(obs, dtype=np.float32)
+        return float_step.observe(self._geometry, self.config, self._state)
 
     # ------------------------------------------------------------------ results and rendering
     @property
     def slot(self) -> int:
         """Number of slots already played (0 after reset, N when the episode has ended)."""
-        return self._slot
+        return self._state.slot
 
     def episode_plan(self) -> Plan:
         """The finished episode as a :class:`Plan` (raises if the episode has not ended)."""
-        if self._slot < self.scenario.n_slots:
-            raise RuntimeError(f"episode_plan: the episode has played {self._slot} of {self.scenario.n_slots} slots")
+        if self._state.slot < self.scenario.n_slots:
+            raise RuntimeError(f"episode_plan: the episode has played {self._state.slot} of {self.scenario.n_slots} "
+                               f"slots")
         p = np.array(self._hist_p)
         return Plan(u=np.array(self._hist_u), j=np.array(self._hist_j), p_gd=p[:, 0], p_j=p[:, 1],
                     schedule=np.array(self._hist_k, dtype=np.int64))
@@ -402,10 +287,10 @@ class DualUAVSecureEnv(gym.Env):
             return None
         from .rendering import draw_episode  # matplotlib is imported only when rendering
 
-        played = self._slot
-        ended = played >= self.scenario.n_slots
-        u = np.array(self._hist_u + ([] if ended else [self._u])).reshape(-1, 3)
-        j = np.array(self._hist_j + ([] if ended else [self._j])).reshape(-1, 3)
+        state = self._state
+        ended = state.slot >= self.scenario.n_slots
+        u = np.array(self._hist_u + ([] if ended else [state.u])).reshape(-1, 3)
+        j = np.array(self._hist_j + ([] if ended else [state.j])).reshape(-1, 3)
         image, self._figure = draw_episode(self.scenario, u, j, np.array(self._hist_k, dtype=np.int64), self._figure,
                                            human=self.render_mode == "human", fps=self.metadata["render_fps"])
         return image if self.render_mode == "rgb_array" else None

@@ -21,9 +21,7 @@ step and by :func:`~uav_secure_env.plan.score_plan`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from functools import lru_cache
 from types import SimpleNamespace
 
 import numpy as np
@@ -141,24 +139,6 @@ def _propulsion_horizontal(xp, v, p0, p1, tip_speed, induced_velocity, fuselage_
     blade = p0 * (1.0 + 3.0 * v * v / (tip_speed * tip_speed))
     parasite = 0.5 * fuselage_drag_ratio * air_density * rotor_solidity * disc_area * v * v * v
     return blade + parasite + induced
-
-
-@lru_cache(maxsize=64)
-def scalar_horizontal_power(rotor: tuple[float, ...]):
-    """``v -> P_hor(v)`` on Python floats for rotor constants in :func:`_propulsion_horizontal`'s order: the same
-    formula, operation for operation (so bit for bit), with the products of constants taken once; for the budget
-    projection's line search, which evaluates it a few dozen times per step."""
-    p0, p1, tip_speed, induced_velocity, fuselage_drag_ratio, air_density, rotor_solidity, disc_area = rotor
-    two_v0_sq = 2.0 * induced_velocity * induced_velocity
-    tip_sq = tip_speed * tip_speed
-    drag = 0.5 * fuselage_drag_ratio * air_density * rotor_solidity * disc_area
-    sqrt = math.sqrt
-
-    def power(v: float) -> float:
-        x = v * v / two_v0_sq
-        return p0 * (1.0 + 3.0 * v * v / tip_sq) + drag * v * v * v + p1 * sqrt(1.0 / (sqrt(1.0 + x * x) + x))
-
-    return power
 
 
 def _coerce(*values):

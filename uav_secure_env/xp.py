@@ -76,4 +76,6 @@ def traced(xp) -> bool:
 def any_true(xp, condition) -> bool:
     """``xp.any(condition)`` as a Python bool where a branch on it is allowed, True under JAX: guards a shortcut
     (``if any_true(xp, over): <the masked computation>``) whose skipped side gives the same values."""
-    return True if traced(xp) else bool(xp.any(condition))
+    if xp is scalar:  # a comparison of floats: already a bool
+        return condition
+    return xp is not np or bool(np.any(condition))
