@@ -12,10 +12,12 @@ and the episode plans' ASSE (``score_plan``), in float64 (``jax_enable_x64``, a 
 unpadded numpy environment of its own K.
 
 **Speed.** Steps per second (environment steps, B per batch step) of: the numpy native vector environment (its
-``step`` in a Python loop, autoreset on); the JAX environment's whole episodes as one jitted ``lax.scan`` of
-``vmap(env.step)`` (gymnax's autoreset included), ``--episodes`` episodes per call; the jitted single step
-(``vmap(env.step)`` called from Python once per batch step); and the limit: a bare scan of the step's transcendental
-calls (counted in its jaxpr: exp, log, sqrt, ...) on [B] arrays. Compile times apart. CPU seconds of this process
+``step`` in a Python loop, autoreset on, resets drawing from ``ScenarioRandomizer()``); the JAX environment's whole
+episodes as one jitted ``lax.scan`` of ``vmap(env.step)`` (gymnax's autoreset included; the observations and
+rewards summed, so that XLA computes them), ``--episodes`` episodes per call, with resets drawing from a bank of 256
+scenarios and, beside it, on one scenario; the jitted single step (``vmap(env.step)`` called from Python once per
+batch step); and the limit: a bare scan of the step's transcendental calls (counted in its jaxpr: exp, log, sqrt,
+...) on [B] arrays. Compile times apart. CPU seconds of this process
 (``time.process_time``), XLA on one thread (``--xla_cpu_multi_thread_eigen=false``, set before JAX loads) as numpy
 is, medians of ``--repeats``; both sides in the same run. Also for the generalist's configuration, where the budget
 projection's line search makes a step about 5x the arithmetic.
@@ -172,24 +174,31 @@ def speed(batches: list[int], episodes: int, repeats: int, gpu_batch: int | None
     for label, changes in (("default config", {}), ("generalist's config (tour-climb, enforce, x)", GENERALIST)):
         config = EnvConfig(**changes)
         env = DualUAVSecureJaxEnv(config=config, randomizer=ScenarioRandomizer())
-        params = env.bank(ScenarioRandomizer(), size=256, seed=0)
+        params = env.bank(ScenarioRandomizer(), size=256, seed=0)  # resets draw from it, as numpy's from the randomizer
+        fixed = env.default_params  # one scenario
         n = env.n_slots
         calls = _count_transcendental(env, env.batch([env.scenario]), 1)
         print(f"{label}: {calls} transcendental calls per env-step in the JAX step's jaxpr")
-        print(f"{'B':>6} {'numpy vec/s':>12} {'JAX scan/s':>12} {'scan/numpy':>10} {'JAX step/s':>11} "
-              f"{'step/numpy':>10} {'limit/s':>12} {'scan/limit':>10} {'compile s':>9}")
+        print("       one scenario: numpy vector env, JAX scan, ratio | resets drawing scenarios: numpy (randomizer), "
+              "JAX (bank), ratio | JAX step (one scenario), / numpy | limit | JAX scan / limit | compile")
+        print(f"{'B':>6} {'numpy/s':>11} {'JAX scan/s':>11} {'x':>6} {'numpy/s':>11} {'JAX scan/s':>11} {'x':>6} "
+              f"{'JAX step/s':>11} {'x':>6} {'limit/s':>12} {'share':>6} {'compile':>8}")
         for b in batches + ([gpu_batch] if gpu_batch else []):
             keys = jax.random.split(jax.random.key(0), b)
             action = jnp.asarray(np.random.default_rng(0).uniform(-1, 1, (b, env.num_actions)), jnp.float32)
             steps = episodes * n
 
-            @jax.jit
-            def episodes_of(state, key):
-                def one(state, key):
-                    _, state, reward, *_ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
-                        jax.random.split(key, b), state, action, params)
-                    return state, reward.sum()
-                return jax.lax.scan(one, state, jax.random.split(key, steps))
+            def rollout_of(params):
+                @jax.jit
+                def episodes_of(state, key):
+                    def one(state, key):  # the observations and rewards are used (else XLA drops their work)
+                        obs, state, reward, *_ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+                            jax.random.split(key, b), state, action, params)
+                        return state, reward.sum() + obs.sum()
+                    return jax.lax.scan(one, state, jax.random.split(key, steps))
+                return episodes_of
+
+            episodes_of, fixed_episodes_of = rollout_of(params), rollout_of(fixed)
 
             @jax.jit
             def limit(x):
@@ -201,46 +210,51 @@ def speed(batches: list[int], episodes: int, repeats: int, gpu_batch: int | None
 
             step_once = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
             _, state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
+            _, fixed_state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, fixed)
             start = time.perf_counter()
             jax.block_until_ready(episodes_of(state, jax.random.key(1)))
             compile_s = time.perf_counter() - start
+            jax.block_until_ready(fixed_episodes_of(fixed_state, jax.random.key(1)))
             jax.block_until_ready(limit(jnp.ones(b)))
-            jax.block_until_ready(step_once(keys, state, action, params))
+            jax.block_until_ready(step_once(keys, fixed_state, action, fixed))
             on_gpu = b == gpu_batch
-            venv = None if on_gpu else gym.make_vec("DualUAVSecure-v0", num_envs=b, config=config,
-                                                   vectorization_mode="vector_entry_point",
-                                                   randomizer=ScenarioRandomizer())
+            kinds = (("numpy", {}), ("drawn", {"randomizer": ScenarioRandomizer()}))  # fixed; resets drawing
+            venvs = {} if on_gpu else {name: gym.make_vec("DualUAVSecure-v0", num_envs=b, config=config,
+                                                          vectorization_mode="vector_entry_point", **extra)
+                                       for name, extra in kinds}
             np_action = np.asarray(action)
-            t = {"numpy": [], "scan": [], "step": [], "limit": []}
+            t = {"numpy": [], "drawn": [], "scan": [], "fixed": [], "step": [], "limit": []}
             run_keys = [jax.random.key(r) for r in range(repeats + 1)]
             limit_inputs = [jnp.ones(b) * (1 + r) for r in range(repeats + 1)]
             jax.block_until_ready((run_keys, limit_inputs))
+            numpy_steps = max(2 * n + 2, 20_000 // b)  # two episodes at least: their resets included
             for r in range(repeats + 1):  # the first round warms up and is not counted
-                if venv is not None:
+                for name, venv in venvs.items():
                     venv.reset(seed=r)
-                    numpy_steps = max(n, 20_000 // b)
                     start = clock()
                     for _ in range(numpy_steps):
                         venv.step(np_action)
-                    t["numpy"].append((clock() - start) / (numpy_steps * b))
-                start = clock()
-                jax.block_until_ready(episodes_of(state, run_keys[r]))
-                t["scan"].append((clock() - start) / (steps * b))
+                    t[name].append((clock() - start) / (numpy_steps * b))
+                for name, run, s0 in (("scan", episodes_of, state), ("fixed", fixed_episodes_of, fixed_state)):
+                    start = clock()
+                    jax.block_until_ready(run(s0, run_keys[r]))
+                    t[name].append((clock() - start) / (steps * b))
                 start = clock()
                 jax.block_until_ready(limit(limit_inputs[r]))
                 t["limit"].append((clock() - start) / (steps * b))
-                s, single_steps = state, max(n, 2_000 // max(1, b // 64))
+                s, single_steps = fixed_state, max(n, 2_000 // max(1, b // 64))
                 start = clock()
                 for i in range(single_steps):
-                    _, s, *_ = step_once(keys, s, action, params)
+                    _, s, *_ = step_once(keys, s, action, fixed)
                 jax.block_until_ready(s)
                 t["step"].append((clock() - start) / (single_steps * b))
             med = {k: statistics.median(v[1:]) if v else float("nan") for k, v in t.items()}
             rate = {k: 1.0 / v for k, v in med.items()}
-            print(f"{b:>6} {rate['numpy']:>12,.0f} {rate['scan']:>12,.0f} {rate['scan'] / rate['numpy']:>10.1f} "
-                  f"{rate['step']:>11,.0f} {rate['step'] / rate['numpy']:>10.2f} {rate['limit']:>12,.0f} "
-                  f"{rate['scan'] / rate['limit']:>10.2f} {compile_s:>9.1f}", flush=True)
-            if venv is not None:
+            print(f"{b:>6} {rate['numpy']:>11,.0f} {rate['fixed']:>11,.0f} {rate['fixed'] / rate['numpy']:>6.1f} "
+                  f"{rate['drawn']:>11,.0f} {rate['scan']:>11,.0f} {rate['scan'] / rate['drawn']:>6.1f} "
+                  f"{rate['step']:>11,.0f} {rate['step'] / rate['numpy']:>6.2f} {rate['limit']:>12,.0f} "
+                  f"{rate['fixed'] / rate['limit']:>6.2f} {compile_s:>8.1f}", flush=True)
+            for venv in venvs.values():
                 venv.close()
         print()
 

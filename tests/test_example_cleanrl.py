@@ -9,6 +9,7 @@ import math
 import sys
 from pathlib import Path
 
+import gymnasium
 import numpy as np
 import pytest
 import torch
@@ -23,6 +24,11 @@ ppo = importlib.util.module_from_spec(_spec)
 sys.modules[_spec.name] = ppo  # dataclasses look their module up there
 _spec.loader.exec_module(ppo)
 
+# gymnasium < 1.4's vector RecordEpisodeStatistics assumes NEXT_STEP autoreset: after an episode ends it zeroes its
+# counters and drops the next step's reward, which under SAME_STEP is the next episode's first (1.4 counts it). The
+# [jax] extra's gymnax caps gymnasium below 1.4, so the dev install (and CI) has 1.3: there the SAME_STEP returns are
+# checked against the info's reward components only (InfoReturns), not against that wrapper.
+_GYMNASIUM_COUNTS_SAME_STEP = tuple(int(x) for x in gymnasium.__version__.split(".")[:2]) >= (1, 4)
 _PENALTIES = ("penalty_it", "penalty_distance", "penalty_energy", "penalty_rmin")
 
 
@@ -98,7 +104,9 @@ def _train_and_check_accounting(scenario, path, monkeypatch, mode, num_steps, up
     assert np.isfinite(returns).all() and (returns != 0).all()
     np.testing.assert_allclose(returns, wrapped["info"].returns, rtol=1e-9, atol=1e-9)
     assert wrapped["info"].lengths == [length] * len(logged)
-    np.testing.assert_allclose(returns, list(wrapped["stats"].return_queue), rtol=1e-12, atol=1e-12)
+    if mode == "next-step" or _GYMNASIUM_COUNTS_SAME_STEP:
+        np.testing.assert_allclose(returns, list(wrapped["stats"].return_queue), rtol=1e-12, atol=1e-12)
+    assert len(wrapped["stats"].return_queue) == len(logged)
     per_update = collections.defaultdict(list)  # the episodes of each update, from their global steps
     for step, _, r, _ in logged:
         per_update[(step - 1) // (num_envs * steps)].append(r)

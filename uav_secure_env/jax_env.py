@@ -71,16 +71,25 @@ _register(transition.EnvParams, meta=("config",))
 _register(transition.EnvState)
 
 
+#: The transition's per-slot tables: a bank keeps them as ``[M, ...]`` rows (``e_channel``: ``[3, M, N, K]``), read
+#: through ``EnvParams.table_rows``; every other field is stacked per scenario (``[M, 1, ...]``) and gathered.
+TABLES = ("e_track", "e_channel", "base_u", "base_j", "base_fixed")
+
+
 @struct.dataclass
 class Params(environment.EnvParams):
-    """A bank of M scenarios (``bank``: :class:`~uav_secure_env.transition.EnvParams` of one environment each, every
-    leaf stacked on a leading axis of M) and gymnax's time limit (N slots by default: an episode ends by itself)."""
+    """A bank of M scenarios and gymnax's time limit (N slots by default: an episode ends by itself).
+
+    ``bank`` is :class:`~uav_secure_env.transition.EnvParams` of the M scenarios: each per-environment field stacked
+    on a leading axis of M (one environment's ``[1, ...]`` each; of 1 where all M share it), the per-slot
+    :data:`TABLES` as M rows in the transition's layout. A step gathers its scenario's fields and reads only the
+    table rows of its slot."""
 
     bank: transition.EnvParams | None = None
 
     @property
     def size(self) -> int:
-        """M, the scenarios in the bank."""
+        """M, the scenarios in the bank (the rows of its tables: a field all M share is kept once)."""
         return self.bank.e_track.shape[0]
 
 
@@ -154,7 +163,13 @@ class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
         if any(r.gd_mask is not None for r in rows):  # one tree structure: every row with its mask
             rows = [r if r.gd_mask is not None else dataclasses.replace(r, gd_mask=np.ones((1, self.k_max), bool))
                     for r in rows]
-        bank = jax.tree.map(lambda *leaves: jnp.asarray(np.stack([np.asarray(v) for v in leaves])), *rows)
+        unused = {} if self._residual else {"base_u": None, "base_j": None, "base_fixed": None}
+        rows = [dataclasses.replace(r, **unused) for r in rows]
+        tables = {name: np.concatenate([getattr(r, name) for r in rows], axis=1 if name == "e_channel" else 0)
+                  for name in TABLES if getattr(rows[0], name) is not None}
+        stacked = [dataclasses.replace(r, **{name: None for name in tables}) for r in rows]
+        bank = jax.tree.map(_stack_rows, *stacked)
+        bank = dataclasses.replace(bank, **{name: jnp.asarray(t) for name, t in tables.items()})
         return Params(max_steps_in_episode=self.n_slots, bank=bank)
 
     @property
@@ -206,9 +221,21 @@ class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
         return spaces.Box(jnp.asarray(low), jnp.asarray(high), low.shape, jnp.float32)
 
 
+def _stack_rows(*values) -> jax.Array:
+    """One field of M scenarios stacked on a leading axis; a field all M share is kept once (a leading axis of 1),
+    so that a step takes it without a gather (a randomizer changes the geometry only: the budgets, rotor and channel
+    constants are then one row)."""
+    rows = np.stack([np.asarray(v) for v in values])
+    return jnp.asarray(rows[:1] if (rows == rows[:1]).all() else rows)
+
+
 def _row(bank: transition.EnvParams, index) -> transition.EnvParams:
-    """Scenario ``index`` of a bank: one environment's parameters (B = 1)."""
-    return jax.tree.map(lambda x: x[index], bank)
+    """Scenario ``index`` of a bank as one environment's parameters (B = 1): its per-environment fields gathered (a
+    field the bank shares taken as it is), the per-slot tables left whole and pointed at its row (``table_rows``)."""
+    tables = {name: getattr(bank, name) for name in TABLES}
+    own = jax.tree.map(lambda x: x[0] if x.shape[0] == 1 else x[index],
+                       dataclasses.replace(bank, **{name: None for name in TABLES}))
+    return dataclasses.replace(own, **tables, table_rows=jnp.reshape(index, (1,)))
 
 
 @struct.dataclass

@@ -53,6 +53,10 @@ class EnvParams:
         gd_mask: ``[B, K]`` which GDs are real where scenarios of fewer GDs are padded to K (:func:`scenario_params`
             with ``k_max``); None where every GD is (no padding). A padded GD is never scheduled, counts in no
             R_min shortfall and shows as zeros in the observation, so a padded environment steps as its own K does.
+        table_rows: ``[B]`` the row of the per-slot tables (``e_track``, ``e_channel``, ``base_u``, ``base_j``,
+            ``base_fixed``) each environment reads; None: row i for environment i. The JAX environment keeps the
+            tables of a bank of M scenarios once and points each environment at its scenario's row, so a step reads
+            the rows it needs instead of copying its scenario's tables.
     """
 
     c: core.StepConstants
@@ -74,10 +78,11 @@ class EnvParams:
     energy_totals: np.ndarray
     energy_norm: np.ndarray
     gd_mask: np.ndarray | None = None
+    table_rows: np.ndarray | None = None
 
     @property
     def num_envs(self) -> int:
-        return self.e_track.shape[0]
+        return self.gd_xy.shape[0]
 
     @classmethod
     def of(cls, scenario: Scenario, config: EnvConfig, num_envs: int) -> "EnvParams":
@@ -206,9 +211,10 @@ def reset_rows(params: EnvParams, state: EnvState, mask) -> EnvState:
                        for name in ("slot", "u", "j", "energy", "spent", "gd_sse")})
 
 
-def _per_slot(xp, table, slot, rows):
-    """``table[i, slot[i]]`` for every environment i; for numpy, a plain slice when all are in the same slot."""
-    if not traced(xp):
+def _per_slot(xp, table, slot, rows, own_rows: bool):
+    """``table[rows[i], slot[i]]`` for every environment i; for numpy on the environments' own rows (``own_rows``),
+    a plain slice when all are in the same slot."""
+    if own_rows and not traced(xp):
         first = slot[0]
         if (slot == first).all():
             return table[:, first]
@@ -225,6 +231,7 @@ def step(params: EnvParams, state: EnvState, action, stepping=None) -> tuple[Env
     c, cfg = params.c, params.config
     n_slots, b = c.n_slots, params.num_envs
     rows = xp.arange(b)
+    trows = rows if params.table_rows is None else params.table_rows  # (the per-slot tables' rows)
     all_stepping = stepping is None or (not traced(xp) and bool(stepping.all()))
     stepping = xp.ones(b, dtype=bool) if stepping is None else stepping
     n = state.slot
@@ -232,8 +239,8 @@ def step(params: EnvParams, state: EnvState, action, stepping=None) -> tuple[Env
     a = action
     if cfg.residual_to != "none":  # a correction to each environment's heuristic action
         following = xp.minimum(n + 1, n_slots - 1)
-        a = core.residual_action(c, xp.minimum(xp.maximum(a, -1.0), 1.0), params.base_fixed[rows, slot],
-                                 state.u, state.j, params.base_u[rows, following], params.base_j[rows, following])
+        a = core.residual_action(c, xp.minimum(xp.maximum(a, -1.0), 1.0), params.base_fixed[trows, slot],
+                                 state.u, state.j, params.base_u[trows, following], params.base_j[trows, following])
     v_u, v_j, p_gd, p_j, k = actions.decode_action_values(a, c.v_xy_max, c.v_z_max, c.p_gd_max, c.p_j_max,
                                                           params.gd_mask)
     if cfg.gd_order != "scenario":  # the scores follow config.gd_order
@@ -243,7 +250,7 @@ def step(params: EnvParams, state: EnvState, action, stepping=None) -> tuple[Env
     p_gd = xp.where(active, actions.cap_power(p_gd, state.spent[:, 0], c.power_totals[0]), 0.0)
     p_j = actions.cap_power(p_j, state.spent[:, 1], c.power_totals[1])
     u, j = state.u, state.j
-    e_now = _per_slot(xp, params.e_track, slot, rows)
+    e_now = _per_slot(xp, params.e_track, slot, trows, params.table_rows is None)
     w = params.gd_xy[rows, k0]
     gain = params.gain[rows, k0]
     enforce = cfg.enforce_budgets
@@ -253,7 +260,7 @@ def step(params: EnvParams, state: EnvState, action, stepping=None) -> tuple[Env
     rate_u, rate_u_exp, rate_e, sse, sse_exact, interference = physics.slot_kernel(
         c.channel, u[:, 0], u[:, 1], u[:, 2], j[:, 0], j[:, 1], j[:, 2], e_now[:, 0], e_now[:, 1], e_now[:, 2],
         w[:, 0], w[:, 1], gain, params.pu[:, 0], params.pu[:, 1], p_gd, p_j, active,
-        params.e_channel[:, rows, slot, k0])
+        params.e_channel[:, trows, slot, k0])
     penalty_it = core.penalty_it(c, cfg, interference)
     penalty_dist = xp.broadcast_to(core.penalty_distance(c, cfg, u.T, j.T, e_now.T), (b,))
     # slot n's outcome; then the move to slot n + 1 (none after the last slot)
@@ -275,7 +282,7 @@ def step(params: EnvParams, state: EnvState, action, stepping=None) -> tuple[Env
                                                  pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2],
                                                  xp.concatenate((left, left)), energy_left, p.uj_v_star)
     if enforce and (traced(xp) or c.d_min > 0.0):  # (with D_min = 0 it moves nothing)
-        e_next = _per_slot(xp, params.e_track, xp.minimum(n + 1, n_slots - 1), rows)
+        e_next = _per_slot(xp, params.e_track, xp.minimum(n + 1, n_slots - 1), trows, params.table_rows is None)
         moved = xp.stack((mx, my, mz), axis=1)
         mz = xp.concatenate(core.keep_apart(c, u.T, j.T, moved[:b].T, moved[b:].T, e_next.T, left, state.energy.T))
         p_ver = p.uj_weight * xp.maximum((mz - pos[:, 2]) / c.slot_s, 0.0)
@@ -316,12 +323,13 @@ def observe(params: EnvParams, state: EnvState, layout: dict, dtype=np.float32):
     c, cfg = params.c, params.config
     b = params.num_envs
     rows = xp.arange(b)
+    trows = rows if params.table_rows is None else params.table_rows
     n_slots = c.n_slots
     n = xp.minimum(state.slot, n_slots - 1)
     scale = cfg.position_scale_m
     z_mid, z_half = c.z_mid, c.z_half
-    e_now = _per_slot(xp, params.e_track, n, rows)
-    e_next = _per_slot(xp, params.e_track, xp.minimum(n + 1, n_slots - 1), rows)
+    e_now = _per_slot(xp, params.e_track, n, trows, params.table_rows is None)
+    e_next = _per_slot(xp, params.e_track, xp.minimum(n + 1, n_slots - 1), trows, params.table_rows is None)
     parts = [((n_slots - 1 - n) / (n_slots - 1))[None]]
     for p in (state.u, state.j, e_now, e_next):
         parts.append(xp.stack((p[:, 0] / scale, p[:, 1] / scale, (p[:, 2] - z_mid) / z_half)))
@@ -349,10 +357,10 @@ def observe(params: EnvParams, state: EnvState, layout: dict, dtype=np.float32):
     if cfg.residual_to != "none":  # the heuristic's next move and its powers, as the single environment's
         following = xp.minimum(n + 1, n_slots - 1)
         for pos, base in ((state.u, params.base_u), (state.j, params.base_j)):
-            wp = base[rows, following]
+            wp = base[trows, following]
             parts.append(xp.stack(((wp[:, 0] - pos[:, 0]) / scale, (wp[:, 1] - pos[:, 1]) / scale,
                                    (wp[:, 2] - pos[:, 2]) / z_half)))
-        fixed = params.base_fixed[rows, n]
+        fixed = params.base_fixed[trows, n]
         parts.append(fixed[:, actions.IDX_P_GD:actions.IDX_P_J + 1].T)
     obs = xp.concatenate(parts)
     # [B, D] in Fortran order: a transposed view of the float32 cast (a C-order copy would cost a
