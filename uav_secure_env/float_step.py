@@ -14,12 +14,12 @@ bit for bit by ``tests/test_float_step.py``, as the whole step is against the tr
 generalist's episode with the general formula in its place, ``benchmarks/float_fast_paths.py``):
 
 * :func:`project_horizontal_energy`, the budget projection's line search with one branch per ``where`` and its
-  power evaluations (:func:`horizontal_power`) with the rotor's constant products taken once: 31 %;
-* :func:`move`, U's and J's move with the endpoint and band projections' common cases as conditionals: 6-12 %;
-* :func:`residual_action`, on a list rather than a 13-entry numpy vector: 12 %.
+  power evaluations (:func:`horizontal_power`) with the rotor's constant products taken once: 32 %;
+* :func:`move`, U's and J's move with the endpoint and band projections' common cases as conditionals: 7 %;
+* :func:`residual_action`, on a list rather than a 13-entry numpy vector: 15 %.
 
 The last two are under the 20 % that would earn each a place by itself; they are kept because without them the
-single environment's episode would be 5-15 % slower than before this module existed (valgrind's instruction
+single environment's episode would be about a fifth slower than before this module existed (valgrind's instruction
 counts against commit cd4387e: +2.1 % in the default configuration with them, +6.4 % without ``move``), and the
 issue's other rule is no slower than that, within 5 %. Everything else runs the general formulas on floats (their
 float shortcuts in ``actions`` and ``budgets`` are gone).
