@@ -41,11 +41,16 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
-from flax import struct
-from gymnax.environments import environment, spaces
+
+try:
+    import jax
+    import jax.numpy as jnp
+    from flax import struct
+    from gymnax.environments import environment, spaces
+except ImportError as missing:  # the core install has no JAX
+    raise ImportError(f"uav_secure_env.jax_env needs the jax extra ({missing.name} is not installed): "
+                      f"pip install -e '.[jax]'") from missing
 
 from . import core, physics, transition
 from .config import EnvConfig
