@@ -33,7 +33,13 @@ from uav_secure_env.xp import scalar
 
 
 def _general_move(c, target, rotor, weight, v_star, pos, vx, vy, vz, left, energy_left=None):
-    return list(core.move_towards(c, target, rotor, weight, *pos, vx, vy, vz, left, energy_left, v_star))
+    """core.move_towards on floats, with the float budget projection inside (its own row measures that)."""
+    general = budgets.project_horizontal_energy
+    budgets.project_horizontal_energy = float_step.project_horizontal_energy
+    try:
+        return list(core.move_towards(c, target, rotor, weight, *pos, vx, vy, vz, left, energy_left, v_star))
+    finally:
+        budgets.project_horizontal_energy = general
 
 
 def _general_residual(c, action, fixed, u, j, u_target, j_target):
@@ -44,13 +50,10 @@ def _general_power(rotor):
     return lambda v: physics._propulsion_horizontal(scalar, v, *rotor)
 
 
-def _general_projection(*args):
-    return budgets._project_horizontal_energy(scalar, *args)
-
-
 SWAPS = {"move (core.move_towards, on floats)": ("move", _general_move),
          "residual_action (core's, on numpy)": ("residual_action", _general_residual),
-         "project_horizontal_energy (budgets', on floats)": ("project_horizontal_energy", _general_projection),
+         "project_horizontal_energy (budgets', on floats)": ("project_horizontal_energy",
+                                                             budgets.project_horizontal_energy),
          "  its horizontal_power (physics', on floats)": ("horizontal_power", _general_power),
          "all four": None}
 

@@ -57,7 +57,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import physics
-from .xp import any_true, namespace, scalar
+from .xp import any_true, namespace
 
 __all__ = ["FALSE_POSITION_STEPS", "minimum_power_speed", "horizontal_power_is_convex_above_minimum", "energy_to_go",
            "safe_horizontal_step", "project_horizontal_energy", "vertical_energy_interval", "interference_scale",
@@ -151,21 +151,9 @@ def project_horizontal_energy(cx, cy, px, py, tx, ty, energy_left, intervals_lef
     """The next horizontal position: the proposal ``(px, py)`` if the move and :func:`energy_to_go` from it fit
     in ``energy_left``, else the first point found on the segment to :func:`safe_horizontal_step` that does
     (the safe point itself where nothing fits). Floats or arrays of one shape; ``rotor`` a tuple of
-    floats or of arrays, ``v_star`` a float or an array.
-
-    On Python floats it runs :func:`uav_secure_env.float_step.project_horizontal_energy`, the same operations with
-    each ``where`` taking one branch (a third of the single environment's episode in the generalist's
-    configuration, ``benchmarks/float_fast_paths.py``)."""
+    floats or of arrays, ``v_star`` a float or an array. The single environment's step uses its float form,
+    :func:`uav_secure_env.float_step.project_horizontal_energy` (the same floats)."""
     xp = namespace(cx)
-    if xp is scalar:
-        from .float_step import project_horizontal_energy as on_floats
-
-        return on_floats(cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s, rotor, v_star)
-    return _project_horizontal_energy(xp, cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s, rotor, v_star)
-
-
-def _project_horizontal_energy(xp, cx, cy, px, py, tx, ty, energy_left, intervals_left, slot_s, rotor, v_star):
-    """:func:`project_horizontal_energy`'s formula in the namespace ``xp`` (numpy, JAX, or floats)."""
 
     def cost(x, y):
         mx, my = x - cx, y - cy

@@ -209,7 +209,7 @@ class DualUAVSecureEnv(gym.Env):
         g, s, cfg = self._geometry, self.scenario, self.config
         if g is None or self._geometry_of[0] is not s or self._geometry_of[1] != cfg.gd_order:
             # one geometry (and heuristic plan) per scenario and GD order, built at its first reset
-            g = float_step.geometry(s, cfg, core.residual_base(s, cfg), self._c)
+            g = float_step.geometry(s, self._c, cfg, core.residual_base(s, cfg))
             self._geometry, self._geometry_of = g, (s, cfg.gd_order)
         self._state = float_step.initial_state(g)
         self._hist_u, self._hist_j, self._hist_p, self._hist_k = [], [], [], []

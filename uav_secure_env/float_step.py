@@ -15,7 +15,7 @@ generalist's episode with the general formula in its place, ``benchmarks/float_f
 
 * :func:`project_horizontal_energy`, the budget projection's line search with one branch per ``where`` and its
   power evaluations (:func:`horizontal_power`) with the rotor's constant products taken once: 32 %;
-* :func:`move`, U's and J's move with the endpoint and band projections' common cases as conditionals: 7 %;
+* :func:`move`, U's and J's move with the endpoint and band projections' common cases as conditionals: 2-7 %;
 * :func:`residual_action`, on a list rather than a 13-entry numpy vector: 15 %.
 
 The last two are under the 20 % that would earn each a place by itself; they are kept because without them the
@@ -73,11 +73,9 @@ class State:
     gd_sse: list
 
 
-def geometry(s: Scenario, config: EnvConfig, base: core.ResidualBase | None = None,
-             c: core.StepConstants | None = None) -> Geometry:
-    """``s``'s :class:`Geometry` under ``config`` (``base``: its :func:`~uav_secure_env.core.residual_base`;
-    ``c``: its :class:`~uav_secure_env.core.StepConstants`, where the caller has them)."""
-    c = core.StepConstants.of(s) if c is None else c
+def geometry(s: Scenario, c: core.StepConstants, config: EnvConfig, base: core.ResidualBase | None) -> Geometry:
+    """``s``'s :class:`Geometry` under ``config``, with its :class:`~uav_secure_env.core.StepConstants` ``c`` and its
+    :func:`~uav_secure_env.core.residual_base` ``base``."""
     e = [tuple(p) for p in s.e_track.tolist()]
     table = physics.eavesdropper_channel_table(c.channel, s.e_track, s.gd_xy)  # [3, N, K]
     n_slots, scale = s.n_slots, config.position_scale_m

@@ -155,7 +155,6 @@ class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
         return jax.tree.map(lambda *leaves: jnp.stack(leaves), *[self.params_of(s) for s in scenarios])
 
     def _params(self, scenarios: list[Scenario]) -> Params:
-        rows = []
         for s in scenarios:
             if s.n_slots != self.n_slots:
                 raise ValueError(f"scenario: has N = {s.n_slots} slots; this environment is built for "
@@ -163,13 +162,9 @@ class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
             if s.n_gds > self.k_max:
                 raise ValueError(f"scenario: has K = {s.n_gds} GDs, more than this environment's k_max = "
                                  f"{self.k_max}; make it with a larger k_max")
-            padded = s.n_gds < self.k_max or self.k_max != self.scenario.n_gds
-            rows.append(transition.scenario_params(s, self.config, self.k_max if padded else None))
-        if any(r.gd_mask is not None for r in rows):  # one tree structure: every row with its mask
-            rows = [r if r.gd_mask is not None else dataclasses.replace(r, gd_mask=np.ones((1, self.k_max), bool))
-                    for r in rows]
-        unused = {} if self._residual else {"base_u": None, "base_j": None, "base_fixed": None}
-        rows = [dataclasses.replace(r, **unused) for r in rows]
+        # one tree structure: every row padded (with its GD mask) where any scenario has fewer than k_max GDs
+        padded = any(s.n_gds < self.k_max for s in scenarios) or self.k_max != self.scenario.n_gds
+        rows = [transition.scenario_params(s, self.config, self.k_max if padded else None) for s in scenarios]
         tables = {name: np.concatenate([getattr(r, name) for r in rows], axis=1 if name == "e_channel" else 0)
                   for name in TABLES if getattr(rows[0], name) is not None}
         stacked = [dataclasses.replace(r, **{name: None for name in tables}) for r in rows]

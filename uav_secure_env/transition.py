@@ -23,6 +23,7 @@ import numpy as np
 
 from . import actions, core, physics
 from .config import EnvConfig, gd_order
+from .env import observation_layout
 from .scenario import Scenario
 from .xp import any_true, namespace, traced
 
@@ -110,27 +111,26 @@ class EnvParams:
 
 def scenario_params(scenario: Scenario, config: EnvConfig, k_max: int | None = None) -> EnvParams:
     """One environment's complete parameters (B = 1): ``scenario``'s data, its GD order and, under
-    ``config.residual_to``, its heuristic plan; with ``k_max`` (>= K) padded to ``k_max`` GDs with a ``gd_mask``
-    (the padded GDs at the origin with zero gains and channels; their actions' scores between the real GDs'
-    and "no GD"'s, as :func:`pad_action` places them)."""
+    ``config.residual_to``, its heuristic plan (``base_u``, ``base_j``, ``base_fixed`` None without one); with
+    ``k_max`` (>= K) padded to ``k_max`` GDs with a ``gd_mask`` (the padded GDs at the origin with zero gains and
+    channels; their actions' scores between the real GDs' and "no GD"'s, as :func:`pad_action` places them)."""
     k = scenario.n_gds
     params = EnvParams.of(scenario, config, 1)
     base = core.residual_base(scenario, config)
-    order = gd_order(scenario.gd_xy, config.gd_order)
-    fields = dict(order=np.asarray(order)[None], base_u=params.base_u, base_j=params.base_j,
-                  base_fixed=params.base_fixed)
-    if base is not None:
-        fields.update(base_u=base.u[None], base_j=base.j[None], base_fixed=base.fixed[None])
+    fields = dict(order=np.asarray(gd_order(scenario.gd_xy, config.gd_order))[None],
+                  base_u=None if base is None else base.u[None], base_j=None if base is None else base.j[None],
+                  base_fixed=None if base is None else base.fixed[None])
     if k_max is not None:
         if k_max < k:
             raise ValueError(f"k_max: must be at least the scenario's K = {k}, got {k_max}")
         extra = k_max - k
         pad = lambda x, axis: np.concatenate(  # noqa: E731
             (x, np.zeros((*x.shape[:axis], extra, *x.shape[axis + 1:]), dtype=x.dtype)), axis=axis)
-        fixed = fields["base_fixed"]
         fields.update(gd_xy=pad(params.gd_xy, 1), gain=pad(params.gain, 1), e_channel=pad(params.e_channel, 3),
                       order=np.concatenate((fields["order"], np.arange(k, k_max)[None]), axis=1),
-                      base_fixed=pad_action(fixed, k, k_max), gd_mask=(np.arange(k_max) < k)[None])
+                      gd_mask=(np.arange(k_max) < k)[None])
+        if base is not None:
+            fields["base_fixed"] = pad_action(fields["base_fixed"], k, k_max)
     return replace(params, **fields)
 
 
@@ -144,8 +144,6 @@ def pad_action(action, k: int, k_max: int):
 
 def unpad_observation(observation, k: int, k_max: int, residual: bool = False):
     """The entries of a padded environment's observation (``[..., D(k_max)]``) that an environment of K GDs has."""
-    from .env import observation_layout
-
     padded, own = observation_layout(k_max, residual), observation_layout(k, residual)
     obs = np.asarray(observation)
     parts = []
