@@ -10,6 +10,7 @@
     python train.py --ppo.learning-rate 1e-4 --ppo.net-arch 128 128 --env.energy-penalty 20   # any setting
     python train.py --resume runs/ppo-seed0/checkpoints/latest
     python train.py --seeds 0 1 2 3 4    # five runs one after the other and their aggregate (agents/seeds.py)
+    python train.py --backend jax --seeds 0 1 2 3 4 5 6 7   # PPO compiled with the JAX environment, seeds in one vmap
 
 A run folder (``--out``, default ``runs/<algo>[-general][-quick]-seed<seed>``) receives: ``best/`` and ``final/``
 (saved agents: model, normalisation, scenario, settings), ``checkpoints/latest`` (overwritten
@@ -33,6 +34,12 @@ names OUT, default ``runs/<algo>[-general]-seeds``; every other flag goes to eac
 other or as Ray tasks with ``--ray [ADDRESS]``, and writes their aggregate, ``OUT/seeds.md`` /
 ``seeds.json`` (each seed, mean, min, max, IQM with a bootstrap 95 % interval) and
 ``OUT/learning_curves.png``; see :mod:`agents.seeds`.
+
+With ``--backend jax`` (the jax extra) PPO runs as one compiled program with the JAX environment
+(:mod:`agents.jax_ppo`, :mod:`agents.jax_run`): the same hyperparameters and normalisation, graded between chunks of
+``--eval-freq`` steps by the same callbacks, saved as SB3 agent folders (so ``evaluate.py`` and the reports read them
+as any other), checkpoints that ``--resume`` continues exactly; ``--seeds`` then trains every seed in one process, in
+one ``vmap``. With ``--randomize`` the resets draw from ``--jax-bank`` scenarios drawn once from the randomizer.
 """
 
 from __future__ import annotations
@@ -91,6 +98,12 @@ class Args:
 
     algo: Literal["ppo", "sac"] = "ppo"
     """algorithm; its settings are the --ppo.* or --sac.* flags"""
+    backend: Literal["sb3", "jax"] = "sb3"
+    """sb3 (Stable-Baselines3, torch) or jax (PPO compiled with the JAX environment, agents/jax_ppo.py; the jax extra;
+    --seeds train in one process; the same folders, grading and report)"""
+    jax_bank: int = 4096
+    """with --backend jax --randomize: scenarios drawn once from the randomizer (seeded by --seed), which resets draw
+    from inside the compiled training"""
     total_timesteps: int | None = None
     """environment steps to train for, all environments together (None: 2,000,000 for PPO, 300,000 for SAC)"""
     seed: int = 0
@@ -144,8 +157,8 @@ _SECTIONS = ("ppo", "sac", "env")
 #: settings a resumed run takes from its checkpoint unless the flag is given (``scenario`` comes from its
 #: scenario.json, the algorithm's and the environment's configurations from its settings), so that ``--resume``
 #: alone continues the same run to the same final step count
-_INHERITED = ("algo", "total_timesteps", "seed", "n_envs", "vec_env", "out", "eval_freq", "checkpoint_freq",
-              "torch_threads", "randomize")
+_INHERITED = ("algo", "backend", "jax_bank", "total_timesteps", "seed", "n_envs", "vec_env", "out", "eval_freq",
+              "checkpoint_freq", "torch_threads", "randomize")
 
 #: keys of a run's settings.json that record the run rather than set it: a --config file ignores them
 _RECORDED_ONLY = ("out", "resume", "num_timesteps", "best_eval", NORMALIZED_KEY, "config_file", "seeds", "ray",
@@ -286,7 +299,9 @@ def parse(argv: list[str] | None = None) -> tuple[Args, set[str]]:
         args.total_timesteps = config_for(args.algo).default_timesteps
     if args.n_envs is None:
         args.n_envs = config_for(args.algo).default_n_envs
-    for name in ("total_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads", "seed"):
+    if args.backend == "jax" and args.algo != "ppo":
+        raise ValueError(f"--backend jax: trains PPO only (--algo ppo), got --algo {args.algo}")
+    for name in ("total_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads", "seed", "jax_bank"):
         value, low = getattr(args, name), 0 if name == "seed" else 1
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"--{name.replace('_', '-')}: must be an integer >= {low}, got {value!r}")
@@ -519,8 +534,12 @@ def main(argv: list[str] | None = None) -> int:
         from agents.seeds import default_out, train_flags, train_seeds
 
         out = Path(args.out or default_out(args.algo, args.randomize))
+        if args.backend == "jax" and args.ray is not None:
+            raise ValueError("--ray: the JAX backend trains the seeds in one process (one vmap); leave --ray out")
+        in_process = (lambda runs: _train_jax_seeds(args, runs)) if args.backend == "jax" else None
         return train_seeds(args.seeds, train_flags(args, given), out, summary_args(args), summary_args(Args()),
-                           force=args.force, use_ray=args.ray is not None, ray_address=args.ray or None)
+                           force=args.force, use_ray=args.ray is not None, ray_address=args.ray or None,
+                           in_process=in_process)
     warnings.filterwarnings("ignore", message="rich is experimental")  # SB3's progress bar uses tqdm.rich
     torch.set_num_threads(args.torch_threads)
     _register_stack_dump()
@@ -532,23 +551,12 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = prepare_run_folder(Path(args.out or f"runs/{args.algo}-{kind}seed{args.seed}"), args)
     env_config = args.env
     settings = run_settings(args)
-    randomizer, suite, bcd_val = None, None, {}
-    if args.randomize:
-        randomizer = ScenarioRandomizer(exclude=held_out_fingerprints())  # never a test-suite scenario
-        suite = shipped_suite("val")
-        bcd_val = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # shipped with the suite
-        print(f"training {args.algo.upper()} over the scenario distribution for {args.total_timesteps:,} steps, "
-              f"graded on suite val ({len(bcd_val)} scenarios, BCD mean ASSE "
-              f"{sum(bcd_val.values()) / len(bcd_val):.4f} bps/Hz) -> {run_dir}", flush=True)
-        evaluator = SuiteEvalCallback(scenario, suite.scenarios, bcd_val, args.eval_freq, run_dir, settings,
-                                      restore_best=bool(args.resume))
-    else:
-        print("solving BCD for the benchmark (cached after the first time) ...", flush=True)
-        bcd = solve(scenario)
-        print(f"BCD ASSE {bcd.asse:.4f} bps/Hz; training {args.algo.upper()} for {args.total_timesteps:,} steps "
-              f"-> {run_dir}", flush=True)
-        evaluator = BCDEvalCallback(scenario, bcd.asse, args.eval_freq, run_dir, settings,
-                                    restore_best=bool(args.resume))
+    randomizer, suite = _randomizer_and_suite(args, scenario)
+    evaluator = _grading(args, scenario, run_dir, settings, suite, announce=True)
+    if args.backend == "jax":
+        steps, first_step, train_s, interrupted = _train_jax(args, scenario, {args.seed: (run_dir, evaluator, settings)},
+                                                             randomizer)
+        return _finish(args, scenario, run_dir, suite, steps, first_step, train_s, interrupted)
     model, _ = build_model(args, scenario, run_dir, randomizer, env_config)
     checkpoints = CheckpointEvery(run_dir / "checkpoints" / "latest", args.checkpoint_freq, scenario, settings)
     first_step = int(model.num_timesteps)  # > 0 for a resumed run
@@ -576,20 +584,114 @@ def main(argv: list[str] | None = None) -> int:
         env = model.get_env()
         save_agent(run_dir / "final", model, env if isinstance(env, VecNormalize) else None, scenario,
                    {**settings, "num_timesteps": int(model.num_timesteps)})
+    if not interrupted:
+        evaluator.evaluate()  # a last point on the learning curve (and best/ if it is the best)
+    return _finish(args, scenario, run_dir, suite, int(model.num_timesteps), first_step, train_s, interrupted)
+
+
+def _randomizer_and_suite(args: Args, scenario: Scenario):
+    """``(randomizer, suite)``: with --randomize the draws (never a test-suite scenario) and the val suite graded on;
+    else ``(None, None)``."""
+    if not args.randomize:
+        return None, None
+    return ScenarioRandomizer(exclude=held_out_fingerprints()), shipped_suite("val")
+
+
+def _grading(args: Args, scenario: Scenario, run_dir: Path, settings: dict, suite, announce: bool = False):
+    """The callback that grades the deterministic policy during training: on the val suite (``suite``) against its
+    shipped BCD results, or on ``scenario`` against BCD's; ``announce`` prints what the run trains and against what."""
+    what = f"{args.algo.upper()}{' (jax)' if args.backend == 'jax' else ''}"
+    if suite is not None:
+        bcd_val = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # shipped with the suite
+        if announce:
+            print(f"training {what} over the scenario distribution for {args.total_timesteps:,} steps, graded on "
+                  f"suite val ({len(bcd_val)} scenarios, BCD mean ASSE {sum(bcd_val.values()) / len(bcd_val):.4f} "
+                  f"bps/Hz) -> {run_dir}", flush=True)
+        return SuiteEvalCallback(scenario, suite.scenarios, bcd_val, args.eval_freq, run_dir, settings,
+                                 restore_best=bool(args.resume))
+    if announce:
+        print("solving BCD for the benchmark (cached after the first time) ...", flush=True)
+    bcd = solve(scenario)
+    if announce:
+        print(f"BCD ASSE {bcd.asse:.4f} bps/Hz; training {what} for {args.total_timesteps:,} steps -> {run_dir}",
+              flush=True)
+    return BCDEvalCallback(scenario, bcd.asse, args.eval_freq, run_dir, settings, restore_best=bool(args.resume))
+
+
+def _finish(args: Args, scenario: Scenario, run_dir: Path, suite, steps: int, first_step: int, train_s: float,
+            interrupted: bool) -> int:
+    """The end of a run, either backend: the line to resume an interrupted one (its exit code), else the report."""
     if interrupted:
-        print(f"saved {run_dir / 'checkpoints' / 'latest'} at {model.num_timesteps:,} steps; continue with "
+        print(f"saved {run_dir / 'checkpoints' / 'latest'} at {steps:,} steps; continue with "
               f"`python train.py --resume {run_dir / 'checkpoints' / 'latest'}`", flush=True)
         return 128 + (_received[-1] if _received else signal.SIGINT)
-    evaluator.evaluate()  # a last point on the learning curve (and best/ if it is the best)
-    if suite is not None:
-        print(report(run_dir, suite.scenarios, args, train_s, suite.name))
-    else:
-        print(report(run_dir, {Path(args.scenario).stem if args.scenario else "paper": scenario}, args, train_s))
-    done = int(model.num_timesteps) - first_step  # this run's steps, not those of the run it resumed
-    earlier = f" (of {int(model.num_timesteps):,} in all)" if first_step else ""
+    print(_report_of(run_dir, scenario, args, train_s, suite))
+    done = steps - first_step  # this run's steps, not those of the run it resumed
+    earlier = f" (of {steps:,} in all)" if first_step else ""
     print(f"wrote {run_dir / 'report.md'}; {done:,} steps{earlier} in {_duration(train_s)}"
           + (f" ({done / train_s:,.0f} steps/s)" if done and train_s > 0 else ""))
     return 0
+
+
+def _report_of(run_dir: Path, scenario: Scenario, args: Args, train_s: float, suite) -> str:
+    if suite is not None:
+        return report(run_dir, suite.scenarios, args, train_s, suite.name)
+    return report(run_dir, {Path(args.scenario).stem if args.scenario else "paper": scenario}, args, train_s)
+
+
+def _train_jax(args: Args, scenario: Scenario, runs: dict, randomizer) -> tuple[int, int, float, bool]:
+    """Train ``runs`` (seed: (run folder, grading callback, settings)) with the JAX backend (agents/jax_run.py) in
+    one process; ``(steps, first step, training seconds, interrupted)``. Signals end it after the chunk running."""
+    from agents.jax_run import STATE_FILE, JaxRun, train
+
+    from uav_secure_env.jax_env import DualUAVSecureJaxEnv  # (the jax extra: its ImportError names it)
+
+    env = DualUAVSecureJaxEnv(scenario, config=args.env, randomizer=randomizer)
+    params = env.params_of(scenario) if randomizer is None else env.bank(randomizer, args.jax_bank, seed=args.seed)
+    resume_from = None
+    if args.resume:
+        resume_from, _ = _resume_source(args.resume)
+        if not (resume_from / STATE_FILE).is_file():
+            raise ValueError(f"--resume {args.resume}: no {STATE_FILE} there (a checkpoint of the sb3 backend: resume "
+                             f"it with --backend sb3)")
+    jax_runs = {seed: JaxRun(seed, Path(run_dir), evaluator, settings)
+                for seed, (run_dir, evaluator, settings) in runs.items()}
+    _received.clear()
+    previous = {s: signal.signal(s, _interrupt) for s in _SIGNALS}
+    first_step = 0
+    try:
+        steps, train_s, interrupted, first_step = train(
+            args.ppo, env, params, scenario, jax_runs, total_timesteps=args.total_timesteps, n_envs=args.n_envs,
+            eval_freq=args.eval_freq, checkpoint_freq=args.checkpoint_freq, env_config=args.env,
+            stop=lambda: bool(_received), resume_from=resume_from, save_guard=_SignalsDeferred)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if interrupted:
+        print("\ninterrupted: saved the training state", file=sys.stderr)
+    return steps, first_step, train_s, interrupted
+
+
+def _train_jax_seeds(args: Args, runs: dict[int, Path]) -> dict[int, str]:
+    """``--seeds`` with the JAX backend: every seed's run in one process (agents.seeds.train_seeds' ``in_process``);
+    the seeds that failed (none, or all: they train together)."""
+    scenario = load_scenario(args.scenario)
+    randomizer, suite = _randomizer_and_suite(args, scenario)
+    setup = {}
+    for seed, run_dir in runs.items():
+        if run_dir.exists():  # train_seeds claimed it: an unfinished or --force'd run, replaced whole
+            shutil.rmtree(run_dir)
+        run_dir.mkdir(parents=True)
+        one = dataclasses.replace(args, seed=seed, out=str(run_dir), seeds=None, force=False)
+        settings = run_settings(one)
+        setup[seed] = (run_dir, _grading(one, scenario, run_dir, settings, suite), settings)
+    steps, _, train_s, interrupted = _train_jax(args, scenario, setup, randomizer)
+    if interrupted:
+        raise KeyboardInterrupt
+    for seed, (run_dir, _, _) in setup.items():
+        one = dataclasses.replace(args, seed=seed, out=str(run_dir), seeds=None, force=False)
+        _report_of(run_dir, scenario, one, train_s / len(setup), suite)  # training time: a share of the whole
+    return {}
 
 
 if __name__ == "__main__":

@@ -63,14 +63,15 @@ def _folder_path(folder) -> Path:
 
 
 def save_agent(folder: str | os.PathLike, model, vec_normalize: VecNormalize | None, scenario: Scenario,
-               settings: dict[str, Any]) -> Path:
+               settings: dict[str, Any], extra: dict[str, bytes] | None = None) -> Path:
     """Write ``folder`` with everything :meth:`TrainedAgent.load` needs, all or nothing.
 
     The files are written into ``<folder>.tmp`` and flushed to disk; then the old folder is moved
     to ``<folder>.old``, the new one renamed into place and the old one deleted. A crash or a
     Ctrl-C at any point leaves either the previous complete folder or the new complete one (a load
     reads the complete copy, the next save finishes an interrupted swap); files in an existing folder that are not
-    part of an agent (a learning curve, a report) are carried over.
+    part of an agent (a learning curve, a report) are carried over. ``extra`` files (name: bytes) are written with
+    the agent's, replacing earlier ones of those names (the JAX backend's training state).
     """
     folder = _folder_path(folder)
     if is_partial_folder(folder):
@@ -94,6 +95,8 @@ def save_agent(folder: str | os.PathLike, model, vec_normalize: VecNormalize | N
     (tmp / SCENARIO_FILE).write_text(scenario.to_json() + "\n")
     settings = {**settings, NORMALIZED_KEY: vec_normalize is not None}  # a lost normalization.json is then an error
     (tmp / SETTINGS_FILE).write_text(json.dumps(settings, indent=2, default=str) + "\n")
+    for name, data in (extra or {}).items():
+        (tmp / name).write_bytes(data)
     if folder.is_dir():
         for item in folder.iterdir():
             if item.name not in AGENT_FILES and not (tmp / item.name).exists():

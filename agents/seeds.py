@@ -123,13 +123,16 @@ def _flag_order(args, path: str) -> tuple[int, int]:
 
 def train_seeds(seeds: Sequence[int], flags: Sequence[str], out: Path, settings: Mapping[str, object],
                 defaults: Mapping[str, object] | None = None, *, force: bool = False, use_ray: bool = False,
-                ray_address: str | None = None) -> int:
+                ray_address: str | None = None,
+                in_process: Callable[[dict[int, Path]], dict[int, str]] | None = None) -> int:
     """Train every seed (see the module docstring), aggregate them; the exit code (0: every seed finished).
 
     ``flags`` go to each seed's ``python train.py``. ``settings`` are the resolved settings of one run
     (train.py's ``Args`` as a dict, ``seed`` aside), ``defaults`` the flags' defaults: a finished run in
     the way is read only if it was trained with the same settings (a setting it predates counts as its
-    default; those of ``_NOT_COMPARED`` do not count), else it is an error (ValueError).
+    default; those of ``_NOT_COMPARED`` do not count), else it is an error (ValueError). ``in_process`` trains
+    the seeds to do in this process instead (train.py's JAX backend: all of them in one ``vmap``), given their run
+    folders, and returns the failed ones.
     """
     out = Path(out)
     inputs = {"--config": settings.get("config"), "--scenario": settings.get("scenario")}
@@ -155,12 +158,15 @@ def train_seeds(seeds: Sequence[int], flags: Sequence[str], out: Path, settings:
                  *(["--force"] if runs[s].exists() else [])], out / f"{runs[s].name}.log") for s in todo}
     if todo:
         where = ("on Ray" + (f" at {ray_address}" if ray_address else " (a local instance)")) if use_ray else \
-            "one after the other"
+            "in one process" if in_process else "one after the other"
         print(f"training seed(s) {', '.join(map(str, todo))} {where}: python train.py {' '.join(flags)} "
-              f"-> {out}/{name}-seedS (logs {out}/{name}-seedS.log)", flush=True)
+              f"-> {out}/{name}-seedS" + ("" if in_process else f" (logs {out}/{name}-seedS.log)"), flush=True)
     failed: dict[int, str] = {}
     try:
-        failed = _run_ray(jobs, started) if use_ray else _run_serial(jobs)
+        if in_process is not None:
+            failed = in_process({s: runs[s] for s in todo}) if todo else {}
+        else:
+            failed = _run_ray(jobs, started) if use_ray else _run_serial(jobs)
     except KeyboardInterrupt:
         print(f"\ninterrupted: an unfinished seed saved its checkpoint in {out}/{name}-seedS/checkpoints/latest; "
               "finish it with `python train.py --resume THAT_FOLDER`, then rerun this command to aggregate (finished "

@@ -13,11 +13,14 @@ unpadded numpy environment of its own K.
 
 **Speed.** Steps per second (environment steps, B per batch step) of: the numpy native vector environment (its
 ``step`` in a Python loop, autoreset on, resets drawing from ``ScenarioRandomizer()``); the JAX environment's whole
-episodes as one jitted ``lax.scan`` of ``vmap(env.step)`` (gymnax's autoreset included; the observations and
-rewards summed, so that XLA computes them), ``--episodes`` episodes per call, with resets drawing from a bank of 256
+episodes as one jitted ``lax.scan`` of ``vmap(env.step)`` (gymnax's autoreset included; the observations, rewards
+and terminations added into running sums carried by the scan, so that XLA computes them all: a [T, B, D] record
+would add a 90 MB buffer's zero-fill per call, a sum over the batch a library reduction), ``--episodes`` episodes per
+call, with resets drawing from a bank of 256
 scenarios and, beside it, on one scenario; the jitted single step (``vmap(env.step)`` called from Python once per
 batch step); and the limit: a bare scan of the step's transcendental calls (counted in its jaxpr: exp, log, sqrt,
-...) on [B] arrays. Compile times apart. CPU seconds of this process
+...) on [B] arrays. Every side steps through the same 8 batches of uniform random actions in turn (drawn once: a
+fixed action would let XLA fold its decoding into constants). Compile times apart. CPU seconds of this process
 (``time.process_time``), XLA on one thread (``--xla_cpu_multi_thread_eigen=false``, set before JAX loads) as numpy
 is, medians of ``--repeats``; both sides in the same run. Also for the generalist's configuration, where the budget
 projection's line search makes a step about 5x the arithmetic.
@@ -185,17 +188,20 @@ def speed(batches: list[int], episodes: int, repeats: int, gpu_batch: int | None
               f"{'JAX step/s':>11} {'x':>6} {'limit/s':>12} {'share':>6} {'compile':>8}")
         for b in batches + ([gpu_batch] if gpu_batch else []):
             keys = jax.random.split(jax.random.key(0), b)
-            action = jnp.asarray(np.random.default_rng(0).uniform(-1, 1, (b, env.num_actions)), jnp.float32)
+            pool = jnp.asarray(np.random.default_rng(0).uniform(-1, 1, (8, b, env.num_actions)), jnp.float32)
             steps = episodes * n
 
             def rollout_of(params):
                 @jax.jit
                 def episodes_of(state, key):
-                    def one(state, key):  # the observations and rewards are used (else XLA drops their work)
-                        obs, state, reward, *_ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
-                            jax.random.split(key, b), state, action, params)
-                        return state, reward.sum() + obs.sum()
-                    return jax.lax.scan(one, state, jax.random.split(key, steps))
+                    def one(carry, xs):  # every output consumed (else XLA drops its work), in [B] sums carried
+                        state, seen = carry
+                        t, key = xs
+                        obs, state, reward, terminated, *_ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+                            jax.random.split(key, b), state, pool[t % 8], params)
+                        return (state, (seen[0] + obs, seen[1] + reward, seen[2] + terminated)), None
+                    seen = (jnp.zeros((b, env.observation_space(params).shape[0])), jnp.zeros(b), jnp.zeros(b))
+                    return jax.lax.scan(one, (state, seen), (jnp.arange(steps), jax.random.split(key, steps)))[0]
                 return episodes_of
 
             episodes_of, fixed_episodes_of = rollout_of(params), rollout_of(fixed)
@@ -216,13 +222,13 @@ def speed(batches: list[int], episodes: int, repeats: int, gpu_batch: int | None
             compile_s = time.perf_counter() - start
             jax.block_until_ready(fixed_episodes_of(fixed_state, jax.random.key(1)))
             jax.block_until_ready(limit(jnp.ones(b)))
-            jax.block_until_ready(step_once(keys, fixed_state, action, fixed))
+            jax.block_until_ready(step_once(keys, fixed_state, pool[0], fixed))
             on_gpu = b == gpu_batch
             kinds = (("numpy", {}), ("drawn", {"randomizer": ScenarioRandomizer()}))  # fixed; resets drawing
             venvs = {} if on_gpu else {name: gym.make_vec("DualUAVSecure-v0", num_envs=b, config=config,
                                                           vectorization_mode="vector_entry_point", **extra)
                                        for name, extra in kinds}
-            np_action = np.asarray(action)
+            np_pool = np.asarray(pool)
             t = {"numpy": [], "drawn": [], "scan": [], "fixed": [], "step": [], "limit": []}
             run_keys = [jax.random.key(r) for r in range(repeats + 1)]
             limit_inputs = [jnp.ones(b) * (1 + r) for r in range(repeats + 1)]
@@ -232,8 +238,8 @@ def speed(batches: list[int], episodes: int, repeats: int, gpu_batch: int | None
                 for name, venv in venvs.items():
                     venv.reset(seed=r)
                     start = clock()
-                    for _ in range(numpy_steps):
-                        venv.step(np_action)
+                    for i in range(numpy_steps):
+                        venv.step(np_pool[i % 8])
                     t[name].append((clock() - start) / (numpy_steps * b))
                 for name, run, s0 in (("scan", episodes_of, state), ("fixed", fixed_episodes_of, fixed_state)):
                     start = clock()
@@ -245,7 +251,7 @@ def speed(batches: list[int], episodes: int, repeats: int, gpu_batch: int | None
                 s, single_steps = fixed_state, max(n, 2_000 // max(1, b // 64))
                 start = clock()
                 for i in range(single_steps):
-                    _, s, *_ = step_once(keys, s, action, fixed)
+                    _, s, *_ = step_once(keys, s, pool[i % 8], fixed)
                 jax.block_until_ready(s)
                 t["step"].append((clock() - start) / (single_steps * b))
             med = {k: statistics.median(v[1:]) if v else float("nan") for k, v in t.items()}

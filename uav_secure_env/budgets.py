@@ -57,7 +57,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import physics
-from .xp import any_true, namespace
+from .xp import any_true, namespace, repeat
 
 __all__ = ["FALSE_POSITION_STEPS", "minimum_power_speed", "horizontal_power_is_convex_above_minimum", "energy_to_go",
            "safe_horizontal_step", "project_horizontal_energy", "vertical_energy_interval", "interference_scale",
@@ -171,15 +171,17 @@ def project_horizontal_energy(cx, cy, px, py, tx, ty, energy_left, intervals_lef
     f_lo = cost(px, py) - energy_left
     f_hi = cost(sx, sy) - energy_left
     side = 0.0 * cx  # which end the last steps kept: -1 lo, +1 hi (Illinois halves the kept end's value)
-    for _ in range(FALSE_POSITION_STEPS):
+
+    def false_position(bracket):
+        lo, hi, f_lo, f_hi, side = bracket
         t = xp.where(f_lo - f_hi > 0.0, lo + (hi - lo) * f_lo / xp.maximum(f_lo - f_hi, 1e-300), (lo + hi) / 2.0)
         t = xp.minimum(xp.maximum(t, lo + (hi - lo) * 1e-3), hi - (hi - lo) * 1e-3)  # strictly inside
         f = cost(px + t * (sx - px), py + t * (sy - py)) - energy_left
         fits = f <= 0.0
-        f_lo = xp.where(fits, xp.where(side < 0.0, f_lo / 2.0, f_lo), f)
-        f_hi = xp.where(fits, f, xp.where(side > 0.0, f_hi / 2.0, f_hi))
-        side = xp.where(fits, -1.0, 1.0)
-        lo, hi = xp.where(fits, lo, t), xp.where(fits, t, hi)
+        return (xp.where(fits, lo, t), xp.where(fits, t, hi), xp.where(fits, xp.where(side < 0.0, f_lo / 2.0, f_lo), f),
+                xp.where(fits, f, xp.where(side > 0.0, f_hi / 2.0, f_hi)), xp.where(fits, -1.0, 1.0))
+
+    lo, hi, *_ = repeat(xp, FALSE_POSITION_STEPS, false_position, (lo, hi, f_lo, f_hi, side))
     x, y = px + hi * (sx - px), py + hi * (sy - py)
     # hi = 1 (the safe point) where nothing on the segment fits; exactly sx there (no rounding of p + (s - p))
     x, y = xp.where(hi >= 1.0, sx, x), xp.where(hi >= 1.0, sy, y)

@@ -26,7 +26,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .xp import namespace
+from .xp import namespace, power
 
 __all__ = [
     "elevation_deg",
@@ -73,15 +73,16 @@ def _los(xp, elevation, a, b):
     return 1.0 / (1.0 + a * xp.exp(-b * (elevation - a)))
 
 
-def _g2a_gains(distance_sq, c):
+def _g2a_gains(xp, distance_sq, c):
     """``(h^L, h^N) = (rho0 d^-alpha_L, mu rho0 d^-alpha_N)`` from the squared distance ``d^2``."""
-    return c.rho0 * distance_sq ** (-c.alpha_los / 2.0), c.mu * c.rho0 * distance_sq ** (-c.alpha_nlos / 2.0)
+    return (c.rho0 * power(xp, distance_sq, -c.alpha_los / 2.0),
+            c.mu * c.rho0 * power(xp, distance_sq, -c.alpha_nlos / 2.0))
 
 
 def _g2a_channel(xp, horizontal_distance, height, c):
     """``(P^L, h^L, h^N)`` of a ground-to-air link."""
     p_los = _los(xp, _elevation(xp, height, horizontal_distance), c.plos_a, c.plos_b)
-    return (p_los, *_g2a_gains(horizontal_distance * horizontal_distance + height * height, c))
+    return (p_los, *_g2a_gains(xp, horizontal_distance * horizontal_distance + height * height, c))
 
 
 def _g2a_rates(xp, power, horizontal_distance, height, c):
@@ -168,8 +169,8 @@ def los_probability(elevation, *, a: float, b: float):
 
 def ground_to_air_gains(distance, *, rho0: float, mu: float, alpha_los: float, alpha_nlos: float):
     """LoS and NLoS channel gains ``h^L = rho0 d^-alpha_L`` and ``h^N = mu rho0 d^-alpha_N``."""
-    _, d = _coerce(distance)
-    return _g2a_gains(d * d, SimpleNamespace(rho0=rho0, mu=mu, alpha_los=alpha_los, alpha_nlos=alpha_nlos))
+    xp, d = _coerce(distance)
+    return _g2a_gains(xp, d * d, SimpleNamespace(rho0=rho0, mu=mu, alpha_los=alpha_los, alpha_nlos=alpha_nlos))
 
 
 def expected_rate_gd_to_u(power, horizontal_distance, height, *, rho0, mu, alpha_los, alpha_nlos, plos_a, plos_b,

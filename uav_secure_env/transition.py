@@ -25,7 +25,7 @@ from . import actions, core, physics
 from .config import EnvConfig, gd_order
 from .env import observation_layout
 from .scenario import Scenario
-from .xp import any_true, namespace, traced
+from .xp import any_true, namespace, row_sum, traced
 
 __all__ = ["EnvParams", "EnvState", "StepValues", "initial_state", "observe", "pad_action", "reset_rows",
            "scenario_params", "step", "unpad_observation"]
@@ -291,7 +291,7 @@ def step(params: EnvParams, state: EnvState, action, stepping=None) -> tuple[Env
         powers = xp.where(moving[:, None], powers, 0.0)
     energy = state.energy + powers
     growth = core.energy_overrun_growth(state.energy, energy, p.energy_allowed, p.energy_totals, p.energy_norm)
-    penalty_energy = cfg.energy_penalty * growth.sum(axis=1)
+    penalty_energy = cfg.energy_penalty * row_sum(xp, growth)
     next_slot = xp.where(stepping, n + 1, n)
     terminated = stepping & (next_slot >= n_slots)
     penalty_rmin = xp.zeros_like(sse)
@@ -299,7 +299,7 @@ def step(params: EnvParams, state: EnvState, action, stepping=None) -> tuple[Env
         shortfall = core.rmin_shortfall(c, gd_sse / n_slots)
         if params.gd_mask is not None:
             shortfall = xp.where(params.gd_mask, shortfall, 0.0)
-        shortfall = shortfall.sum(axis=1)
+        shortfall = row_sum(xp, shortfall)
         penalty_rmin = xp.where(terminated, cfg.rmin_penalty * shortfall, 0.0)
     reward_sse = sse / n_slots
     reward = reward_sse - penalty_it - penalty_dist - penalty_energy - penalty_rmin
@@ -314,7 +314,8 @@ def observe(params: EnvParams, state: EnvState, layout: dict, dtype=np.float32):
     """The observations ``[B, D]`` of every environment: the single environment's formulas on all rows, cast to
     ``dtype`` (float32, the observation space's; None keeps the computation's float type, for parity checks).
 
-    Built feature-major (``[D, B]``, a row per entry) and returned as its transpose; ``layout`` is
+    Built as a few ``[B, d]`` blocks (a position's three entries at once, the offsets to the GDs, ...) joined once, in
+    C order: XLA's CPU backend joins a few wide blocks several times faster than one column per entry. ``layout`` is
     :func:`~uav_secure_env.env.observation_layout`'s. Padded GDs (``params.gd_mask``) show as zeros.
     """
     xp = namespace(state.u)
@@ -325,25 +326,25 @@ def observe(params: EnvParams, state: EnvState, layout: dict, dtype=np.float32):
     n_slots = c.n_slots
     n = xp.minimum(state.slot, n_slots - 1)
     scale = cfg.position_scale_m
-    z_mid, z_half = c.z_mid, c.z_half
+    # a position's entries: (x / scale, y / scale, (z - z_mid) / z_half), and a move's (no centre)
+    centre, unit = xp.asarray((0.0, 0.0, c.z_mid)), xp.asarray((scale, scale, c.z_half))
     e_now = _per_slot(xp, params.e_track, n, trows, params.table_rows is None)
     e_next = _per_slot(xp, params.e_track, xp.minimum(n + 1, n_slots - 1), trows, params.table_rows is None)
-    parts = [((n_slots - 1 - n) / (n_slots - 1))[None]]
-    for p in (state.u, state.j, e_now, e_next):
-        parts.append(xp.stack((p[:, 0] / scale, p[:, 1] / scale, (p[:, 2] - z_mid) / z_half)))
+    blocks = [((n_slots - 1 - n) / (n_slots - 1))[:, None]]
+    blocks += [(p - centre) / unit for p in (state.u, state.j, e_now, e_next)]
     gd_xy, gd_sse = params.gd_xy, state.gd_sse
     if cfg.gd_order != "scenario":
         gd_xy, gd_sse = gd_xy[rows[:, None], params.order], gd_sse[rows[:, None], params.order]
     offsets = (state.u[:, None, :2] - gd_xy) / scale
     if params.gd_mask is not None:  # the padded GDs sit after the real ones in every order
         offsets = xp.where(params.gd_mask[:, :, None], offsets, 0.0)
-    parts.append(offsets.reshape(b, -1).T)
-    parts.append(xp.stack(((state.j[:, 0] - params.pu[:, 0]) / scale, (state.j[:, 1] - params.pu[:, 1]) / scale)))
-    parts.append(xp.minimum(xp.maximum(1.0 - state.energy / params.energy_norm, -1.0), 1.0).T)
+    blocks.append(offsets.reshape(b, -1))
+    blocks.append((state.j[:, :2] - params.pu) / scale)
+    blocks.append(xp.minimum(xp.maximum(1.0 - state.energy / params.energy_norm, -1.0), 1.0))
     totals = xp.asarray(c.power_totals)
     with np.errstate(divide="ignore", invalid="ignore"):
         left = xp.where(totals > 0, 1.0 - state.spent / totals, 0.0)
-    parts.append(xp.minimum(xp.maximum(left, 0.0), 1.0).T)
+    blocks.append(xp.minimum(xp.maximum(left, 0.0), 1.0))
     target = n_slots * c.r_min
     if traced(xp):  # R_min may be a traced number: no branch on it
         progress = xp.where(target > 0, xp.minimum(gd_sse / xp.where(target > 0, target, 1.0), 1.0), 1.0)
@@ -351,16 +352,11 @@ def observe(params: EnvParams, state: EnvState, layout: dict, dtype=np.float32):
         progress = xp.minimum(gd_sse / target, 1.0) if target > 0 else xp.ones_like(gd_sse)
     if params.gd_mask is not None:
         progress = xp.where(params.gd_mask, progress, 0.0)
-    parts.append(progress.T)
+    blocks.append(progress)
     if cfg.residual_to != "none":  # the heuristic's next move and its powers, as the single environment's
         following = xp.minimum(n + 1, n_slots - 1)
-        for pos, base in ((state.u, params.base_u), (state.j, params.base_j)):
-            wp = base[trows, following]
-            parts.append(xp.stack(((wp[:, 0] - pos[:, 0]) / scale, (wp[:, 1] - pos[:, 1]) / scale,
-                                   (wp[:, 2] - pos[:, 2]) / z_half)))
-        fixed = params.base_fixed[trows, n]
-        parts.append(fixed[:, actions.IDX_P_GD:actions.IDX_P_J + 1].T)
-    obs = xp.concatenate(parts)
-    # [B, D] in Fortran order: a transposed view of the float32 cast (a C-order copy would cost a
-    # fifth of the step); np.ascontiguousarray gives C order where a consumer needs it
-    return (obs if dtype is None else obs.astype(dtype)).T
+        blocks += [(base[trows, following] - pos) / unit
+                   for pos, base in ((state.u, params.base_u), (state.j, params.base_j))]
+        blocks.append(params.base_fixed[trows, n][:, actions.IDX_P_GD:actions.IDX_P_J + 1])
+    obs = xp.concatenate(blocks, axis=1)
+    return obs if dtype is None else obs.astype(dtype)

@@ -20,7 +20,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["scalar", "namespace", "traced", "any_true"]
+__all__ = ["scalar", "namespace", "traced", "any_true", "power", "repeat", "row_sum"]
 
 
 # Conditionals rather than the builtins max/min, which cost five times more; like numpy's, they
@@ -79,3 +79,34 @@ def any_true(xp, condition) -> bool:
     if xp is scalar:  # a comparison of floats: already a bool
         return condition
     return xp is not np or bool(np.any(condition))
+
+
+def power(xp, x, exponent: float):
+    """``x ** exponent`` for positive ``x``; under JAX as ``exp(exponent * log(x))``, which XLA vectorises on a CPU,
+    where its ``pow`` is a scalar library call three times slower (``benchmarks/jax_env.py``; within 1e-15 relative
+    in float64). numpy and floats keep ``**``, to the last bit of earlier releases."""
+    return xp.exp(exponent * xp.log(x)) if traced(xp) else x ** exponent
+
+
+def row_sum(xp, a):
+    """``a.sum(axis=-1)``; under JAX as additions of its columns, left to right: XLA's CPU backend gives a reduction
+    over a few entries to a library kernel that costs more than the additions."""
+    if not traced(xp):
+        return a.sum(axis=-1)
+    total = a[..., 0]
+    for i in range(1, a.shape[-1]):
+        total = total + a[..., i]
+    return total
+
+
+def repeat(xp, times: int, body, carry):
+    """``carry = body(carry)`` ``times`` times; under JAX as one ``lax.fori_loop``: unrolled, XLA fuses each
+    iteration with the ones before it and computes the early ones again in every later one (the budget
+    projection's twelve steps cost as much as the rest of a step several times over)."""
+    if traced(xp):
+        import jax
+
+        return jax.lax.fori_loop(0, times, lambda _, c: body(c), carry)
+    for _ in range(times):
+        carry = body(carry)
+    return carry
