@@ -51,10 +51,32 @@ ADAM_EPS = 1e-5  # SB3's Adam epsilon
 
 
 # ----------------------------------------------------------------------------------------------------- networks
+def orthogonal(scale: float):
+    """Flax's ``nn.initializers.orthogonal(scale)`` (its Gaussian draw, QR and sign fix; equal to float32 rounding)
+    with the QR done by numpy on the host: jaxlib's CPU QR kernel, run for several layers at once on XLA's two-thread
+    pool of a 2-core machine, can wait on itself for ever (seen with 8 seeds under ``vmap``: every pool thread
+    blocked inside ``lapack_sgeqrf``)."""
+
+    def init(key, shape, dtype=jnp.float32):
+        n_cols = shape[-1]
+        n_rows = int(np.prod(shape)) // n_cols
+        tall = (n_rows, n_cols) if n_rows >= n_cols else (n_cols, n_rows)
+        a = jax.random.normal(key, tall, dtype)
+
+        def qr_signed(m):
+            q, r = np.linalg.qr(np.asarray(m))
+            return (q * np.sign(np.diag(r))).astype(m.dtype)
+
+        q = jax.pure_callback(qr_signed, jax.ShapeDtypeStruct(tall, dtype), a, vmap_method="sequential")
+        return scale * (q if n_rows >= n_cols else q.T).reshape(shape)
+
+    return init
+
+
 def _hidden(x, widths):
     """SB3's hidden tanh layers (orthogonal weights of gain sqrt(2), zero biases); called inside a compact method."""
     for width in widths:
-        x = nn.tanh(nn.Dense(width, kernel_init=nn.initializers.orthogonal(np.sqrt(2.0)),
+        x = nn.tanh(nn.Dense(width, kernel_init=orthogonal(np.sqrt(2.0)),
                              bias_init=nn.initializers.zeros)(x))
     return x
 
@@ -69,7 +91,7 @@ class Actor(nn.Module):
     @nn.compact
     def __call__(self, obs):
         x = _hidden(obs, self.hidden)
-        mean = nn.Dense(self.action_dim, kernel_init=nn.initializers.orthogonal(0.01),
+        mean = nn.Dense(self.action_dim, kernel_init=orthogonal(0.01),
                         bias_init=nn.initializers.zeros)(x)
         log_std = self.param("log_std", nn.initializers.constant(self.log_std_init), (self.action_dim,))
         return mean, log_std
@@ -83,7 +105,7 @@ class Critic(nn.Module):
     @nn.compact
     def __call__(self, obs):
         x = _hidden(obs, self.hidden)  # (first: the layers are named Dense_0, Dense_1, ... in the order made)
-        return nn.Dense(1, kernel_init=nn.initializers.orthogonal(1.0), bias_init=nn.initializers.zeros)(x)[..., 0]
+        return nn.Dense(1, kernel_init=orthogonal(1.0), bias_init=nn.initializers.zeros)(x)[..., 0]
 
 
 def _log_prob(mean, log_std, action):

@@ -41,11 +41,19 @@ class JaxRun:
     settings: dict
 
 
+def _host(states):
+    """The training state (one seed's or a batch's) copied to numpy in one transfer, the key as its raw data."""
+    import jax
+
+    if jax.dtypes.issubdtype(states.key.dtype, jax.dtypes.prng_key):
+        states = replace(states, key=jax.random.key_data(states.key))
+    return jax.device_get(states)
+
+
 def _host_leaves(state) -> list[np.ndarray]:
     import jax
 
-    keyed = replace(state, key=jax.random.key_data(state.key))
-    return [np.asarray(x) for x in jax.tree.leaves(keyed)]
+    return [np.asarray(x) for x in jax.tree.leaves(_host(state))]
 
 
 def save_state(state) -> dict[str, bytes]:
@@ -104,8 +112,9 @@ def train(config, env, env_params, scenario: Scenario, runs: Mapping[int, JaxRun
         states = jax.tree.map(lambda x: x[None], one)
     done = int(np.asarray(states.update)[0])
     mirrors = {s: SB3Mirror(config, scenario, env_config, tensorboard=runs[s].run_dir / "tb") for s in seeds}
+    host = _host(states)
     for i, s in enumerate(seeds):
-        mirrors[s].load(_seed(states, i), done * rollout)
+        mirrors[s].load(_seed(host, i), done * rollout)
         runs[s].evaluator.init_callback(mirrors[s].model)
     chunks = {}  # compiled train functions by chunk length (the last chunk may be shorter)
 
@@ -117,7 +126,7 @@ def train(config, env, env_params, scenario: Scenario, runs: Mapping[int, JaxRun
     def checkpoint(i, s, steps):
         m = mirrors[s]
         save_agent(runs[s].run_dir / "checkpoints" / "latest", m.model, m.venv, scenario,
-                   {**runs[s].settings, "num_timesteps": steps}, extra=save_state(_seed(states, i)))
+                   {**runs[s].settings, "num_timesteps": steps}, extra=save_state(_seed(host, i)))
 
     compile_start = time.perf_counter()
     chunk(min(per_chunk, max(total_updates - done, 1)))
@@ -130,9 +139,10 @@ def train(config, env, env_params, scenario: Scenario, runs: Mapping[int, JaxRun
         states, metrics = chunk(n)(states)
         done += n
         steps = done * rollout
+        host = _host(states)
         for i, s in enumerate(seeds):
             m, ev = mirrors[s], runs[s].evaluator
-            m.load(_seed(states, i), steps)
+            m.load(_seed(host, i), steps)
             for key, value in metrics.items():
                 m.model.logger.record(f"train/{key}", float(np.asarray(value)[i, -1]))
             ev.num_timesteps = steps
@@ -162,7 +172,8 @@ def train(config, env, env_params, scenario: Scenario, runs: Mapping[int, JaxRun
     return done * rollout, train_s, interrupted, first
 
 
-def _seed(states, i):
+def _seed(host, i):
+    """Seed ``i``'s state out of a batch copied by :func:`_host` (numpy indexing: no device call per leaf)."""
     import jax
 
-    return jax.tree.map(lambda x: x[i], states)
+    return jax.tree.map(lambda x: x[i], host)

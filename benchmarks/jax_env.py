@@ -19,11 +19,11 @@ would add a 90 MB buffer's zero-fill per call, a sum over the batch a library re
 call, with resets drawing from a bank of 256
 scenarios and, beside it, on one scenario; the jitted single step (``vmap(env.step)`` called from Python once per
 batch step); and the limit: a bare scan of the step's transcendental calls (counted in its jaxpr: exp, log, sqrt,
-...) on [B] arrays. Every side steps through the same 8 batches of uniform random actions in turn (drawn once: a
-fixed action would let XLA fold its decoding into constants). Compile times apart. CPU seconds of this process
-(``time.process_time``), XLA on one thread (``--xla_cpu_multi_thread_eigen=false``, set before JAX loads) as numpy
-is, medians of ``--repeats``; both sides in the same run. Also for the generalist's configuration, where the budget
-projection's line search makes a step about 5x the arithmetic.
+..., a loop's body once per trip) on [B] arrays. Every side steps through the same 8 batches of uniform random
+actions in turn (drawn once: a fixed action would let XLA fold its decoding into constants). Compile times apart.
+CPU seconds of this process (``time.process_time``), XLA on one thread (``--xla_cpu_multi_thread_eigen=false``,
+set before JAX loads) as numpy is, medians of ``--repeats``; both sides in the same run. Also for the generalist's
+configuration, where the budget projection's line search makes a step about 5x the arithmetic.
 """
 
 from __future__ import annotations
@@ -152,10 +152,11 @@ def _count_transcendental(env, params, b: int) -> int:
         for eqn in jp.eqns:
             if eqn.primitive.name in TRANSCENDENTAL:
                 total += 1
+            times = eqn.params.get("length", 1) if eqn.primitive.name == "scan" else 1  # a fori_loop's trips
             for value in eqn.params.values():
                 inner = getattr(value, "jaxpr", None)
                 if inner is not None and hasattr(inner, "eqns"):
-                    total += count(inner)
+                    total += times * count(inner)
         return total
 
     return count(jaxpr.jaxpr)

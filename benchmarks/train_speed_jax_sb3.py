@@ -11,6 +11,10 @@ paper scenario, for ``--steps`` environment steps, without gradings:
   (``--xla-all-threads``: XLA's own thread pool over every core).
 * **JAX, --seeds seeds in one vmap**: the same, every seed at once (``train.py --backend jax --seeds``).
 
+Where the JAX time goes: the same one-seed training with one epoch per update instead of ``n_epochs``; the two
+times give the rollout's share (the environment, the policy's sampling, GAE and the normalisation: the time less
+``n_epochs`` epochs) and one epoch's (the learner: minibatch gradients and Adam), assuming each epoch costs the same.
+
 Wall time (``time.perf_counter``) of the training alone; the JAX compile time is printed apart. The machine is named;
 its other load moves every figure, so the ratios are what to read (each side runs its repeats in turn, medians).
 """
@@ -18,6 +22,7 @@ its other load moves every figure, so the ratios are what to read (each side run
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import sys
@@ -55,6 +60,8 @@ def main() -> None:
     updates = args.steps // trainer.rollout_steps
     steps = updates * trainer.rollout_steps
     one = jax.jit(lambda s: trainer.train(s, updates))
+    one_epoch = make_trainer(dataclasses.replace(config, n_epochs=1), env, env.default_params, n_envs, args.steps)
+    one_epoch_c = jax.jit(lambda s: one_epoch.train(s, updates)).lower(one_epoch.init(jax.random.key(0))).compile()
     many = jax.jit(jax.vmap(lambda s: trainer.train(s, updates)))
     init_many = jax.jit(jax.vmap(trainer.init))
     start = time.perf_counter()
@@ -64,7 +71,7 @@ def main() -> None:
     many_c = many.lower(states).compile()
     print(f"{steps:,} steps per training ({updates} updates); JAX compile {time.perf_counter() - start:.0f} s "
           f"(both programs)\n")
-    times = {"sb3": [], "jax": [], "vmap": []}
+    times = {"sb3": [], "jax": [], "vmap": [], "epoch": []}
     for r in range(args.repeats):
         venv = make_vec_env(scenario, n_envs, seed=r, gamma=config.gamma)
         model = PPO("MlpPolicy", venv, seed=r, device="cpu", verbose=0, **config.sb3_kwargs(n_envs))
@@ -76,6 +83,10 @@ def main() -> None:
         start = time.perf_counter()
         jax.block_until_ready(one_c(state))
         times["jax"].append(time.perf_counter() - start)
+        state = one_epoch.init(jax.random.key(r))
+        start = time.perf_counter()
+        jax.block_until_ready(one_epoch_c(state))
+        times["epoch"].append(time.perf_counter() - start)
         states = init_many(jax.vmap(jax.random.key)(np.arange(args.seeds) + 100 * r))
         start = time.perf_counter()
         jax.block_until_ready(many_c(states))
@@ -92,6 +103,12 @@ def main() -> None:
     print(f"\nper seed, wall time: JAX one seed / SB3 = {med['jax'] / med['sb3']:.2f}; {args.seeds} seeds in one vmap "
           f"/ ({args.seeds} SB3 runs on 2 cores: {args.seeds} x SB3 / 2) = "
           f"{med['vmap'] / (args.seeds * med['sb3'] / 2):.2f}")
+    epochs = config.n_epochs
+    epoch_s = max(med["jax"] - med["epoch"], 0.0) / max(epochs - 1, 1)
+    rollout_s = med["jax"] - epochs * epoch_s
+    print(f"where the JAX time goes (one seed; 1 epoch: {med['epoch']:.1f} s, {epochs} epochs: {med['jax']:.1f} s): "
+          f"rollout, GAE and normalisation {rollout_s:.1f} s ({rollout_s / med['jax']:.0%}), the {epochs} epochs "
+          f"{epochs * epoch_s:.1f} s ({epochs * epoch_s / med['jax']:.0%}, {epoch_s:.2f} s each)")
 
 
 if __name__ == "__main__":

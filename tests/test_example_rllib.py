@@ -156,7 +156,7 @@ def test_rllib_ppo_example_learns_on_the_small_scenario(rllib_venv, small, tmp_p
 
 def test_environment_tests_pass_on_rllibs_gymnasium(rllib_venv, tmp_path):
     """The package's own environment tests, run by the RLlib venv's interpreter and Gymnasium."""
-    cmd = [str(_bin(rllib_venv) / "python"), "-m", "pytest", "-q", "-p", "no:cacheprovider",
+    cmd = [str(_bin(rllib_venv) / "python"), "-m", "pytest", "-q", "-p", "no:cacheprovider", "-o", "addopts=",
            f"--basetemp={tmp_path / 'inner'}", "tests/test_env.py", "tests/test_vector_env.py"]
     out = _run(cmd, rllib_venv, timeout=900).stdout
     print(out[-2000:])

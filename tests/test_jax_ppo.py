@@ -8,6 +8,7 @@ import pytest
 jax = pytest.importorskip("jax")
 pytest.importorskip("gymnax")
 import jax.numpy as jnp  # noqa: E402
+from flax import linen as nn  # noqa: E402
 
 from agents import jax_ppo  # noqa: E402
 from agents.config import PPOConfig  # noqa: E402
@@ -67,6 +68,17 @@ def test_networks_start_as_sb3s():
     w = np.asarray(params["Dense_0"]["kernel"])  # orthogonal with gain sqrt(2): W^T W = 2 I (5 x 8: rows orthogonal)
     np.testing.assert_allclose(w @ w.T, 2.0 * np.eye(5), atol=1e-5)
     assert np.abs(np.asarray(params["Dense_2"]["kernel"])).max() < 0.05  # the mean's gain 0.01: near-zero actions
+
+
+@pytest.mark.parametrize("shape", [(5, 8), (8, 5), (64, 64), (64, 1)])
+def test_the_orthogonal_initializer_is_flaxs_with_the_qr_on_the_host(shape):
+    key = jax.random.key(7)
+    ours = np.asarray(jax.jit(jax.vmap(lambda k: jax_ppo.orthogonal(1.5)(k, shape)))(jax.random.split(key, 3)))
+    flax = np.stack([np.asarray(nn.initializers.orthogonal(1.5)(k, shape)) for k in jax.random.split(key, 3)])
+    np.testing.assert_allclose(ours, flax, atol=1e-5)  # the same draw and sign fix; QRs differ in rounding only
+    small = min(shape)
+    gram = np.einsum("bij,bik->bjk", ours, ours) if shape[0] >= shape[1] else np.einsum("bji,bki->bjk", ours, ours)
+    np.testing.assert_allclose(gram, np.broadcast_to(2.25 * np.eye(small), gram.shape), atol=1e-5)
 
 
 def test_a_few_updates_train_and_seeds_vmap():

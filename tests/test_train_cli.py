@@ -7,6 +7,7 @@ resumes it: the checkpoint's settings carry on, an --env.* flag given with --res
 
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -26,8 +27,9 @@ def test_help_lists_every_section_with_its_defaults():
     for flag, default in (("--ppo.learning-rate", "0.0003"), ("--ppo.net-arch", "64 64"), ("--sac.gradient-steps", "1"),
                           ("--env.it-penalty", "10.0"), ("--env.gd-order", "scenario"), ("--seed", "0")):
         options = res.stdout[res.stdout.index("show this help message"):]  # the flags' table, after the docstring
-        assert flag in options, flag
-        tail = options[options.index(flag):]
+        found = re.search(r"^\W*" + re.escape(flag) + r"(?![\w-])", options, re.M)  # its row, not a mention
+        assert found, flag
+        tail = options[found.start():]
         assert f"(default: {default})" in tail[:tail.index("(default:") + 40], (flag, default)
 
 

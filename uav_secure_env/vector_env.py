@@ -42,8 +42,8 @@ class DualUAVSecureVectorEnv(VectorEnv):
     ## Spaces
     ``single_observation_space`` and ``single_action_space`` are the single environment's (see its
     docstring for the tables); ``observation_space`` and ``action_space`` are their batches. The
-    observations are a ``[B, D]`` float32 array in Fortran (feature-major) memory order, which is
-    how they are computed; ``np.ascontiguousarray`` turns them into C order where that matters.
+    observations are a ``[B, D]`` float32 array in C (row-major) order, built from a few wide
+    blocks (``transition.observe``).
 
     ## Autoreset
     ``metadata["autoreset_mode"]`` is ``AutoresetMode.NEXT_STEP`` by default (Gymnasium's): the
