@@ -642,9 +642,11 @@ def _report_of(run_dir: Path, scenario: Scenario, args: Args, train_s: float, su
 def _train_jax(args: Args, scenario: Scenario, runs: dict, randomizer) -> tuple[int, int, float, bool]:
     """Train ``runs`` (seed: (run folder, grading callback, settings)) with the JAX backend (agents/jax_run.py) in
     one process; ``(steps, first step, training seconds, interrupted)``. Signals end it after the chunk running."""
-    from agents.jax_run import STATE_FILE, JaxRun, train
+    from agents.jax_run import STATE_FILE, JaxRun, spread_over_cores, train
 
     from uav_secure_env.jax_env import DualUAVSecureJaxEnv  # (the jax extra: its ImportError names it)
+
+    spread_over_cores(len(runs))
 
     env = DualUAVSecureJaxEnv(scenario, config=args.env, randomizer=randomizer)
     params = env.params_of(scenario) if randomizer is None else env.bank(randomizer, args.jax_bank, seed=args.seed)

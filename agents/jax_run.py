@@ -14,6 +14,7 @@ SIGTERM) ends the training after the chunk running, which is then saved like any
 from __future__ import annotations
 
 import contextlib
+import os
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
@@ -25,7 +26,7 @@ from uav_secure_env import Scenario
 
 from .jax_to_sb3 import SB3Mirror
 
-__all__ = ["STATE_FILE", "JaxRun", "save_state", "load_state", "train"]
+__all__ = ["STATE_FILE", "JaxRun", "save_state", "load_state", "spread_over_cores", "train"]
 
 #: the training state in a checkpoint folder (``np.savez`` of its leaves, in the state's tree order)
 STATE_FILE = "jax_state.npz"
@@ -39,6 +40,25 @@ class JaxRun:
     run_dir: Path
     evaluator: object
     settings: dict
+
+
+def _devices_for(n_seeds: int, devices: list) -> list:
+    """The most of ``devices`` that share ``n_seeds`` evenly (each device trains as many seeds)."""
+    return devices[:max(d for d in range(1, min(n_seeds, len(devices)) + 1) if n_seeds % d == 0)]
+
+
+def spread_over_cores(n_seeds: int) -> None:
+    """Before JAX's first computation: as many CPU devices as cores that share ``n_seeds`` evenly, so that
+    :func:`train` runs a ``vmap`` of seeds on every core (XLA runs one CPU device's program on one thread; measured
+    with 8 seeds on 2 cores, ``benchmarks/train_speed_jax_sb3.py``: 1.7x one device's speed). Too late (JAX
+    already computed something in this process), it leaves one device; an accelerator's devices are not affected."""
+    import jax
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    devices = len(_devices_for(n_seeds, list(range(cores))))
+    if devices > 1:
+        with contextlib.suppress(RuntimeError):  # the backend has started: one CPU device
+            jax.config.update("jax_num_cpu_devices", devices)
 
 
 def _host(states):
@@ -110,6 +130,13 @@ def train(config, env, env_params, scenario: Scenario, runs: Mapping[int, JaxRun
     if resume_from is not None:
         one = load_state(resume_from / STATE_FILE, jax.tree.map(lambda x: x[0], states))
         states = jax.tree.map(lambda x: x[None], one)
+    devices = _devices_for(len(seeds), jax.devices())
+    sharding = None  # the seeds spread over the devices (spread_over_cores), as many on each
+    if len(devices) > 1:
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        sharding = NamedSharding(Mesh(np.asarray(devices), ("seed",)), PartitionSpec("seed"))
+        states = jax.device_put(states, sharding)
     done = int(np.asarray(states.update)[0])
     mirrors = {s: SB3Mirror(config, scenario, env_config, tensorboard=runs[s].run_dir / "tb") for s in seeds}
     host = _host(states)
@@ -120,7 +147,8 @@ def train(config, env, env_params, scenario: Scenario, runs: Mapping[int, JaxRun
 
     def chunk(n):
         if n not in chunks:
-            chunks[n] = jax.jit(jax.vmap(lambda st: trainer.train(st, n))).lower(states).compile()
+            spread = {} if sharding is None else {"out_shardings": sharding}
+            chunks[n] = jax.jit(jax.vmap(lambda st: trainer.train(st, n)), **spread).lower(states).compile()
         return chunks[n]
 
     def checkpoint(i, s, steps):
@@ -130,7 +158,9 @@ def train(config, env, env_params, scenario: Scenario, runs: Mapping[int, JaxRun
 
     compile_start = time.perf_counter()
     chunk(min(per_chunk, max(total_updates - done, 1)))
-    log(f"  compiled the training in {time.perf_counter() - compile_start:.0f} s")
+    log(f"  compiled the training in {time.perf_counter() - compile_start:.0f} s"
+        + (f"; {len(seeds)} seeds over {len(devices)} devices ({len(seeds) // len(devices)} on each)"
+           if sharding is not None else ""))
     start, first, interrupted = time.perf_counter(), done * rollout, False
     last_checkpoint = first
     next_report = done + max(total_updates // 10, 1)

@@ -9,7 +9,9 @@ paper scenario, for ``--steps`` environment steps, without gradings:
   observations and rewards), ``torch.set_num_threads(1)``: ``learn(steps)``.
 * **JAX, one seed**: ``agents.jax_ppo``'s ``train`` on ``DualUAVSecureJaxEnv``, one ``jit``; XLA on one thread
   (``--xla-all-threads``: XLA's own thread pool over every core).
-* **JAX, --seeds seeds in one vmap**: the same, every seed at once (``train.py --backend jax --seeds``).
+* **JAX, --seeds seeds in one vmap**: the same, every seed at once, on one CPU device (one core).
+* **JAX, the seeds over the cores**: the same vmap with its seeds spread over as many CPU devices as cores that
+  share them evenly (``agents.jax_run.spread_over_cores``: what ``train.py --backend jax --seeds`` runs).
 
 Where the JAX time goes: the same one-seed training with one epoch per update instead of ``n_epochs``; the two
 times give the rollout's share (the environment, the policy's sampling, GAE and the normalisation: the time less
@@ -42,6 +44,10 @@ def main() -> None:
 
     import jax
     import numpy as np
+
+    from agents.jax_run import _devices_for, spread_over_cores
+
+    spread_over_cores(args.seeds)
     import torch
     from stable_baselines3 import PPO
 
@@ -69,9 +75,14 @@ def main() -> None:
     one_c = one.lower(state).compile()
     states = init_many(jax.vmap(jax.random.key)(np.arange(args.seeds)))
     many_c = many.lower(states).compile()
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    spread = NamedSharding(Mesh(np.asarray(_devices_for(args.seeds, jax.devices())), ("seed",)), PartitionSpec("seed"))
+    spread_c = jax.jit(jax.vmap(lambda s: trainer.train(s, updates)), out_shardings=spread).lower(
+        jax.device_put(states, spread)).compile()
     print(f"{steps:,} steps per training ({updates} updates); JAX compile {time.perf_counter() - start:.0f} s "
           f"(both programs)\n")
-    times = {"sb3": [], "jax": [], "vmap": [], "epoch": []}
+    times = {"sb3": [], "jax": [], "vmap": [], "spread": [], "epoch": []}
     for r in range(args.repeats):
         venv = make_vec_env(scenario, n_envs, seed=r, gamma=config.gamma)
         model = PPO("MlpPolicy", venv, seed=r, device="cpu", verbose=0, **config.sb3_kwargs(n_envs))
@@ -91,6 +102,10 @@ def main() -> None:
         start = time.perf_counter()
         jax.block_until_ready(many_c(states))
         times["vmap"].append(time.perf_counter() - start)
+        states = jax.device_put(states, spread)
+        start = time.perf_counter()
+        jax.block_until_ready(spread_c(states))
+        times["spread"].append(time.perf_counter() - start)
     med = {k: statistics.median(v) for k, v in times.items()}
     sb3 = steps / med["sb3"]
     print(f"{'trainer':<34} {'wall s':>8} {'steps/s':>10} {'x SB3':>7}")
@@ -100,9 +115,14 @@ def main() -> None:
     total = args.seeds * steps
     print(f"{f'JAX PPO, {args.seeds} seeds in one vmap':<34} {med['vmap']:>8.1f} {total / med['vmap']:>10,.0f} "
           f"{total / med['vmap'] / sb3:>7.2f}   (per seed {med['vmap'] / args.seeds:.1f} s)")
+    n_dev = len(spread.mesh.devices.flat)
+    print(f"{f'JAX PPO, {args.seeds} seeds over {n_dev} CPU devices':<34} {med['spread']:>8.1f} "
+          f"{total / med['spread']:>10,.0f} {total / med['spread'] / sb3:>7.2f}   "
+          f"(per seed {med['spread'] / args.seeds:.1f} s)")
     print(f"\nper seed, wall time: JAX one seed / SB3 = {med['jax'] / med['sb3']:.2f}; {args.seeds} seeds in one vmap "
           f"/ ({args.seeds} SB3 runs on 2 cores: {args.seeds} x SB3 / 2) = "
-          f"{med['vmap'] / (args.seeds * med['sb3'] / 2):.2f}")
+          f"{med['vmap'] / (args.seeds * med['sb3'] / 2):.2f}; over the cores / ({args.seeds} JAX runs on 2 cores) = "
+          f"{med['spread'] / (args.seeds * med['jax'] / 2):.2f}")
     epochs = config.n_epochs
     epoch_s = max(med["jax"] - med["epoch"], 0.0) / max(epochs - 1, 1)
     rollout_s = med["jax"] - epochs * epoch_s

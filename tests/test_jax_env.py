@@ -168,26 +168,21 @@ def test_bad_arguments_name_the_field():
         env.bank(ScenarioRandomizer(), size=0, seed=0)
 
 
-@pytest.mark.parametrize("formula", ["arctan2", "power", "row_sum"])
+@pytest.mark.parametrize("formula", ["power", "row_sum"])
 def test_the_xla_friendly_forms_equal_numpys(formula):
-    """``xp``'s JAX forms of the formulas XLA compiles to slow code on a CPU (atan2 and pow as scalar library calls,
-    short sums as reductions) against numpy's, float64, on every sign and on zeros."""
+    """``xp``'s JAX forms of the formulas XLA compiles to slow code on a CPU (pow as a scalar library call, short
+    sums as reductions) against numpy's, float64."""
     from uav_secure_env import xp
 
     rng = np.random.default_rng(5)
-    y = np.concatenate([rng.normal(size=4000) * 10.0 ** rng.integers(-3, 4, 4000), [0.0, 0.0, 1.0, -1.0, 0.0]])
     x = np.concatenate([rng.normal(size=4000) * 10.0 ** rng.integers(-3, 4, 4000), [0.0, 1.0, 0.0, 0.0, -1.0]])
     with jax.enable_x64(True):
-        if formula == "arctan2":
-            ours, ref = jax.jit(lambda a, b: xp.arctan2(jnp, a, b))(y, x), np.arctan2(y, x)
-        elif formula == "power":
+        if formula == "power":
             ours, ref = jax.jit(lambda a: xp.power(jnp, a, -1.35))(np.abs(x) + 1e-3), (np.abs(x) + 1e-3) ** -1.35
         else:
             ours, ref = jax.jit(lambda a: xp.row_sum(jnp, a))(x.reshape(-1, 5)), x.reshape(-1, 5).sum(axis=1)
         ours = np.asarray(ours)
     assert ours.dtype == np.float64
     scale = np.abs(x.reshape(-1, 5)).sum(axis=1) if formula == "row_sum" else np.abs(ref)
-    rtol = {"arctan2": 4e-16, "power": 5e-15, "row_sum": 1e-15}[formula]  # power: about |e log x| roundings
+    rtol = {"power": 5e-15, "row_sum": 1e-15}[formula]  # power: about |e log x| roundings
     assert np.all(np.abs(ours - ref) <= rtol * scale)
-    if formula == "arctan2":  # exact where the angle is: straight overhead, along the axis, behind
-        np.testing.assert_array_equal(ours[-5:], np.arctan2(y[-5:], x[-5:]))

@@ -4,6 +4,10 @@ seeds of ``--seeds`` train in one process. Small runs: the small scenario (16 sl
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +16,8 @@ pytest.importorskip("jax")
 pytest.importorskip("gymnax")
 
 import train  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -72,3 +78,16 @@ def test_seeds_train_in_one_process_and_are_aggregated(small, tmp_path):
     a, b = _weights(out / "ppo-seed3" / "final"), _weights(out / "ppo-seed4" / "final")
     assert not np.array_equal(a["action_net.weight"], b["action_net.weight"])  # two seeds, two policies
     assert json.loads((out / "ppo-seed4" / "final" / "settings.json").read_text())["seed"] == 4
+
+
+def test_seeds_spread_over_the_cores_as_many_on_each():
+    from agents.jax_run import _devices_for
+
+    assert _devices_for(8, ["a", "b"]) == ["a", "b"] and _devices_for(5, ["a", "b"]) == ["a"]
+    assert _devices_for(6, list("abcd")) == list("abc") and _devices_for(1, list("abcd")) == ["a"]
+    code = ("import jax; from agents.jax_run import spread_over_cores; spread_over_cores(8); "
+            "print(len(jax.devices()))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    cores = len(os.sched_getaffinity(0))
+    assert int(out.stdout.split()[-1]) == max(d for d in range(1, min(cores, 8) + 1) if 8 % d == 0)

@@ -20,7 +20,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["scalar", "namespace", "traced", "any_true", "arctan2", "power", "repeat", "row_sum"]
+__all__ = ["scalar", "namespace", "traced", "any_true", "power", "repeat", "row_sum"]
 
 
 # Conditionals rather than the builtins max/min, which cost five times more; like numpy's, they
@@ -111,33 +111,3 @@ def repeat(xp, times: int, body, carry):
     for _ in range(times):
         carry = body(carry)
     return carry
-
-
-# Cephes' atan (S. L. Moshier, atan.c): a rational approximation of degree 4/5 on |u| <= 0.66 after one range
-# reduction, within about 1e-16 relative in float64
-_ATAN_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
-           -1.228866684490136173410e2, -6.485021904942025371773e1)
-_ATAN_Q = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
-           4.853903996359136964868e2, 1.945506571482613964425e2)
-_MOREBITS = 6.123233995736765886130e-17
-
-
-def arctan2(xp, y, x):
-    """``arctan2(y, x)``; under JAX as Cephes' rational approximation (within 2e-16 of numpy's in float64), which XLA
-    vectorises on a CPU, where its ``atan2`` is a scalar library call 20x the cost of an ``exp``
-    (``benchmarks/jax_env.py``). numpy and floats keep their ``arctan2``, to the last bit of earlier releases."""
-    if not traced(xp):
-        return xp.arctan2(y, x)
-    ax, ay = xp.abs(x), xp.abs(y)
-    big, small = xp.maximum(ax, ay), xp.minimum(ax, ay)
-    t = small / xp.where(big > 0, big, 1.0)  # in [0, 1]; atan2(0, 0) = 0
-    reduced = t > 0.66
-    u = xp.where(reduced, (t - 1.0) / (t + 1.0), t)
-    z = u * u
-    num = ((((_ATAN_P[0] * z + _ATAN_P[1]) * z + _ATAN_P[2]) * z + _ATAN_P[3]) * z + _ATAN_P[4])
-    den = (((((z + _ATAN_Q[0]) * z + _ATAN_Q[1]) * z + _ATAN_Q[2]) * z + _ATAN_Q[3]) * z + _ATAN_Q[4])
-    a = u * (z * num / den) + u
-    a = xp.where(reduced, a + (0.5 * _MOREBITS + np.pi / 4), a)  # atan(t) for t in [0, 1]
-    a = xp.where(ay > ax, np.pi / 2 - a, a)
-    a = xp.where(x < 0, np.pi - a, a)
-    return xp.where(y < 0, -a, a)
