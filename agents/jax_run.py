@@ -1,14 +1,14 @@
 """``train.py --backend jax``: the compiled PPO (:mod:`agents.jax_ppo`) driven in chunks, with the SB3 path's outputs.
 
-One process trains one seed or several at once (``--seeds``: one ``vmap``). Every ``eval_freq`` steps (whole PPO
-updates) the training stops for a moment: each seed's networks and normalisation are copied into an SB3 ``PPO`` and a
-``VecNormalize`` (:class:`~agents.jax_to_sb3.SB3Mirror`) and graded by the SB3 path's own callbacks
-(:class:`~agents.callbacks.BCDEvalCallback`, :class:`~agents.callbacks.SuiteEvalCallback`), which write the learning
-curve, TensorBoard's ``eval/*`` and ``best/``; checkpoints every ``checkpoint_freq`` steps and ``final/`` are SB3
-agent folders as well, so ``evaluate.py``, the reports, ensembles and ``--resume`` read a JAX run as an SB3 one. A
-checkpoint also holds the whole training state (:data:`STATE_FILE`: networks, Adam, normalisation, environments,
-key; plain arrays, no pickle), from which ``--resume`` continues exactly where it stopped. A signal (Ctrl-C,
-SIGTERM) ends the training after the chunk running, which is then saved like any other.
+One process trains one seed or several at once (``--seeds``: one ``vmap``, its seeds spread over the devices). Every
+``eval_freq`` steps (whole PPO updates) the training stops for a moment: each seed's networks and normalisation are
+copied into an SB3 ``PPO`` and a ``VecNormalize`` (:class:`~agents.jax_to_sb3.SB3Mirror`) and graded by the SB3
+path's own callbacks (:class:`~agents.callbacks.BCDEvalCallback`, :class:`~agents.callbacks.SuiteEvalCallback`),
+which write the learning curve, TensorBoard's ``eval/*`` and ``best/``; checkpoints every ``checkpoint_freq`` steps
+and ``final/`` are SB3 agent folders as well, so ``evaluate.py``, the reports, ensembles and ``--resume`` read a JAX
+run as an SB3 one. A checkpoint also holds the whole training state (:data:`STATE_FILE`: networks, Adam,
+normalisation, environments, key; plain arrays, no pickle), from which ``--resume`` continues exactly where it
+stopped. A signal (Ctrl-C, SIGTERM) ends the training after the chunk running, which is then saved like any other.
 """
 
 from __future__ import annotations
