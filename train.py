@@ -644,9 +644,8 @@ def _train_jax(args: Args, scenario: Scenario, runs: dict, randomizer) -> tuple[
     one process; ``(steps, first step, training seconds, interrupted)``. Signals end it after the chunk running."""
     from agents.jax_run import STATE_FILE, JaxRun, spread_over_cores, train
 
+    spread_over_cores(len(runs))  # before the first JAX computation (importing jax_env makes its constants)
     from uav_secure_env.jax_env import DualUAVSecureJaxEnv  # (the jax extra: its ImportError names it)
-
-    spread_over_cores(len(runs))
 
     env = DualUAVSecureJaxEnv(scenario, config=args.env, randomizer=randomizer)
     params = env.params_of(scenario) if randomizer is None else env.bank(randomizer, args.jax_bank, seed=args.seed)

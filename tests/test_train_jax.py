@@ -80,6 +80,16 @@ def test_seeds_train_in_one_process_and_are_aggregated(small, tmp_path):
     assert json.loads((out / "ppo-seed4" / "final" / "settings.json").read_text())["seed"] == 4
 
 
+def test_train_py_spreads_the_seeds_before_jax_starts(small, tmp_path):
+    """In a process of its own (this one's JAX has started): the seeds go to as many CPU devices as cores share them."""
+    cores = len(os.sched_getaffinity(0))
+    cmd = [sys.executable, "train.py", *_common(small, tmp_path), "--seeds", "0", "1", "--out", str(tmp_path / "s"),
+           "--total-timesteps", "256"]
+    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert ("2 seeds over 2 devices (1 on each)" in out.stdout) == (cores >= 2), out.stdout[-2000:]
+
+
 def test_seeds_spread_over_the_cores_as_many_on_each():
     from agents.jax_run import _devices_for
 
