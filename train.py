@@ -659,7 +659,6 @@ def _train_jax(args: Args, scenario: Scenario, runs: dict, randomizer) -> tuple[
                 for seed, (run_dir, evaluator, settings) in runs.items()}
     _received.clear()
     previous = {s: signal.signal(s, _interrupt) for s in _SIGNALS}
-    first_step = 0
     try:
         steps, train_s, interrupted, first_step = train(
             args.ppo, env, params, scenario, jax_runs, total_timesteps=args.total_timesteps, n_envs=args.n_envs,
@@ -678,20 +677,19 @@ def _train_jax_seeds(args: Args, runs: dict[int, Path]) -> dict[int, str]:
     the seeds that failed (none, or all: they train together)."""
     scenario = load_scenario(args.scenario)
     randomizer, suite = _randomizer_and_suite(args, scenario)
-    setup = {}
+    setup, own_args = {}, {}
     for seed, run_dir in runs.items():
         if run_dir.exists():  # train_seeds claimed it: an unfinished or --force'd run, replaced whole
             shutil.rmtree(run_dir)
         run_dir.mkdir(parents=True)
-        one = dataclasses.replace(args, seed=seed, out=str(run_dir), seeds=None, force=False)
+        own_args[seed] = one = dataclasses.replace(args, seed=seed, out=str(run_dir), seeds=None, force=False)
         settings = run_settings(one)
         setup[seed] = (run_dir, _grading(one, scenario, run_dir, settings, suite), settings)
     steps, _, train_s, interrupted = _train_jax(args, scenario, setup, randomizer)
     if interrupted:
         raise KeyboardInterrupt
     for seed, (run_dir, _, _) in setup.items():
-        one = dataclasses.replace(args, seed=seed, out=str(run_dir), seeds=None, force=False)
-        _report_of(run_dir, scenario, one, train_s / len(setup), suite)  # training time: a share of the whole
+        _report_of(run_dir, scenario, own_args[seed], train_s / len(setup), suite)  # training time: a share
     return {}
 
 

@@ -20,7 +20,8 @@ A single module in the CleanRL / PureJaxRL style, read top to bottom. It is SB3'
 
 :func:`make_trainer` returns pure functions of a :class:`TrainState`: ``init(key)`` and ``train(state, updates)``
 (``updates`` PPO updates, one ``lax.scan``); ``jax.vmap`` over keys trains seeds at once. ``train.py`` calls
-``train`` in chunks and grades the deterministic policy between them (:func:`deterministic_action`).
+``train`` in chunks and grades the policy between them as an SB3 copy (:mod:`agents.jax_run`);
+:func:`deterministic_action` is that policy's action in JAX.
 """
 
 from __future__ import annotations
