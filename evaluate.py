@@ -1,17 +1,26 @@
 """Evaluate policies on scenarios, or score one plan.
 
-    python evaluate.py [POLICY ...] [--scenario S.json ...] [--suite NAME|DIR] [--out DIR] [--seed N] [--animate]
+    python evaluate.py [POLICY ...] [--policy MODULE:NAME ...] [--scenario S.json ...] [--suite NAME|DIR] [--out DIR]
+                       [--seed N] [--animate] [--trust-pickle]
     python evaluate.py score --plan P.json [--scenario S.json]
 
-A POLICY is a saved agent folder (from ``train.py``) or one of ``bcd``, ``fuoj``, ``ujnp``,
-``uj2d`` (the solver's schemes), ``heuristic`` (the straight-line baseline), ``tour`` (the loitering GD
-tour heuristic, no solver) and ``random``. With no
-POLICY it evaluates the shipped agents under ``models/`` (if any) and ``bcd``. ``--suite`` adds every
+A POLICY is a saved agent folder (from ``train.py``, an ensemble folder with ``ensemble.json`` such as
+``models/ppo-general``, or one written by ``agents.weights``) or one of ``bcd``, ``fuoj``, ``ujnp``, ``uj2d``
+(the solver's schemes), ``heuristic`` (the straight-line baseline), ``tour`` and ``tour-climb`` (the loitering GD
+tours, no solver) and ``random``. ``--policy MODULE:NAME`` (or ``FILE.py:NAME``) grades your own policy: NAME is a
+callable from an observation to an action, an object with SB3's ``predict``, or a function with no arguments that
+returns one (see ``uav_secure_env.benchmark``; importing the module runs it). An agent folder is read from its
+weights-only files (``policy.safetensors`` + JSON), never unpickled; a folder with only SB3's ``model.zip`` needs
+``--trust-pickle`` (loading it runs any code it holds) or a one-off ``python -m agents.weights FOLDER
+--trust-pickle``. With no POLICY it evaluates every shipped agent folder under ``models/`` (ensembles included)
+and ``bcd``; each is graded on the scenarios given, whatever it was trained on (the report's Policies section
+says what each was trained on). ``--suite`` adds every
 scenario of a suite (``paper``, ``test``, ``val`` or a folder of scenario JSONs; see
 ``uav_secure_env.suites``): BCD's plans come from the suite's shipped results, not from new solves. The
 report folder (default ``runs/eval``) gets ``metrics.json`` (per scenario and policy: ``asse``,
 ``asse_exact``, ``ratio_to_bcd``, violations, energy, decision time), ``summary.json`` (per policy over
-the scenarios), ``report.md``, PNG figures and every played episode as a plan JSON. A scenario that BCD
+the scenarios), both also as CSV (``metrics.csv``, ``summary.csv``), ``report.md``, PNG figures and every
+played episode as a plan JSON. A scenario that BCD
 cannot solve is reported in its rows and never ends the report.
 
 ``score`` prints score_plan's JSON for a plan, on the scenario saved in the plan file (every plan this
@@ -27,10 +36,20 @@ import argparse
 import sys
 from pathlib import Path
 
+from agents.report import NAMED_POLICIES
 from uav_secure_env import Plan, score_plan
 from uav_secure_env.cli import ArgumentParser, load_scenario, path_arg, print_json, run_cli, seed_arg
 
 SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
+
+
+def shipped_agents() -> list[str]:
+    """Every agent and ensemble folder under ``models/`` (not the temporary folders of an unfinished save)."""
+    from agents.agent import MODEL_FILE, has_weights, is_partial_folder
+    from agents.ensemble import is_ensemble
+
+    return sorted(str(p) for p in SHIPPED_MODELS.glob("*") if p.is_dir() and not is_partial_folder(p)
+                  and (is_ensemble(p) or has_weights(p) or (p / MODEL_FILE).is_file()))
 
 
 def score_main(argv: list[str]) -> int:
@@ -61,7 +80,14 @@ def score_main(argv: list[str]) -> int:
 def report_main(argv: list[str]) -> int:
     parser = ArgumentParser(prog="python evaluate.py", description=__doc__,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("policies", nargs="*", metavar="POLICY", help="agent folder or a named policy")
+    parser.add_argument("policies", nargs="*", metavar="POLICY",
+                        help="agent or ensemble folder, or a named policy: " + ", ".join(NAMED_POLICIES))
+    parser.add_argument("--policy", dest="references", action="append", default=[], metavar="MODULE:NAME",
+                        help="your own policy: MODULE:NAME or FILE.py:NAME, a callable observation -> action, an "
+                        "object with predict(), or a function with no arguments returning one; repeat for several")
+    parser.add_argument("--trust-pickle", action="store_true",
+                        help="load agent folders that have only SB3's model.zip (unpickling it runs any code it "
+                        "holds: only for folders you trust)")
     parser.add_argument("--scenario", type=path_arg, action="append", default=None,
                         help="scenario JSON; repeat for several (default: the paper's Table III)")
     parser.add_argument("--suite", type=path_arg, help="a suite name (paper, test, val) or a folder of scenario JSONs")
@@ -77,15 +103,21 @@ def report_main(argv: list[str]) -> int:
                      "named score is ./score")
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
-    from agents.agent import is_partial_folder
-    from agents.report import distinct_names, ranked, resolve_policy, slug, worst_violation_text, write_report
+    from agents.report import (PolicySpec, distinct_names, ranked, resolve_policy, slug, summary_line,
+                               worst_violation_text, write_report)
 
     names = args.policies
-    if not names:  # the shipped agents, skipping the temporary folders of an unfinished save
-        shipped = sorted(str(p) for p in SHIPPED_MODELS.glob("*")
-                         if (p / "model.zip").is_file() and not is_partial_folder(p))
-        names = shipped + ["bcd"]
-    specs = distinct_names([resolve_policy(name) for name in names])
+    if not names and not args.references:  # every shipped agent and ensemble folder, and BCD
+        names = shipped_agents() + ["bcd"]
+    specs = [resolve_policy(name, args.trust_pickle) for name in names]
+    if args.references:
+        from uav_secure_env.benchmark import CallablePolicy, as_policy, load_policy_reference
+
+        for ref in args.references:
+            played = as_policy(load_policy_reference(ref), name=ref)
+            specs.append(PolicySpec(ref, lambda s, p=played: (p.bind(s) if isinstance(p, CallablePolicy) else p, 0.0),
+                                    description=f"--policy {ref}"))
+    specs = distinct_names(specs)
     tags = [Path(p).stem for p in args.scenario or []]
     if len({slug(t) for t in tags}) != len(tags):  # the output folders and figures are named by the slug
         raise ValueError(f"--scenario: the report names each scenario's outputs by its file name (spaces and "
@@ -124,11 +156,7 @@ def report_main(argv: list[str]) -> int:
     print(f"over {len(metrics)} scenario(s):")
     summary = summarize_policies(metrics)
     for name in ranked_overall(summary):
-        m = summary[name]
-        mean = "n/a" if m["mean_ratio"] is None else f"{100 * m['mean_ratio']:.1f} %"
-        worst = "" if m["worst"] is None else f", worst {100 * m['worst']['ratio']:.1f} % ({m['worst']['scenario']})"
-        print(f"  {name:<16} feasible {m['feasible']}/{m['scenarios']}, failed {m['failed']}, mean {mean} of BCD"
-              f"{worst}")
+        print("  " + summary_line(name, summary[name]))
     print(f"wrote {Path(args.out) / 'report.md'} and {Path(args.out) / 'metrics.json'}")
     return 0
 

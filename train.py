@@ -4,9 +4,10 @@
     python train.py --algo sac --seed 1  # SAC
     python train.py --quick              # about a minute, for trying things out
     python train.py --randomize          # over the scenario distribution, selected on the val suite
-    python train.py --randomize --env.enforce-budgets --env.gd-order x --env.residual-to tour --total-timesteps 6000000
-                                         # models/ppo-general: the generalist (README)
-    python train.py --config models/ppo-general/seed0/settings.json --seed 5   # the same, another seed
+    python train.py --randomize --env.enforce-budgets --env.gd-order x --env.residual-to tour-climb \\
+        --env.distance-penalty 100 --ppo.anneal-lr --total-timesteps 4000000
+                                         # one seed of models/ppo-general, the generalist (README)
+    python train.py --config models/ppo-general/seed0/settings.json --seed 5   # the same recipe, another seed
     python train.py --ppo.learning-rate 1e-4 --ppo.net-arch 128 128 --env.energy-penalty 20   # any setting
     python train.py --resume runs/ppo-seed0/checkpoints/latest
     python train.py --seeds 0 1 2 3 4    # five runs one after the other and their aggregate (agents/seeds.py)
@@ -71,7 +72,7 @@ if __name__ == "__main__":
 
 import torch  # noqa: E402
 from stable_baselines3 import PPO, SAC  # noqa: E402
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList  # noqa: E402
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ProgressBarCallback  # noqa: E402
 from stable_baselines3.common.vec_env import VecNormalize  # noqa: E402
 
 from agents.agent import (NORMALIZED_KEY, SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, load_model,  # noqa: E402
@@ -504,6 +505,30 @@ def _interrupt(signum, frame) -> None:
         raise KeyboardInterrupt
 
 
+def steps_trained(model, steps: int) -> int:
+    """The environment steps SB3's ``model.learn(steps)`` actually takes: ``steps`` rounded up to whole rollouts
+    (PPO: ``n_steps * n_envs``; SAC: ``train_freq`` vector steps of ``n_envs``), since it only stops between them
+    (2,000,000 steps of PPO's 64 x 40 rollouts are 2,001,920)."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    if isinstance(model, OnPolicyAlgorithm):  # whole rollouts
+        chunk = model.n_steps * model.n_envs
+    else:  # off-policy: train_freq vector steps (a frequency in episodes has no fixed size: one vector step)
+        freq = model.train_freq
+        chunk = model.n_envs * (freq.frequency if getattr(freq.unit, "value", freq.unit) == "step" else 1)
+    return -(-max(int(steps), 0) // chunk) * chunk
+
+
+class WholeRolloutsProgressBar(ProgressBarCallback):
+    """SB3's progress bar whose total is the steps ``learn`` actually takes (:func:`steps_trained`), so it ends at its
+    total (SB3's own counts ``total_timesteps`` and ends past it, at 2,001,920 / 2,000,000)."""
+
+    def _on_training_start(self) -> None:
+        from stable_baselines3.common.callbacks import tqdm
+
+        self.pbar = tqdm(total=steps_trained(self.model, self.locals["total_timesteps"] - self.model.num_timesteps))
+
+
 class _StopOnSignal(BaseCallback):
     """Ends ``learn`` (SB3 then closes the progress bar) at the first step after a signal arrived."""
 
@@ -565,8 +590,9 @@ def main(argv: list[str] | None = None) -> int:
     _received.clear()
     previous = {s: signal.signal(s, _interrupt) for s in _SIGNALS}
     try:
-        model.learn(total_timesteps=remaining, callback=CallbackList([evaluator, checkpoints, _StopOnSignal()]),
-                    progress_bar=True, reset_num_timesteps=not args.resume, tb_log_name=args.algo)
+        model.learn(total_timesteps=remaining, callback=CallbackList([evaluator, checkpoints, _StopOnSignal(),
+                                                                      WholeRolloutsProgressBar()]),
+                    reset_num_timesteps=not args.resume, tb_log_name=args.algo)
     except KeyboardInterrupt:  # a second signal
         pass
     finally:

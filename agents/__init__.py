@@ -1,7 +1,8 @@
 """Reinforcement-learning agents (PPO, SAC via Stable-Baselines3) for ``DualUAVSecure-v0``.
 
-``train.py`` trains them; a saved agent is a folder (model, normalisation, scenario, settings)
-that :class:`TrainedAgent` loads and plays with SB3's ``predict`` interface (its deterministic actions
+``train.py`` trains them; a saved agent is a folder (the weights-only policy of :mod:`agents.weights`, its
+normalisation, scenario and settings, and SB3's ``model.zip`` for resuming) that :class:`TrainedAgent` loads without
+unpickling anything and plays with SB3's ``predict`` interface (its deterministic actions
 through :class:`FastPolicy`, bit for bit SB3's, several times faster). An ensemble folder (``ensemble.json`` and
 its member folders, :mod:`agents.ensemble`) plays the mean of its members' actions; :func:`load_agent` loads
 either kind.

@@ -24,7 +24,7 @@ from uav_secure_env.scenario import fsync_dir, read_json
 from .fast_policy import FastPolicy, UnsupportedPolicyError
 
 __all__ = ["TrainedAgent", "save_agent", "AgentError", "MODEL_FILE", "NORMALIZATION_FILE", "VECNORMALIZE_FILE",
-           "SCENARIO_FILE", "SETTINGS_FILE", "is_partial_folder", "agent_source", "read_agent_folder", "load_model",
+           "SCENARIO_FILE", "SETTINGS_FILE", "POLICY_WEIGHTS_FILE", "POLICY_SPEC_FILE", "has_weights", "is_partial_folder", "agent_source", "read_agent_folder", "load_model",
            "load_vec_normalize"]
 
 MODEL_FILE = "model.zip"
@@ -32,11 +32,15 @@ NORMALIZATION_FILE = "normalization.json"  # observation statistics used by pred
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # SB3's full VecNormalize state, for --resume
 SCENARIO_FILE = "scenario.json"
 SETTINGS_FILE = "settings.json"
+POLICY_WEIGHTS_FILE = "policy.safetensors"  # the weights-only format (agents.weights): the network's tensors
+POLICY_SPEC_FILE = "policy.json"  # ... and what builds the network, as JSON
 NORMALIZED_KEY = "normalized"  # settings.json: whether the agent was trained on normalised observations
-AGENT_FILES = (MODEL_FILE, NORMALIZATION_FILE, VECNORMALIZE_FILE, SCENARIO_FILE, SETTINGS_FILE)
+AGENT_FILES = (MODEL_FILE, NORMALIZATION_FILE, VECNORMALIZE_FILE, SCENARIO_FILE, SETTINGS_FILE, POLICY_WEIGHTS_FILE,
+               POLICY_SPEC_FILE)
 #: A save goes to ``<folder>.tmp`` and is swapped in through ``<folder>.old``; neither is ever loaded as is.
 TMP_SUFFIX, OLD_SUFFIX = ".tmp", ".old"
 _MODELS = {"ppo": PPO, "sac": SAC}
+_ALGOS = {PPO: "ppo", SAC: "sac"}
 # what a damaged or foreign model.zip / vecnormalize.pkl raises inside SB3, torch, zipfile or pickle
 _LOAD_ERRORS = (ValueError, KeyError, IndexError, AssertionError, AttributeError, TypeError, EOFError, RuntimeError,
                 ImportError, zipfile.BadZipFile, pickle.UnpicklingError, OSError)
@@ -51,6 +55,11 @@ def is_partial_folder(folder: str | os.PathLike) -> bool:
     return Path(folder).name.endswith((TMP_SUFFIX, OLD_SUFFIX))
 
 
+def has_weights(folder: Path) -> bool:
+    """Whether ``folder`` holds the weights-only format (:mod:`agents.weights`: both files)."""
+    return (folder / POLICY_WEIGHTS_FILE).is_file() and (folder / POLICY_SPEC_FILE).is_file()
+
+
 def _siblings(folder: Path) -> tuple[Path, Path]:
     return folder.with_name(folder.name + TMP_SUFFIX), folder.with_name(folder.name + OLD_SUFFIX)
 
@@ -63,15 +72,22 @@ def _folder_path(folder) -> Path:
 
 
 def save_agent(folder: str | os.PathLike, model, vec_normalize: VecNormalize | None, scenario: Scenario,
-               settings: dict[str, Any], extra: dict[str, bytes] | None = None) -> Path:
+               settings: dict[str, Any], extra: dict[str, bytes] | None = None,
+               normalization: dict[str, Any] | None = None) -> Path:
     """Write ``folder`` with everything :meth:`TrainedAgent.load` needs, all or nothing.
 
-    The files are written into ``<folder>.tmp`` and flushed to disk; then the old folder is moved
+    The agent is saved twice: SB3's ``model.zip`` and ``vecnormalize.pkl`` (to resume training; loading them
+    unpickles) and the weights-only ``policy.safetensors`` + ``policy.json`` with ``normalization.json``
+    (:mod:`agents.weights`; what :meth:`TrainedAgent.load` reads, running no code from the folder). The files are
+    written into ``<folder>.tmp`` and flushed to disk; then the old folder is moved
     to ``<folder>.old``, the new one renamed into place and the old one deleted. A crash or a
     Ctrl-C at any point leaves either the previous complete folder or the new complete one (a load
     reads the complete copy, the next save finishes an interrupted swap); files in an existing folder that are not
     part of an agent (a learning curve, a report) are carried over. ``extra`` files (name: bytes) are written with
-    the agent's, replacing earlier ones of those names (the JAX backend's training state).
+    the agent's, replacing earlier ones of those names (the JAX backend's training state). ``model`` may also be an
+    :class:`agents.weights.PolicyModel` (a policy from another library, :func:`agents.weights.save_gaussian_mlp`):
+    then only the weights-only files are written, with ``normalization`` (``mean``, ``var``, ``epsilon``,
+    ``clip_obs``, as :meth:`TrainedAgent.normalize` applies them) as ``normalization.json``.
     """
     folder = _folder_path(folder)
     if is_partial_folder(folder):
@@ -85,15 +101,20 @@ def save_agent(folder: str | os.PathLike, model, vec_normalize: VecNormalize | N
     if tmp.exists():
         shutil.rmtree(tmp)  # the remains of a save that was interrupted while writing
     tmp.mkdir()
-    model.save(tmp / MODEL_FILE)
+    from .weights import save_policy
+
+    if hasattr(model, "save"):
+        model.save(tmp / MODEL_FILE)  # SB3's zip (pickles inside): what --resume reads to go on training
+    save_policy(tmp, model.policy, _ALGOS.get(type(model)) or model.algo)  # what grading reads: no pickle
     if vec_normalize is not None:
         rms = vec_normalize.obs_rms
-        norm = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "count": float(rms.count),
-                "clip_obs": float(vec_normalize.clip_obs), "epsilon": float(vec_normalize.epsilon)}
-        (tmp / NORMALIZATION_FILE).write_text(json.dumps(norm) + "\n")
+        normalization = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "count": float(rms.count),
+                         "clip_obs": float(vec_normalize.clip_obs), "epsilon": float(vec_normalize.epsilon)}
         vec_normalize.save(tmp / VECNORMALIZE_FILE)
+    if normalization is not None:
+        (tmp / NORMALIZATION_FILE).write_text(json.dumps(normalization) + "\n")
     (tmp / SCENARIO_FILE).write_text(scenario.to_json() + "\n")
-    settings = {**settings, NORMALIZED_KEY: vec_normalize is not None}  # a lost normalization.json is then an error
+    settings = {**settings, NORMALIZED_KEY: normalization is not None}  # a lost normalization.json is then an error
     (tmp / SETTINGS_FILE).write_text(json.dumps(settings, indent=2, default=str) + "\n")
     for name, data in (extra or {}).items():
         (tmp / name).write_bytes(data)
@@ -144,14 +165,15 @@ def agent_source(folder: str | os.PathLike) -> Path:
                          f"{folder.with_name(folder.name.rsplit('.', 1)[0])} instead")
     tmp, old = _siblings(folder)
     if not folder.exists() and old.is_dir():
-        folder = tmp if (tmp / MODEL_FILE).is_file() else old
+        folder = tmp if (tmp / SETTINGS_FILE).is_file() else old
     if not folder.exists():
         raise AgentError(f"agent folder {folder}: does not exist (train one with `python train.py`)")
     if not folder.is_dir():
         raise AgentError(f"agent folder {folder}: not a folder (an agent is a folder with {MODEL_FILE}, "
                          f"{SCENARIO_FILE} and {SETTINGS_FILE})")
-    if not (folder / MODEL_FILE).is_file():
-        raise AgentError(f"agent folder {folder}: no {MODEL_FILE} (train one with `python train.py`)")
+    if not has_weights(folder) and not (folder / MODEL_FILE).is_file():
+        raise AgentError(f"agent folder {folder}: no {POLICY_WEIGHTS_FILE} with {POLICY_SPEC_FILE} and no "
+                         f"{MODEL_FILE} (train one with `python train.py`)")
     return folder
 
 
@@ -306,10 +328,29 @@ class TrainedAgent:
         return cls(model, scenario, settings, norm)
 
     @classmethod
-    def load(cls, folder: str | os.PathLike) -> "TrainedAgent":
-        """Load a saved agent; a missing, damaged or mismatched file raises :class:`AgentError` naming it."""
+    def load(cls, folder: str | os.PathLike, trust_pickle: bool = False) -> "TrainedAgent":
+        """Load a saved agent; a missing, damaged or mismatched file raises :class:`AgentError` naming it.
+
+        By default it reads the weights-only files (:mod:`agents.weights`) and JSON, never a pickle: a folder's code
+        never runs, and ``model`` is an :class:`agents.weights.PolicyModel` (the policy, for playing). With
+        ``trust_pickle`` it reads SB3's ``model.zip`` where there is one (``model`` is then the whole SB3 model, its
+        hyperparameters and optimiser included); SB3's ``load`` unpickles entries of the zip, which runs any code
+        they hold. A folder with only a ``model.zip`` is refused without it; ``python -m agents.weights FOLDER
+        --trust-pickle`` converts such a folder once.
+        """
+        from .weights import load_policy
+
         src, settings, scenario, norm = read_agent_folder(folder)
-        model = load_model(src, settings["algo"], scenario, _residual(settings))
+        if has_weights(src) and not (trust_pickle and (src / MODEL_FILE).is_file()):
+            env_config = settings.get("env_config")
+            model = load_policy(src, settings["algo"], scenario, None if env_config is None else
+                                EnvConfig().replace(**env_config), settings.get("num_timesteps"))
+        elif trust_pickle:
+            model = load_model(src, settings["algo"], scenario, _residual(settings))
+        else:
+            raise AgentError(f"agent folder {folder}: only SB3's {MODEL_FILE}, which runs code when it is loaded (it "
+                             f"unpickles); if you trust it, convert it once with `python -m agents.weights {folder} "
+                             f"--trust-pickle`, or load it with --trust-pickle (trust_pickle=True)")
         return cls(model, scenario, settings, norm, Path(folder))
 
     @property

@@ -58,10 +58,13 @@ class _GradingCallback(BaseCallback):
         env = self.model.get_env()
         return env if isinstance(env, VecNormalize) else None
 
-    def _record(self, row: dict, logged: tuple[str, ...]) -> None:
+    def _record(self, row: dict, logged: tuple[str, ...], feasible: float) -> None:
+        """Append ``row`` to the learning curve and log ``logged`` and ``eval/feasible`` (``feasible``: 1.0 or 0.0 for
+        one scenario, the fraction of feasible plans for a suite) to TensorBoard."""
         _append_row(self.curve, [row[f] for f in self.fields])
         for key in logged:
             self.logger.record(f"eval/{key}", row[key])
+        self.logger.record("eval/feasible", float(feasible))
 
     def _keep_if_best(self, rank: tuple, scenario: Scenario, best_eval: dict) -> None:
         if rank > self.best_rank:
@@ -82,7 +85,8 @@ class _GradingCallback(BaseCallback):
 class BCDEvalCallback(_GradingCallback):
     """Every ``eval_freq`` environment steps, play the deterministic policy and compare it with BCD.
 
-    Logs ``eval/asse``, ``eval/ratio_to_bcd`` and ``eval/return`` to TensorBoard, appends a row
+    Logs ``eval/asse``, ``eval/ratio_to_bcd``, ``eval/return`` and ``eval/feasible`` (1.0 when the plan
+    meets every constraint, else 0.0) to TensorBoard, appends a row
     to ``learning_curve.csv`` in ``run_dir`` and saves the agent to ``run_dir/best`` whenever it
     improves: a plan that meets every constraint beats any that does not, then the episode return
     (ASSE minus penalties) decides.
@@ -101,7 +105,7 @@ class BCDEvalCallback(_GradingCallback):
                "return": episode.episode_return, "asse": episode.score.asse, "asse_exact": episode.score.asse_exact,
                "ratio_to_bcd": episode.score.asse / self.bcd_asse if self.bcd_asse > 0 else float("nan"),
                "feasible": episode.score.feasible}
-        self._record(row, ("asse", "ratio_to_bcd", "return"))
+        self._record(row, ("asse", "ratio_to_bcd", "return"), 1.0 if episode.score.feasible else 0.0)
         rank = (episode.score.feasible, episode.episode_return)  # any feasible plan beats every infeasible one
         self._keep_if_best(rank, self.scenario, {"feasible": bool(rank[0]), "return": float(rank[1])})
         return row
@@ -117,7 +121,9 @@ class SuiteEvalCallback(_GradingCallback):
     one episode per scenario against that scenario's BCD ASSE (:func:`~agents.evaluation.grade_on_suite`)
     and appends to ``learning_curve.csv``: the fraction of feasible plans, the ``score`` (mean ratio to
     BCD with 0 for an infeasible plan), the mean ratio of all plans, and, for the learning-curve
-    figure, ``ratio_to_bcd`` (= score) and ``feasible`` (every plan feasible). ``run_dir/best`` keeps
+    figure, ``ratio_to_bcd`` (= score) and ``feasible`` (every plan feasible). TensorBoard gets
+    ``eval/feasible_fraction``, ``eval/score``, ``eval/mean_ratio_all`` and ``eval/feasible`` (the fraction of
+    feasible plans, the same tag as a single scenario's 1.0/0.0). ``run_dir/best`` keeps
     the policy feasible on the most scenarios and, among those, with the best score.
     """
 
@@ -135,7 +141,7 @@ class SuiteEvalCallback(_GradingCallback):
         row = {"timesteps": self.num_timesteps, "wall_s": self._elapsed(), "feasible_fraction": grade.n_feasible / n,
                "score": grade.score, "mean_ratio_all": grade.mean_all, "ratio_to_bcd": grade.score,
                "feasible": grade.n_feasible == n}
-        self._record(row, ("feasible_fraction", "score", "mean_ratio_all"))
+        self._record(row, ("feasible_fraction", "score", "mean_ratio_all"), grade.n_feasible / n)
         self._keep_if_best(grade.rank, self.base, {"suite_feasible": grade.n_feasible, "suite_size": n,
                                                     "score": grade.score, "feasible": grade.n_feasible == n})
         return row

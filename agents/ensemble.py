@@ -44,12 +44,14 @@ from uav_secure_env.scenario import atomic_write_text
 from .agent import (MODEL_FILE, NORMALIZATION_FILE, SCENARIO_FILE, SETTINGS_FILE, VECNORMALIZE_FILE, AgentError,
                     TrainedAgent, agent_source, read_json)
 from .fast_policy import BACKENDS, FastPolicy
+from .weights import POLICY_SPEC_FILE, POLICY_WEIGHTS_FILE
 
 __all__ = ["ENSEMBLE_FILE", "EnsembleAgent", "is_ensemble", "load_agent", "save_ensemble"]
 
 ENSEMBLE_FILE = "ensemble.json"
 #: the member files an ensemble's copy of an agent folder keeps (what playing and resuming it need)
-_MEMBER_FILES = (MODEL_FILE, NORMALIZATION_FILE, VECNORMALIZE_FILE, SCENARIO_FILE, SETTINGS_FILE)
+_MEMBER_FILES = (MODEL_FILE, NORMALIZATION_FILE, VECNORMALIZE_FILE, SCENARIO_FILE, SETTINGS_FILE, POLICY_WEIGHTS_FILE,
+                 POLICY_SPEC_FILE)
 
 
 def is_ensemble(folder: str | os.PathLike) -> bool:
@@ -57,10 +59,13 @@ def is_ensemble(folder: str | os.PathLike) -> bool:
     return (Path(folder) / ENSEMBLE_FILE).is_file()
 
 
-def load_agent(folder: str | os.PathLike) -> "TrainedAgent | EnsembleAgent":
+def load_agent(folder: str | os.PathLike, trust_pickle: bool = False) -> "TrainedAgent | EnsembleAgent":
     """The agent saved in ``folder``: an :class:`EnsembleAgent` where it holds ``ensemble.json``, else a
-    :class:`~agents.agent.TrainedAgent`; a missing or damaged file raises :class:`AgentError` naming it."""
-    return EnsembleAgent.load(folder) if is_ensemble(folder) else TrainedAgent.load(folder)
+    :class:`~agents.agent.TrainedAgent`; a missing or damaged file raises :class:`AgentError` naming it. Weights-only
+    files are read, never a pickle, unless ``trust_pickle`` (see :meth:`TrainedAgent.load`)."""
+    if is_ensemble(folder):
+        return EnsembleAgent.load(folder, trust_pickle)
+    return TrainedAgent.load(folder, trust_pickle)
 
 
 class EnsembleAgent:
@@ -95,8 +100,9 @@ class EnsembleAgent:
         self._stack: tuple | None = None
 
     @classmethod
-    def load(cls, folder: str | os.PathLike) -> "EnsembleAgent":
-        """Load an ensemble folder (``ensemble.json`` and its members); errors name the file or member."""
+    def load(cls, folder: str | os.PathLike, trust_pickle: bool = False) -> "EnsembleAgent":
+        """Load an ensemble folder (``ensemble.json`` and its members, weights-only unless ``trust_pickle``); errors
+        name the file or member."""
         folder = Path(folder)
         spec = read_json(folder / ENSEMBLE_FILE, "ensemble", AgentError)
         names = spec.get("members") if isinstance(spec, dict) else None
@@ -108,7 +114,7 @@ class EnsembleAgent:
                              f"{spec.get('combine')!r}")
         if len(set(names)) != len(names):
             raise AgentError(f"ensemble file {folder / ENSEMBLE_FILE}: a member is listed twice in {names}")
-        return cls([TrainedAgent.load(folder / name) for name in names], folder)
+        return cls([TrainedAgent.load(folder / name, trust_pickle) for name in names], folder)
 
     @property
     def env_config(self) -> EnvConfig | None:
@@ -184,7 +190,7 @@ def save_ensemble(folder: str | os.PathLike, members: list[str | os.PathLike],
     """Write an ensemble folder: a copy of each member agent folder (``names``, default ``seed<S>`` from each
     member's settings, else ``member<i>``) and ``ensemble.json``.
 
-    The members must be distinct agents (no folder given twice, no two with the same ``model.zip``) that an ensemble
+    The members must be distinct agents (no folder given twice, no two with the same weights) that an ensemble
     can batch (one K, one environment configuration, layers of the same sizes). The folder is written whole
     (:func:`uav_secure_env.outputs.written_whole`): it is never one of the members or holds one, it replaces an
     earlier ensemble there only once it is complete and loaded back with its layers stacked, and it never replaces
@@ -194,10 +200,11 @@ def save_ensemble(folder: str | os.PathLike, members: list[str | os.PathLike],
     sources = [agent_source(m) for m in paths]
     seen: dict[str, Path] = {}
     for member, src in zip(paths, sources):
-        digest = hashlib.sha256((src / MODEL_FILE).read_bytes()).hexdigest()
+        weights = src / POLICY_WEIGHTS_FILE if (src / POLICY_WEIGHTS_FILE).is_file() else src / MODEL_FILE
+        digest = hashlib.sha256(weights.read_bytes()).hexdigest()
         if digest in seen:
             same = "is given twice" if seen[digest].resolve() == member.resolve() else f"is the same agent as " \
-                f"{seen[digest]} (the same {MODEL_FILE})"
+                f"{seen[digest]} (the same {weights.name})"
             raise AgentError(f"ensemble member {member}: {same}; each member plays once")
         seen[digest] = member
     agents = [TrainedAgent.load(m) for m in paths]

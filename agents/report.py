@@ -43,7 +43,7 @@ from .figures import save_figure, scenario_figures, suite_figure
 __all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies",
            "summary_table", "ranked", "ranked_overall", "violations", "describe_violation", "SOLVER_POLICIES",
            "NAMED_POLICIES", "NAMED_PREFIX", "POLICY_DESCRIPTIONS", "REPORT_FILES",
-           "worst_violation_text"]
+           "worst_violation_text", "summary_line", "metrics_csv", "summary_csv"]
 
 SOLVER_POLICIES = ("bcd", "fuoj", "ujnp", "uj2d")
 NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "tour", "tour-climb", "random")
@@ -98,11 +98,12 @@ class PolicySpec:
 NAMED_PREFIX = "named:"
 
 
-def resolve_policy(text: str) -> PolicySpec:
+def resolve_policy(text: str, trust_pickle: bool = False) -> PolicySpec:
     """``bcd``, ``fuoj``, ``ujnp``, ``uj2d``, ``heuristic`` (straight line), ``tour`` (the loitering GD tour of
     :func:`~uav_secure_env.policies.tour_plan`), ``random``, or a saved agent folder.
 
-    A path stays a path: text with a ``/`` (``./bcd``, ``runs/a/best``) is always a folder. A bare name that is
+    A folder is loaded from its weights-only files (:mod:`agents.weights`), SB3's ``model.zip`` only with
+    ``trust_pickle``. A path stays a path: text with a ``/`` (``./bcd``, ``runs/a/best``) is always a folder. A bare name that is
     both a named policy and a folder here is an error that says how to write each (``./bcd``, ``named:bcd``).
     """
     if text.startswith(NAMED_PREFIX):
@@ -113,7 +114,7 @@ def resolve_policy(text: str) -> PolicySpec:
         raise ValueError(f"policy {text!r}: names both the policy {text} and the folder ./{text}; write ./{text} "
                          f"for the folder or {NAMED_PREFIX}{text} for the policy")
     elif text not in NAMED_POLICIES:
-        return _agent_spec(text)
+        return _agent_spec(text, trust_pickle)
     if text in SOLVER_POLICIES:
         def build(scenario: Scenario, scheme=_SCHEME[text]):
             from solvers import BCDPolicy, SolverSettings, solve
@@ -135,12 +136,12 @@ def resolve_policy(text: str) -> PolicySpec:
     return PolicySpec(text, lambda s: (RandomPolicy(s), 0.0), description=POLICY_DESCRIPTIONS[text])
 
 
-def _agent_spec(text: str) -> PolicySpec:
+def _agent_spec(text: str, trust_pickle: bool = False) -> PolicySpec:
     """A saved agent folder as a policy, named after the folder (``ppo:best`` for a run's best/ or final/)."""
     folder = Path(text)
     if not folder.is_dir() and not is_partial_folder(folder):
         raise ValueError(f"policy {text!r}: not a folder and not one of {list(NAMED_POLICIES)}")
-    agent = load_agent(folder)
+    agent = load_agent(folder, trust_pickle)
     generic = folder.name in ("best", "final", "latest") or folder.name in NAMED_POLICIES  # never the reference's name
     name = f"{agent.settings.get('algo', 'agent')}:{folder.name}" if generic else folder.name
 
@@ -364,7 +365,7 @@ def summarize_policies(metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
     infeasible ones are counted apart. ``score`` is the mean over every scenario with 0 for an infeasible plan
     (model selection's score, :class:`~agents.evaluation.SuiteGrade`).
     """
-    from .stats import iqm
+    from .stats import iqm, summarize
 
     names = list(dict.fromkeys(name for data in metrics.values() for name in data["policies"]))
     out = {}
@@ -377,9 +378,32 @@ def summarize_policies(metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
                      "feasible": grade.n_feasible, "feasible_fraction": grade.n_feasible / max(len(rows), 1),
                      "graded": len(graded), "mean_ratio": grade.mean_graded,
                      "median_ratio": float(np.median(graded)) if graded else None,
-                     "iqm_ratio": float(iqm(np.asarray(graded))) if graded else None, "score": grade.score,
+                     "iqm_ratio": float(iqm(np.asarray(graded))) if graded else None,
+                     "iqm_ci": _iqm_ci(graded, summarize), "score": grade.score,
                      "worst": None if grade.worst is None else {"scenario": grade.worst[0], "ratio": grade.worst[1]}}
     return out
+
+
+def _iqm_ci(graded: list[float], summarize) -> list[float] | None:
+    """The IQM's 95 % percentile-bootstrap interval over the graded scenarios (None under 2 of them)."""
+    if len(graded) < 2:
+        return None
+    s = summarize(graded)
+    return [s.iqm_ci_low, s.iqm_ci_high]
+
+
+def summary_line(name: str, m: dict[str, Any], over: str | None = None) -> str:
+    """One policy's summary in one line: feasible count, mean, IQM with its CI and worst % of BCD."""
+    pct = lambda v: "n/a" if v is None else f"{100 * v:.1f} %"  # noqa: E731
+    where = f" on {over}" if over else ""
+    text = f"{name}{where}: feasible {m['feasible']}/{m['scenarios']}"
+    if m.get("failed"):
+        text += f", failed {m['failed']}"
+    if m["mean_ratio"] is None:
+        return text + ", no feasible plan to grade"
+    ci = "" if m.get("iqm_ci") is None else f" [{100 * m['iqm_ci'][0]:.1f}, {100 * m['iqm_ci'][1]:.1f}]"
+    worst = "" if m["worst"] is None else f", worst {pct(m['worst']['ratio'])} ({m['worst']['scenario']})"
+    return f"{text}, mean {pct(m['mean_ratio'])} of BCD, IQM {pct(m['iqm_ratio'])}{ci}{worst}"
 
 
 def ranked_overall(summary: dict[str, dict[str, Any]]) -> list[str]:
@@ -391,16 +415,18 @@ def summary_table(summary: dict[str, dict[str, Any]]) -> str:
     lines = ["## Summary over the scenarios", "",
              "Ratios to BCD are over the feasible plans on scenarios BCD solved (a grade is only given to a "
              "feasible plan); IQM is their interquartile mean; score is the mean over every scenario with 0 for an "
-             "infeasible plan. Policies in order of feasible plans, then score.", "",
-             "| policy | scenarios | feasible | failed | mean % of BCD | median | IQM | worst % of BCD (scenario) | "
-             "score (%) |",
+             "infeasible plan. Policies in order of feasible plans, then score. The IQM's 95 % interval is a "
+             "percentile bootstrap over the scenarios (one deterministic episode each).", "",
+             "| policy | scenarios | feasible | failed | mean % of BCD | median | IQM [95 % CI] | worst % of BCD "
+             "(scenario) | score (%) |",
              "|---|---|---|---|---|---|---|---|---|"]
     pct = lambda v: "n/a" if v is None else f"{100 * v:.1f}"  # noqa: E731
     for name in ranked_overall(summary):
         m = summary[name]
         worst = "n/a" if m["worst"] is None else f"{100 * m['worst']['ratio']:.1f} ({m['worst']['scenario']})"
+        ci = "" if m.get("iqm_ci") is None else f" [{pct(m['iqm_ci'][0])}, {pct(m['iqm_ci'][1])}]"
         lines.append(f"| {name} | {m['scenarios']} | {m['feasible']} ({pct(m['feasible_fraction'])} %) | "
-                     f"{m['failed']} | {pct(m['mean_ratio'])} | {pct(m['median_ratio'])} | {pct(m['iqm_ratio'])} | "
+                     f"{m['failed']} | {pct(m['mean_ratio'])} | {pct(m['median_ratio'])} | {pct(m['iqm_ratio'])}{ci} | "
                      f"{worst} | {pct(m['score'])} |")
     return "\n".join(lines)
 
@@ -420,7 +446,48 @@ def _provenance_section(info: dict[str, Any]) -> str:
 
 
 #: the files write_report writes at the top of its folder (besides figures, plans/ and animations/)
-REPORT_FILES = ("report.md", "metrics.json", "summary.json", "provenance.json")
+REPORT_FILES = ("report.md", "metrics.json", "summary.json", "provenance.json", "metrics.csv", "summary.csv")
+#: metrics.csv's columns (one row per scenario and policy) and summary.csv's (one row per policy)
+METRICS_COLUMNS = ("scenario", "policy", "status", "feasible", "asse", "asse_exact", "ratio_to_bcd",
+                   "ratio_to_bcd_exact", "bcd_asse", "return", "worst_violation", "violations", "decision_s",
+                   "planning_s", "planning_source", "predict_s", "message")
+SUMMARY_COLUMNS = ("policy", "scenarios", "failed", "feasible", "feasible_fraction", "graded", "mean_ratio",
+                   "median_ratio", "iqm_ratio", "iqm_ci_low", "iqm_ci_high", "worst_ratio", "worst_scenario", "score")
+
+
+def _csv_text(columns: tuple[str, ...], rows: list[dict[str, Any]]) -> str:
+    import io
+
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows([{k: ("" if r.get(k) is None else r.get(k)) for k in columns} for r in rows])
+    return buf.getvalue()
+
+
+def metrics_csv(metrics: dict[str, Any]) -> str:
+    """metrics.json as CSV: one row per scenario and policy (the worst violation in words, the count of the rest)."""
+    rows = []
+    for tag, data in metrics.items():
+        for name, m in data["policies"].items():
+            ok = m["status"] == "ok"
+            rows.append({**{k: m.get(k) for k in METRICS_COLUMNS if k in m and k not in ("violations",
+                                                                                       "worst_violation")},
+                         "scenario": tag, "policy": name, "bcd_asse": data["bcd_asse"],
+                         "worst_violation": (worst_violation_text(m) if ok and not m["feasible"] else None),
+                         "violations": len(m["violations"]) if ok else None})
+    return _csv_text(METRICS_COLUMNS, rows)
+
+
+def summary_csv(summary: dict[str, dict[str, Any]]) -> str:
+    """summary.json as CSV: one row per policy, in the summary's order."""
+    rows = []
+    for name in ranked_overall(summary):
+        m = summary[name]
+        ci, worst = m.get("iqm_ci") or [None, None], m["worst"] or {}
+        rows.append({**{k: m[k] for k in SUMMARY_COLUMNS if k in m}, "policy": name, "iqm_ci_low": ci[0],
+                     "iqm_ci_high": ci[1], "worst_ratio": worst.get("ratio"), "worst_scenario": worst.get("scenario")})
+    return _csv_text(SUMMARY_COLUMNS, rows)
 
 
 def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: list[PolicySpec],
@@ -520,6 +587,7 @@ def _write_report(out: Path, scenarios: dict[str, Scenario], specs: list[PolicyS
     provenance_data = {**info, "policies": {s.name: s.description for s in specs}}
     for name, content in zip(REPORT_FILES, (text + "\n", json.dumps(metrics, indent=2) + "\n",
                                             json.dumps(summary, indent=2) + "\n",
-                                            json.dumps(provenance_data, indent=2) + "\n")):
+                                            json.dumps(provenance_data, indent=2) + "\n", metrics_csv(metrics),
+                                            summary_csv(summary))):
         atomic_write_text(out / name, content)
     return metrics

@@ -10,6 +10,12 @@ of the episodes that finished in that update. On the paper scenario the initial 
 the return reaches about -1 after 300k steps (~30 s on two CPU cores) and +4 to +5 after the
 default 1M steps (~1.5-2.5 min). The BCD baseline's plan scores about +6.3.
 
+At the end it grades the deterministic policy (the Gaussian's mean) against BCD with
+``uav_secure_env.benchmark.grade`` on the scenario it trained on and on the ``val`` suite (``--grade-on``; a
+suite of another K is skipped with a note) and prints one line each: feasible plans and % of BCD (the
+benchmark's number, not the training return). ``--save-agent DIR`` writes the policy as an agent folder in the
+weights-only format (``agents.weights.save_gaussian_mlp``) that ``python evaluate.py DIR --suite test`` grades.
+
 It follows CleanRL's ``ppo_continuous_action.py``: a Gaussian policy with a state-independent
 log-std, GAE, the clipped surrogate and minibatch epochs. The part that differs is the vector API.
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` gives the project's batched
@@ -34,9 +40,9 @@ that cut episodes (either mode).
 Episode returns are counted here, per environment, from the raw rewards of the real steps
 (``gymnasium.wrappers.vector.RecordEpisodeStatistics`` gives the same in both modes); the optional
 observation and reward normalisation are done here too, since Gymnasium 1.x's vector observation
-wrappers (``NormalizeObservation`` included) refuse SAME_STEP environments. Truncated episodes
-(only the registry's safety-net time limit truncates) are bootstrapped from the value of their last
-observation.
+wrappers (``NormalizeObservation`` included) refuse SAME_STEP environments. Truncated episodes (only a
+time limit of your own, ``max_episode_steps``, truncates: the registered spec has none) are bootstrapped
+from the value of their last observation.
 """
 
 from __future__ import annotations
@@ -106,6 +112,11 @@ class Args:
     """normalise observations with running statistics (they come scaled to about [-3, 3]; off learnt faster)"""
     norm_reward: bool = True
     """scale rewards by the running std of the discounted return"""
+    grade_on: tuple[str, ...] = ("scenario", "val")
+    """after training, grade the deterministic policy against BCD on these: ``scenario`` (the one trained on), a
+    suite name (``val``, ``test``, ``paper``) or a folder of scenario JSONs; ``--grade-on`` alone: none"""
+    save_agent: str | None = None
+    """write the trained policy here as an agent folder (weights only) that ``evaluate.py`` grades"""
 
 
 def layer_init(layer: nn.Linear, std: float = np.sqrt(2), bias_const: float = 0.0) -> nn.Linear:
@@ -268,9 +279,49 @@ def train(args: Args, log: dict | None = None) -> list[tuple[int, float]]:
         mean = f"{np.mean(finished):9.3f}" if finished else "        -"
         print(f"update {update:4d}/{num_updates}  global_step={global_step:8d}  SPS={sps:6d}  "
               f"episodes={len(finished):4d}  mean_return={mean}", flush=True)
+    scenario = envs.unwrapped.scenarios[0]
     envs.close()
+    agent.cpu()
+    norm = ({"mean": obs_rms.mean, "var": obs_rms.var, "epsilon": 1e-8, "clip_obs": 10.0} if args.norm_obs else None)
+    grades = grade_policy(agent, norm, scenario, args.grade_on)
+    if log is not None:
+        log["grades"] = grades
+    if args.save_agent:
+        from agents.weights import save_gaussian_mlp
+
+        layers = [m for m in agent.actor_mean if isinstance(m, nn.Linear)]
+        critic = [m for m in agent.critic if isinstance(m, nn.Linear)]
+        folder = save_gaussian_mlp(args.save_agent, layers, agent.actor_logstd[0], scenario, critic=critic,
+                                   normalization=norm, settings={"source": "examples/cleanrl_ppo.py",
+                                                                 "num_timesteps": global_step, "seed": args.seed})
+        print(f"saved the agent to {folder} (python evaluate.py {folder} --suite val)")
     return history
 
 
+def grade_policy(agent: Agent, norm: dict | None, scenario, where) -> dict:
+    """The deterministic policy graded against BCD on each of ``where`` (see ``Args.grade_on``), one line each."""
+    from uav_secure_env.benchmark import grade, torch_policy
+    from uav_secure_env.suites import load_suite
+
+    def normalize(o: np.ndarray) -> np.ndarray:
+        if norm is None:
+            return o
+        return np.clip((o - norm["mean"]) / np.sqrt(norm["var"] + norm["epsilon"]), -norm["clip_obs"], norm["clip_obs"])
+
+    policy = torch_policy(agent.actor_mean, normalize)
+    grades = {}
+    for name in where:
+        suite = scenario if name == "scenario" else load_suite(name)
+        k = {s.n_gds for s in suite.scenarios.values()} if name != "scenario" else {scenario.n_gds}
+        if k != {scenario.n_gds}:
+            print(f"grade on {name}: skipped (its scenarios have K = {sorted(k)} GDs, the policy {scenario.n_gds})")
+            continue
+        grades[name] = grade(policy, suite, name="cleanrl-ppo")
+        print(f"grade: {grades[name]}", flush=True)
+    return grades
+
+
 if __name__ == "__main__":
-    train(tyro.cli(Args))
+    from uav_secure_env.cli import run_cli
+
+    run_cli(lambda: train(tyro.cli(Args)) and None)  # a bad --scenario is one line, not a traceback

@@ -16,6 +16,14 @@ and the script prints that episode's return, its ASSE and its penalties. The ASS
 the N slots of ``info["reward_sse"]`` (= SSE of the scheduled GD / N); the return is the ASSE minus
 the ``penalty_*`` terms, so the two agree when the episode breaks no constraint.
 
+It then grades that deterministic policy against BCD (``uav_secure_env.benchmark.grade`` with
+``rllib_policy``: feasible plans and % of BCD) on the scenario it trained on and on the ``val`` suite
+(``--grade-on``; a suite of another K is skipped with a note), and ``--save-agent DIR`` writes it as a
+weights-only agent folder that ``python evaluate.py DIR`` grades: the actor's ``Linear`` layers (its encoder,
+then its head, whose first half of outputs is the Gaussian's mean; RLlib's state-dependent log-std becomes
+a constant 0, which deterministic play never uses), checked against the module on random observations before
+it is written.
+
 Ray's workers do not see Gymnasium's registry: the env is registered with ``ray.tune`` through a
 creator that imports ``uav_secure_env`` inside the worker. With ``--num-env-runners 0`` (the
 default) the driver samples itself; with 1 a Ray actor does (on 2 cores both take about as long).
@@ -75,7 +83,53 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch CPU threads of the driver's learner (small networks run fastest on one)")
+    p.add_argument("--grade-on", nargs="*", default=["scenario", "val"],
+                   help="grade the deterministic policy against BCD on these after training: scenario (the one "
+                   "trained on), a suite name or folder (default: scenario val; none: --grade-on alone)")
+    p.add_argument("--save-agent", default=None, help="write the trained policy here as an agent folder")
     return p.parse_args(argv)
+
+
+def grade_module(module, scenario: Scenario, where) -> dict:
+    """The deterministic policy graded against BCD on each of ``where``, one line each (another K: skipped)."""
+    from uav_secure_env.benchmark import grade, rllib_policy
+    from uav_secure_env.suites import load_suite
+
+    policy, grades = rllib_policy(module), {}
+    for name in where:
+        suite = scenario if name == "scenario" else load_suite(name)
+        ks = {scenario.n_gds} if name == "scenario" else {s.n_gds for s in suite.scenarios.values()}
+        if ks != {scenario.n_gds}:
+            print(f"grade on {name}: skipped (its scenarios have K = {sorted(ks)} GDs, the policy {scenario.n_gds})")
+            continue
+        grades[name] = grade(policy, suite, name="rllib-ppo")
+        print(f"grade: {grades[name]}", flush=True)
+    return grades
+
+
+def save_module(folder: str, module, scenario: Scenario, env_config: dict, steps: int, seed: int):
+    """The actor as a weights-only agent folder (see the module docstring), checked against the module first."""
+    from agents.agent import TrainedAgent
+    from agents.weights import save_gaussian_mlp
+    from uav_secure_env.benchmark import rllib_policy
+
+    linear = [m for part in (module.encoder.actor_encoder, module.pi) for m in part.modules()
+              if isinstance(m, torch.nn.Linear)]
+    act = gym.make("DualUAVSecure-v0", scenario=scenario).action_space.shape[0]
+    *hidden, last = linear
+    layers = [(m.weight, m.bias) for m in hidden] + [(last.weight[:act], last.bias[:act])]  # the mean's half
+    folder = save_gaussian_mlp(folder, layers, np.zeros(act), scenario, activation="Tanh",
+                               env_config=env_config.get("config"),
+                               settings={"source": "examples/rllib_ppo.py", "num_timesteps": steps, "seed": seed})
+    agent, policy = TrainedAgent.load(folder), rllib_policy(module)
+    obs = np.random.default_rng(0).normal(scale=2.0, size=(64,) + agent.model.observation_space.shape)
+    gap = max(float(np.max(np.abs(agent.predict(o.astype(np.float32))[0] - policy(o.astype(np.float32)))))
+              for o in obs)
+    if gap > 1e-5:
+        raise RuntimeError(f"--save-agent: the saved layers act differently from the module (max gap {gap:.3g}); "
+                           "this RLlib version's module layout is not the one save_module reads")
+    print(f"saved the agent to {folder} (its actions match the module's to {gap:.1g}; python evaluate.py {folder})")
+    return folder
 
 
 def build_config(args: argparse.Namespace, env_config: dict) -> PPOConfig:
@@ -141,13 +195,20 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"iter {it:3d}  episode_return_mean {ret:9.3f}  env_steps_sampled {int(steps):6d}  "
               f"total {int(total):7d}  {time.perf_counter() - start:6.1f} s", flush=True)
 
-    result = evaluate(algo.get_module(), env_config, args.seed)
+    module = algo.get_module()
+    result = evaluate(module, env_config, args.seed)
     print(f"deterministic episode: return {result['return']:.4f}  ASSE {result['asse']:.4f} bit/s/Hz  "
           f"penalties {result['penalties']:.4f}  slots {result['steps']}", flush=True)
+    scenario = Scenario.load(args.scenario) if args.scenario else Scenario.paper_default()
+    result["grades"] = {k: g.summary for k, g in grade_module(module, scenario, args.grade_on).items()}
+    if args.save_agent:
+        save_module(args.save_agent, module, scenario, env_config, int(total), args.seed)
     algo.stop()
     ray.shutdown()
     return {"history": history, **result}
 
 
 if __name__ == "__main__":
-    main()
+    from uav_secure_env.cli import run_cli
+
+    run_cli(lambda: main() and None)  # a bad --scenario is one line, not a traceback

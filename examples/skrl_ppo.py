@@ -5,7 +5,10 @@
     python examples/skrl_ppo.py --scenario my_scenario.json --log-dir runs/skrl
 
 It prints one line per PPO update (the mean undiscounted return of the episodes that ended in it)
-and, at the end, the return of the deterministic policy (the Gaussian's mean) on one episode. On
+and, at the end, the return of the deterministic policy (the Gaussian's mean) on one episode and its grade
+against BCD (``uav_secure_env.benchmark.grade``: feasible plans and % of BCD) on the scenario it trained on and on
+the ``val`` suite (``--grade-on``; a suite of another K is skipped with a note). ``--save-agent DIR`` writes the
+policy, with its observation scaler, as an agent folder (weights only) that ``python evaluate.py DIR`` grades. On
 the paper scenario the default 1M steps (about 1.5 min on two CPU cores) lift the training return
 from about -50 to about +5.7 and the deterministic return to 5.4-5.6 (seeds 0-2); 3M steps reach
 about 6.1. The BCD baseline's plan scores 6.35.
@@ -86,14 +89,49 @@ def deterministic_return(agent: PPO, scenario: Scenario, seed: int = 0) -> float
     return total
 
 
+def grade_agent(agent: PPO, scenario: Scenario, where=("scenario", "val"), verbose: bool = True) -> dict:
+    """The deterministic policy graded against BCD on each of ``where`` (``scenario``: the one trained on; a suite
+    name or folder), one line each; a suite of another K is skipped."""
+    from uav_secure_env.benchmark import grade, skrl_policy
+    from uav_secure_env.suites import load_suite
+
+    policy, grades = skrl_policy(agent), {}
+    for name in where:
+        suite = scenario if name == "scenario" else load_suite(name)
+        ks = {scenario.n_gds} if name == "scenario" else {s.n_gds for s in suite.scenarios.values()}
+        if ks != {scenario.n_gds}:
+            print(f"grade on {name}: skipped (its scenarios have K = {sorted(ks)} GDs, the policy {scenario.n_gds})")
+            continue
+        grades[name] = grade(policy, suite, name="skrl-ppo")
+        if verbose:
+            print(f"grade: {grades[name]}", flush=True)
+    return grades
+
+
+def save_skrl_agent(folder: str, agent: PPO, scenario: Scenario, steps: int, seed: int):
+    """The policy network, its log-std and the observation scaler as a weights-only agent folder. skrl scales by
+    ``clip((x - mean) / (sqrt(var) + eps), +-5)``; the folder's ``sqrt(var' + eps')`` equals ``sqrt(var) + eps`` with
+    ``var' = var + 2 eps sqrt(var)`` and ``eps' = eps ** 2`` (to float rounding)."""
+    from agents.weights import save_gaussian_mlp
+
+    scaler, net = agent._observation_preprocessor, agent.models["policy"]
+    var, eps = scaler.running_variance.double().cpu().numpy(), float(scaler.epsilon)
+    norm = {"mean": scaler.running_mean.double().cpu().numpy(), "var": var + 2 * eps * np.sqrt(var),
+            "epsilon": eps ** 2, "clip_obs": float(scaler.clip_threshold)}
+    layers = [m for m in net.net if isinstance(m, nn.Linear)]
+    return save_gaussian_mlp(folder, layers, net.log_std, scenario, normalization=norm,
+                             settings={"source": "examples/skrl_ppo.py", "num_timesteps": steps, "seed": seed})
+
+
 def train(scenario: Scenario | None = None, *, timesteps: int = 1_000_000, num_envs: int = 64, seed: int = 0,
           rollouts: int | None = None, learning_rate: float = 1e-3, log_dir: str | None = None,
-          verbose: bool = True) -> dict:
+          verbose: bool = True, grade_on=(), save_agent: str | None = None) -> dict:
     """Train PPO for ``timesteps`` environment steps (all environments together); returns the history.
 
     The history: ``returns`` (the mean episode return of each update), ``episode_returns`` (every
     finished episode, in order), ``initial_return`` and ``final_return`` (the deterministic policy
-    before and after training), ``steps``, ``seconds`` and the trained ``agent`` (``agent.act``).
+    before and after training), ``steps``, ``seconds``, the trained ``agent`` (``agent.act``) and ``grades`` (the
+    deterministic policy against BCD on each of ``grade_on``, :func:`grade_agent`); ``save_agent``: a folder for it.
     """
     torch.set_num_threads(1)  # small networks: one thread is fastest
     set_seed(seed)  # torch, numpy and skrl's key, which seeds the environments' first reset
@@ -147,6 +185,11 @@ def train(scenario: Scenario | None = None, *, timesteps: int = 1_000_000, num_e
     env.close()
     if verbose:
         print(f"deterministic return after training: {history['final_return']:.3f}")
+    history["grades"] = grade_agent(agent, scenario, grade_on, verbose)
+    if save_agent:
+        folder = save_skrl_agent(save_agent, agent, scenario, history["steps"], seed)
+        if verbose:
+            print(f"saved the agent to {folder} (python evaluate.py {folder} --suite val)")
     return history
 
 
@@ -159,7 +202,16 @@ if __name__ == "__main__":
     parser.add_argument("--rollouts", type=int, default=None, help="steps per environment per update (default N)")
     parser.add_argument("--learning-rate", type=float, default=1e-3)
     parser.add_argument("--log-dir", default=None, help="write skrl's TensorBoard logs and checkpoints here")
-    args = parser.parse_args()
-    train(Scenario.load(args.scenario) if args.scenario else None, timesteps=args.timesteps,
-          num_envs=args.num_envs, seed=args.seed, rollouts=args.rollouts, learning_rate=args.learning_rate,
-          log_dir=args.log_dir)
+    parser.add_argument("--grade-on", nargs="*", default=["scenario", "val"],
+                        help="grade the deterministic policy against BCD on these after training: scenario (the one "
+                        "trained on), a suite name or folder (default: scenario val; none: --grade-on alone)")
+    parser.add_argument("--save-agent", default=None, help="write the trained policy here as an agent folder")
+    from uav_secure_env.cli import run_cli
+
+    def main():
+        args = parser.parse_args()
+        train(Scenario.load(args.scenario) if args.scenario else None, timesteps=args.timesteps,
+              num_envs=args.num_envs, seed=args.seed, rollouts=args.rollouts, learning_rate=args.learning_rate,
+              log_dir=args.log_dir, grade_on=args.grade_on, save_agent=args.save_agent)
+
+    run_cli(main)  # a bad --scenario is one line, not a traceback

@@ -3,13 +3,22 @@
 ``solve [--scenario S.json] --out R.json``: one scenario (default: the paper's Table III); writes the
 result JSON; exit code 0 when its plan is feasible, 1 otherwise.
 
-``suite NAME|DIR --out DIR [--jobs N] [--ray [ADDRESS]]``: every scenario of a shipped suite or of a
+Where a result comes from: a scenario of a shipped suite, with these settings, is answered by the BCD result shipped
+with the suite (``uav_secure_env/suites/<name>/bcd/``, re-scored here: ``solvers.shipped``); any other by the result
+cache (``$UAV_SECURE_ENV_CACHE``, default ``~/.cache/uav-secure-env/bcd``; a result is stored there once solved) or,
+failing both, solved now. ``--resolve`` (also spelled ``--no-cache``) solves every scenario now: it reads neither the
+shipped results nor the cache, and writes nothing to the cache. ``suite`` says on each scenario's line which it was:
+``shipped``, ``cache`` or ``solved``.
+
+``suite NAME|DIR --out DIR [--jobs N] [--ray [ADDRESS]] [--resolve]``: every scenario of a shipped suite or of a
 folder (see ``uav_secure_env.suites.load_suite``), serially, on N worker processes or as Ray tasks
-(a local Ray instance, or the cluster at ADDRESS; put ``--ray`` after NAME|DIR). Writes
+(a local Ray instance of N CPUs, all of this machine's without ``--jobs``, or the cluster at ADDRESS; put ``--ray``
+after NAME|DIR); the header line says how many solves run at once (on Ray: its CPUs). Writes
 ``DIR/<id>.json`` per scenario (the result JSON, or for a scenario that could not be solved a record
-of status, message, scenario and settings), then ``DIR/index.json`` (the suite, backend, jobs,
-settings, total wall time and per id: status, asse, asse_exact, feasible, iterations, wall_s, cached,
-message). DIR is written whole (``uav_secure_env.outputs``): the results go into a hidden sibling
+of status, message, scenario and settings), then ``DIR/index.json`` (the suite, backend, jobs (as
+given), workers (solves at once), settings, cache (the folder, or null with ``--resolve``), total wall time and per
+id: status, asse, asse_exact, feasible, iterations, wall_s, source (``shipped``, ``cache``, ``solved``, or
+``earlier`` for a result kept from DIR), cached (not ``solved``), message). DIR is written whole (``uav_secure_env.outputs``): the results go into a hidden sibling
 folder as each one finishes, which replaces DIR at the end, so a sweep that is stopped part-way leaves
 DIR as it was. A failed scenario never stops the others: a worker that dies is replaced and its
 scenario solved again alone (see ``solvers.sweep``), and where DIR held a good result of the same
@@ -63,7 +72,10 @@ def _add_settings(p: argparse.ArgumentParser) -> None:
                    help=f"outer iterations (default: {SolverSettings.max_iterations})")
     p.add_argument("--epsilon", type=float, default=SolverSettings.epsilon,
                    help=f"relative-gain stopping threshold (default: {SolverSettings.epsilon:g})")
-    p.add_argument("--no-cache", action="store_true", help="solve even if a cached result exists, and cache nothing")
+    p.add_argument("--resolve", "--no-cache", dest="no_cache", action="store_true",
+                   help="solve every scenario now: read neither the BCD results shipped with the suites nor the "
+                        "result cache ($UAV_SECURE_ENV_CACHE, default ~/.cache/uav-secure-env/bcd), and write nothing "
+                        "to the cache (without it: a shipped result, else a cached one, else solved and cached)")
 
 
 def _settings(args: argparse.Namespace) -> SolverSettings:
@@ -86,8 +98,7 @@ def solve_main(args: argparse.Namespace) -> int:
     result.save(args.out)
     took = f"{result.timings['total_s']:.1f} s"
     if result.source != "solved":  # the time is that of the solve that made the reused result
-        took = f"{result.source} result of a {took} solve" + (" (--no-cache solves again)" if result.source == "cache"
-                                                                else "")
+        took = f"{result.source} result of a {took} solve (--resolve solves again)"
     print(f"{args.scheme}: ASSE {result.asse:.4f} bps/Hz (exact expected SE {result.asse_exact:.4f}), "
           f"feasible {result.feasible}, {result.iterations} iterations, {took} -> {args.out}")
     return 0 if result.feasible else 1
@@ -124,7 +135,8 @@ def index_row(outcome: Outcome) -> dict[str, Any]:
     result = outcome.get("result") or {}
     return {"status": outcome["status"], "asse": result.get("asse"), "asse_exact": result.get("asse_exact"),
             "feasible": result.get("feasible"), "iterations": result.get("iterations"),
-            "wall_s": outcome.get("wall_s"), "cached": outcome.get("cached", False),
+            "wall_s": outcome.get("wall_s"), "source": outcome.get("source"),
+            "cached": outcome.get("cached", False),
             "message": outcome.get("message") or None}
 
 
@@ -132,7 +144,8 @@ def _describe(outcome: Outcome) -> str:
     if outcome["status"] != "ok":
         return f"{outcome['status']}: {outcome['message']}"
     r = outcome["result"]
-    took = "cached" if outcome["cached"] else f"{outcome['wall_s']:.1f} s"
+    source = outcome.get("source", "cache" if outcome.get("cached") else "solved")
+    took = f"solved in {outcome['wall_s']:.1f} s" if source == "solved" else source  # shipped, cache, earlier
     kept = f" ({outcome['message']})" if outcome.get("message") else ""  # an earlier result kept
     return (f"ASSE {r['asse']:.4f} bps/Hz, {'feasible' if r['feasible'] else 'INFEASIBLE'}, "
             f"{r['iterations']} iterations, {took}{kept}")
@@ -149,11 +162,17 @@ def suite_main(args: argparse.Namespace) -> int:
     use_ray, address = args.ray is not None, args.ray or None
     backend = backend_name(args.jobs, use_ray, len(entries))
     cache = None if args.no_cache else str(default_cache_dir())
+    reuse = ("--resolve: every scenario solved now, nothing cached" if cache is None
+             else f"results reused from the shipped suites, then the cache {cache}")
     with written_whole(out, "suite's solver results", inputs=suite.inputs()) as tmp:
-        workers = "Ray's CPUs" if use_ray and args.jobs == 1 else f"{args.jobs} job(s)"
-        print(f"suite {suite.name} (version {suite.version}): {len(entries)} scenario(s), {args.scheme}, backend "
-              f"{backend}{f' at {address}' if address else ''}, {workers}, cache {cache or 'off'}", flush=True)
-        done = 0
+        done, used = 0, {}
+
+        def header(workers: int) -> None:  # once the backend is up: the number of solves it runs at once
+            used["workers"] = workers
+            cpus = " (one per CPU of the Ray instance, at most one per scenario)" if use_ray else ""
+            print(f"suite {suite.name} (version {suite.version}): {len(entries)} scenario(s), {args.scheme}, backend "
+                  f"{backend}{f' at {address}' if address else ''}, {workers} solve(s) at once{cpus}; {reuse}",
+                  flush=True)
 
         def write(sid: str, outcome: Outcome) -> None:
             nonlocal done
@@ -161,7 +180,7 @@ def suite_main(args: argparse.Namespace) -> int:
             path = tmp / f"{sid}.json"
             earlier = None if outcome["status"] == "ok" else _earlier_result(out, sid, keys[sid])
             if earlier is not None:  # never replace a good result of the same inputs with a failure
-                outcome.update(status="ok", result=earlier.to_dict(), cached=True,
+                outcome.update(status="ok", result=earlier.to_dict(), source="earlier", cached=True,
                                message=f"kept the earlier result in {out}: this run's solve failed "
                                        f"({outcome['status']}: {outcome['message']})")
             if outcome["status"] == "ok":
@@ -175,11 +194,12 @@ def suite_main(args: argparse.Namespace) -> int:
 
         start = time.perf_counter()
         outcomes = solve_many([(sid, e.scenario, settings) for sid, e in entries.items()], jobs=args.jobs,
-                              use_ray=use_ray, ray_address=address, use_cache=not args.no_cache, on_done=write)
+                              use_ray=use_ray, ray_address=address, use_cache=not args.no_cache, on_done=write,
+                              on_start=header)
         wall = time.perf_counter() - start
         rows = {sid: index_row(outcome) for sid, outcome in outcomes.items()}
         index = {"suite": suite.name, "version": suite.version, "backend": backend, "ray_address": address,
-                 "jobs": args.jobs, "settings": settings.to_dict(), "cache": cache, "wall_s": wall, "scenarios": rows}
+                 "jobs": args.jobs, "workers": used.get("workers"), "settings": settings.to_dict(), "cache": cache, "wall_s": wall, "scenarios": rows}
         atomic_write_text(tmp / INDEX, json.dumps(index, indent=1, allow_nan=False) + "\n")
     bad = {sid: "infeasible" if row["status"] == "ok" else row["status"]
            for sid, row in rows.items() if not (row["status"] == "ok" and row["feasible"])}
@@ -204,7 +224,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="a shipped suite's name, or a folder (suite.json or scenario JSONs)")
     p.add_argument("--out", type=path_arg, required=True, metavar="DIR", help="output folder (not the suite's own)")
     p.add_argument("--jobs", type=positive_int_arg, default=1, metavar="N",
-                   help="worker processes (default: 1, in this process); with --ray: a local Ray instance's CPUs")
+                   help="worker processes (default: 1, in this process); with --ray: the CPUs of the local Ray "
+                        "instance (default: all of this machine's); the header says how many solves run at once")
     p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run the solves as Ray tasks: on a local Ray instance, or on the cluster at ADDRESS")
     _add_settings(p)

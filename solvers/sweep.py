@@ -8,13 +8,20 @@ sweep. The outcome of a task is a dict:
 * ``status``: ``"ok"`` (``result`` holds ``SolveResult.to_dict()``), ``"solver_error"`` (the solver
   refused the scenario, e.g. no feasible starting plan; ``message`` says why) or ``"error"`` (anything
   else, a dead worker included; ``message`` and, where known, ``traceback``);
+* ``wall_s``: seconds the task took where it ran (absent for a dead worker);
+* ``source`` (``"ok"`` only): where the result came from: ``"solved"`` (solved by this task), ``"cache"`` (the
+  on-disk result cache, :func:`~solvers.result.default_cache_dir`) or ``"shipped"`` (the result shipped with a
+  suite, :mod:`solvers.shipped`); see :attr:`~solvers.result.SolveResult.source`;
+* ``cached`` (``"ok"`` only): whether the result was reused rather than solved (``source`` is not ``"solved"``).
 
 A worker that dies never takes other tasks with it: the process pool is replaced and the tasks it had
 not finished run again, each task it was solving alone (``_run_pool``), so only a task that kills its
 own worker ends as a dead worker's ``"error"``. Ray retries a task whose worker died itself (its
 ``max_retries``, 3 by default) before reporting it.
-* ``wall_s``: seconds the solve took where it ran (absent for a dead worker);
-* ``cached``: whether the result came from the cache (``"ok"`` only).
+
+``on_start`` (optional) is called once, before the first task runs, with the number of solves that run at once
+(1 serially; the worker processes, at most one per task; on Ray, the CPUs of the Ray instance or cluster, at most
+one per task), which is what a caller prints as its job count.
 
 Every backend runs the same :func:`solve_job` on the same inputs, so their results are the same.
 Ray is an optional dependency (``pip install -e '.[ray]'``), imported only when asked for.
@@ -40,7 +47,7 @@ from uav_secure_env.cluster import start_ray
 from .bcd import SolverError, SolverSettings
 from .result import default_cache_dir, solve
 
-__all__ = ["Outcome", "OnDone", "Task", "backend_name", "solve_job", "solve_many"]
+__all__ = ["Outcome", "OnDone", "OnStart", "Task", "backend_name", "solve_job", "solve_many"]
 
 #: One unit of a sweep: an id (unique in the sweep), the scenario and the solver settings.
 Task = tuple[str, Scenario, SolverSettings]
@@ -48,6 +55,8 @@ Task = tuple[str, Scenario, SolverSettings]
 Outcome = dict[str, Any]
 #: Called in the calling process as each task finishes, with its id and outcome.
 OnDone = Callable[[str, Outcome], None]
+#: Called in the calling process once, before the first task runs, with the number of solves that run at once.
+OnStart = Callable[[int], None]
 
 #: Most worker processes (or local Ray CPUs) a sweep starts on this machine.
 MAX_JOBS = 4 * (os.cpu_count() or 1)
@@ -68,7 +77,8 @@ def solve_job(scenario: Scenario, settings: SolverSettings, use_cache: bool, cac
         return {"status": "error", "message": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(limit=3), "wall_s": time.perf_counter() - start}
     wall = time.perf_counter() - start
-    return {"status": "ok", "result": result.to_dict(), "wall_s": wall, "cached": result.source != "solved"}
+    return {"status": "ok", "result": result.to_dict(), "wall_s": wall, "source": result.source,
+            "cached": result.source != "solved"}
 
 
 def backend_name(jobs: int, use_ray: bool, n_tasks: int) -> str:
@@ -80,7 +90,7 @@ def backend_name(jobs: int, use_ray: bool, n_tasks: int) -> str:
 
 def solve_many(tasks: Sequence[Task], *, jobs: int = 1, use_ray: bool = False, ray_address: str | None = None,
                use_cache: bool = True, cache_dir: str | os.PathLike | None = None,
-               on_done: OnDone | None = None) -> dict[str, Outcome]:
+               on_done: OnDone | None = None, on_start: OnStart | None = None) -> dict[str, Outcome]:
     """Solve every task and return its outcome by task id, in the order of ``tasks``.
 
     Backends (see :func:`backend_name`): with ``use_ray``, Ray tasks of one CPU each, on the cluster
@@ -89,8 +99,10 @@ def solve_many(tasks: Sequence[Task], *, jobs: int = 1, use_ray: bool = False, r
     used as it is and left running. Otherwise, with ``jobs > 1`` (and more than one task), ``jobs``
     spawned worker processes (at most one per task); else this process, one task after the other.
     Workers run one BLAS/OpenMP thread each. ``use_cache`` and ``cache_dir`` (default:
-    :func:`~solvers.result.default_cache_dir`) go to :func:`~solvers.result.solve`; on a Ray cluster,
-    each node needs this package installed and uses the cache folder at that path on its own disk.
+    :func:`~solvers.result.default_cache_dir`) go to :func:`~solvers.result.solve` (``use_cache=False``: every task
+    solves, reading neither the cache nor the shipped suite results, and nothing is cached); on a Ray cluster,
+    each node needs this package installed and uses the cache folder at that path on its own disk. ``on_start``
+    gets the number of solves that run at once, once the backend is up (Ray's CPUs are known only then).
 
     Raises ValueError for duplicate task ids, ``jobs`` below 1 or above :data:`MAX_JOBS` (but for a Ray cluster, whose
     CPUs are its own), or ``use_ray`` without Ray installed.
@@ -111,12 +123,18 @@ def solve_many(tasks: Sequence[Task], *, jobs: int = 1, use_ray: bool = False, r
         if on_done is not None:
             on_done(tid, outcome)
 
+    def started(workers: int) -> None:
+        if on_start is not None:
+            on_start(workers)
+
     backend = backend_name(jobs, use_ray, len(tasks))
     if backend == "ray":
-        _run_ray(tasks, jobs, ray_address, use_cache, cache, finish)
+        _run_ray(tasks, jobs, ray_address, use_cache, cache, finish, started)
     elif backend == "processes":
+        started(min(jobs, len(tasks)))
         _run_pool(tasks, jobs, use_cache, cache, finish)
     else:
+        started(1)
         for tid, scenario, settings in tasks:
             finish(tid, solve_job(scenario, settings, use_cache, cache))
     return {tid: outcomes[tid] for tid in ids}
@@ -225,13 +243,22 @@ def _marked_job(mark: str, job: Callable[..., Outcome], scenario: Scenario, sett
         Path(mark).unlink(missing_ok=True)
 
 
+def ray_workers(n_tasks: int) -> int:
+    """How many one-CPU Ray tasks the connected Ray instance or cluster runs at once, for ``n_tasks`` tasks: its
+    CPUs (at least 1), at most ``n_tasks``."""
+    import ray
+
+    return max(min(int(ray.cluster_resources().get("CPU", 1)), n_tasks), 1)
+
+
 def _run_ray(tasks: Sequence[Task], jobs: int, address: str | None, use_cache: bool, cache: str,
-             finish: Callable[[str, Outcome], None]) -> None:
+             finish: Callable[[str, Outcome], None], on_start: OnStart = lambda workers: None) -> None:
     """Solve ``tasks`` as Ray tasks of one CPU each, calling ``finish`` as each one ends (see solve_many)."""
     started = start_ray(address, jobs if jobs > 1 else None)  # one line, never a hang, where Ray cannot connect
     import ray
 
     try:
+        on_start(ray_workers(len(tasks)))
         remote = ray.remote(num_cpus=1, runtime_env={"env_vars": _ONE_THREAD})(solve_job)
         pending = {remote.remote(scenario, settings, use_cache, cache): tid for tid, scenario, settings in tasks}
         while pending:

@@ -317,7 +317,7 @@ def test_sac_trains_saves_and_reloads(small, tmp_path):
                        "--total-timesteps", "2400", "--n-envs", "2", "--eval-freq", "1200",
                        "--checkpoint-freq", "1200", "--seed", "1"])
     assert code == 0
-    agent = TrainedAgent.load(tmp_path / "run" / "final")
+    agent = TrainedAgent.load(tmp_path / "run" / "final", trust_pickle=True)  # the SB3 model, its counters
     assert agent.settings["algo"] == "sac" and agent.model.num_timesteps == 2400
     assert agent.model._n_updates > 0  # SAC updated its networks after learning_starts
     obs = np.zeros(agent.model.observation_space.shape, dtype=np.float32)

@@ -34,7 +34,7 @@ def rollout(env, policy=None, seed=0, rng=None):
 
 def test_make_and_spaces():
     env = gym.make("DualUAVSecure-v0")
-    assert env.spec.max_episode_steps >= 1000
+    assert env.spec.max_episode_steps is None  # the environment ends every episode itself (tests/test_conventions.py)
     assert env.action_space.shape == (13,) and env.action_space.dtype == np.float32
     assert env.observation_space.shape == (33,) and env.observation_space.dtype == np.float32
     assert np.all(np.isfinite(env.observation_space.low)) and np.all(np.isfinite(env.observation_space.high))

@@ -76,6 +76,7 @@ def _train_and_check_accounting(scenario, path, monkeypatch, mode, num_steps, up
     n = scenario.n_slots
     length = max_episode_steps or n
     steps = num_steps or n + (mode == "next-step")  # the example's default: one episode per rollout
+    kwargs.setdefault("grade_on", ())  # the benchmark's grade: its own test below
     args = ppo.Args(scenario=str(path), autoreset_mode=mode, num_envs=num_envs, num_steps=num_steps,
                     total_timesteps=num_envs * steps * updates, seed=0, **kwargs)
     original, wrapped = ppo.make_env, {}
@@ -135,6 +136,35 @@ def test_episodes_across_rollouts_are_counted_once(small, tmp_path, monkeypatch,
     curve = _train_and_check_accounting(small, tmp_path / "small.json", monkeypatch, mode, 7, 10, 4,
                                         max_episode_steps, update_epochs=1)
     assert 0 < len(curve) < 10  # updates without a finished episode log nothing
+
+
+def test_the_run_ends_with_its_grade_and_saves_an_agent_evaluate_grades(small, tmp_path, capsys):
+    """After training: one grade line on the scenario it trained on (val, of another K, skipped with a note), and
+    the saved weights-only folder acts as the trained actor (the same torch layers, the same normalisation)."""
+    from agents.agent import TrainedAgent
+
+    small.save(tmp_path / "small.json")
+    args = ppo.Args(scenario=str(tmp_path / "small.json"), num_envs=8, total_timesteps=8 * 16 * 2, norm_obs=True,
+                    grade_on=("scenario", "val"), save_agent=str(tmp_path / "agent"))
+    log: dict = {}
+    ppo.train(args, log)
+    out = capsys.readouterr().out
+    assert "grade: cleanrl-ppo on one scenario: feasible " in out and "grade on val: skipped" in out
+    assert list(log["grades"]) == ["scenario"]
+    agent = TrainedAgent.load(tmp_path / "agent")
+    assert agent.settings["source"] == "examples/cleanrl_ppo.py" and agent.scenario == small
+    from uav_secure_env.benchmark import grade
+
+    again = grade(agent, small, name="cleanrl-ppo")  # the folder, as evaluate.py reads it, grades as the run did
+    assert again.summary == log["grades"]["scenario"].summary
+
+
+def test_a_bad_scenario_path_is_one_line(tmp_path):
+    import subprocess
+
+    proc = subprocess.run([sys.executable, str(_PATH), "--scenario", str(tmp_path / "nowhere.json")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "nowhere.json" in proc.stderr, proc.stderr
 
 
 def test_command_line_parses_into_args():

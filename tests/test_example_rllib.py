@@ -133,7 +133,8 @@ def test_rllib_ppo_example_learns_on_the_small_scenario(rllib_venv, small, tmp_p
     path = tmp_path / "small.json"
     small.save(path)
     cmd = [str(_bin(rllib_venv) / "python"), str(REPO / "examples" / "rllib_ppo.py"), "--scenario", str(path),
-           "--iterations", str(ITERATIONS), "--num-env-runners", "1"]
+           "--iterations", str(ITERATIONS), "--num-env-runners", "1", "--grade-on", "scenario", "val",
+           "--save-agent", str(tmp_path / "agent")]
     out = _run(cmd, rllib_venv, timeout=900, cwd=tmp_path).stdout
     print(out)
     rows = [(int(i), float(r), int(s), int(t)) for i, r, s, t in _ITER.findall(out)]
@@ -152,6 +153,9 @@ def test_rllib_ppo_example_learns_on_the_small_scenario(rllib_venv, small, tmp_p
     assert math.isfinite(ret) and math.isfinite(asse) and asse > 0.0 and penalties >= 0.0
     assert ret == pytest.approx(asse - penalties, abs=1e-3)  # the return is the ASSE less the penalties
     assert ret > returns[0], f"the trained policy's deterministic return {ret} is not above the first iteration's"
+    # the benchmark's grade on the training scenario (val has another K), and a saved folder that acts as the module
+    assert "grade: rllib-ppo on one scenario: feasible " in out and "grade on val: skipped" in out, out
+    assert "saved the agent to " in out and (tmp_path / "agent" / "policy.safetensors").is_file()
 
 
 def test_environment_tests_pass_on_rllibs_gymnasium(rllib_venv, tmp_path):

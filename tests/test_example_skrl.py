@@ -48,13 +48,38 @@ def test_skrl_ppo_learns(history):
 
 
 def test_command_line_with_a_scenario_file(small, tmp_path, monkeypatch, capsys):
+    """The command line trains, grades on the scenario it trained on (val, of another K, is skipped with a note) and
+    saves a weights-only agent folder; a bad --scenario is one line."""
     path = tmp_path / "small.json"
     small.save(path)
     monkeypatch.setattr(sys, "argv", ["skrl_ppo.py", "--scenario", str(path), "--timesteps", "64",
-                                      "--num-envs", "4", "--seed", "3"])
+                                      "--num-envs", "4", "--seed", "3", "--grade-on", "scenario", "val",
+                                      "--save-agent", str(tmp_path / "agent")])
     import runpy
 
-    runpy.run_path(str(_PATH), run_name="__main__")
+    with pytest.raises(SystemExit) as exit_:
+        runpy.run_path(str(_PATH), run_name="__main__")
+    assert exit_.value.code == 0
     out = capsys.readouterr().out
     assert "16 slots, 4 environments, 64 steps" in out
     assert "update    1" in out and "deterministic return after training" in out
+    assert "grade: skrl-ppo on one scenario: feasible " in out and "grade on val: skipped" in out
+    assert (tmp_path / "agent" / "policy.safetensors").is_file()
+    monkeypatch.setattr(sys, "argv", ["skrl_ppo.py", "--scenario", str(tmp_path / "nowhere.json")])
+    with pytest.raises(SystemExit) as exit_:
+        runpy.run_path(str(_PATH), run_name="__main__")
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and "nowhere.json" in err
+
+
+def test_saved_agent_plays_the_skrl_policy(history, small, tmp_path):
+    """The saved folder (weights, log-std, the scaler rewritten for TrainedAgent.normalize) acts as skrl's
+    deterministic policy to float32 rounding, and is graded by the benchmark as that policy is."""
+    from agents.agent import TrainedAgent
+    from uav_secure_env.benchmark import skrl_policy
+
+    folder = skrl_ppo.save_skrl_agent(str(tmp_path / "agent"), history["agent"], small, history["steps"], 0)
+    agent, policy = TrainedAgent.load(folder), skrl_policy(history["agent"])
+    rng = np.random.default_rng(0)
+    for obs in rng.normal(scale=2.0, size=(20, agent.model.observation_space.shape[0])).astype(np.float32):
+        np.testing.assert_allclose(agent.predict(obs)[0], np.clip(policy(obs), -1, 1), atol=2e-5)

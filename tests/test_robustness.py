@@ -289,15 +289,27 @@ def _copy(folder: Path, dest: Path) -> Path:
     return dest
 
 
+def _pickle_only(folder):
+    """The folder without its weights-only files (SB3's model.zip alone, loaded with trust_pickle)."""
+    for name in ("policy.safetensors", "policy.json"):
+        (folder / name).unlink()
+    return folder
+
+
 @pytest.mark.parametrize("damage, message", [
-    (lambda f: (f / "model.zip").unlink(), "no model.zip"),
-    (lambda f: (f / "model.zip").write_bytes((f / "model.zip").read_bytes()[:3000]), "cannot load it as a PPO"),
-    (lambda f: (f / "model.zip").write_text("not a zip"), "cannot load it as a PPO"),
+    (lambda f: (_pickle_only(f) / "model.zip").unlink(), "no policy.safetensors with policy.json and no model.zip"),
+    (lambda f: (_pickle_only(f) / "model.zip").write_bytes((f / "model.zip").read_bytes()[:3000]),
+     "cannot load it as a PPO"),
+    (lambda f: (_pickle_only(f) / "model.zip").write_text("not a zip"), "cannot load it as a PPO"),
+    (lambda f: (f / "policy.safetensors").write_bytes((f / "policy.safetensors").read_bytes()[:3000]),
+     "policy.safetensors: cannot read it"),
+    (lambda f: (f / "policy.json").write_text("{"), "policy.json: not valid JSON"),
     (lambda f: (f / "settings.json").unlink(), "settings.json: cannot read"),
     (lambda f: (f / "settings.json").write_text('{"algo": "ppo"'), "settings.json: not valid JSON"),
     (lambda f: (f / "settings.json").write_text('["ppo"]'), "settings.json: expected a JSON object"),
     (lambda f: (f / "settings.json").write_text('{"algo": "dqn"}'), "settings.algo must be one of"),
-    (lambda f: (f / "settings.json").write_text('{"algo": "sac"}'), "cannot load it as a SAC model"),
+    (lambda f: (_pickle_only(f) / "settings.json").write_text('{"algo": "sac"}'), "cannot load it as a SAC model"),
+    (lambda f: (f / "settings.json").write_text('{"algo": "sac"}'), "a ppo policy, but settings.json says algo"),
     (lambda f: (f / "scenario.json").unlink(), "scenario.json: cannot read"),
     (lambda f: (f / "scenario.json").write_text("{"), "scenario.json: not valid JSON"),
     (lambda f: (f / "normalization.json").write_text("[1]"), "normalization.json: expected a JSON object"),
@@ -317,7 +329,7 @@ def test_damaged_agent_folders_are_agent_errors(agent_folder, tmp_path, damage, 
     folder = _copy(agent_folder[0], tmp_path / "agent")
     damage(folder)
     with pytest.raises(AgentError, match=message):
-        TrainedAgent.load(folder)
+        TrainedAgent.load(folder, trust_pickle=not (folder / "policy.json").exists())
 
 
 def test_agent_folder_for_another_k_is_named(agent_folder, tmp_path):
@@ -452,14 +464,14 @@ def test_cli_bad_inputs_are_one_line_errors(monkeypatch, capsys, tmp_path, scena
         _assert_one_line_error(code, err, "scenario")
     code, err = _cli(monkeypatch, capsys, evaluate.main, ["evaluate.py", "score", "--plan"])
     _assert_one_line_error(code, err, "--plan")
-    # an agent trained for K = 2 on the K = 4 default scenario; a damaged model.zip
+    # an agent trained for K = 2 on the K = 4 default scenario; damaged weights
     code, err = _cli(monkeypatch, capsys, evaluate.main, ["evaluate.py", str(agent_folder[0]), "heuristic",
                                                           "--out", str(tmp_path / "out")])
     _assert_one_line_error(code, err, "K = 2", "K = 4")
     damaged = _copy(agent_folder[0], tmp_path / "damaged")
-    (damaged / "model.zip").write_bytes(b"PK\x03\x04 truncated")
+    (damaged / "policy.safetensors").write_bytes(b"\x08\x00 truncated")
     code, err = _cli(monkeypatch, capsys, evaluate.main, ["evaluate.py", str(damaged), "--out", str(tmp_path / "o")])
-    _assert_one_line_error(code, err, "model.zip")
+    _assert_one_line_error(code, err, "policy.safetensors")
     code, err = _cli(monkeypatch, capsys, evaluate.main, ["evaluate.py", "heuristic", "--scenario", "a/s.json",
                                                           "--scenario", "b/s.json"])
     _assert_one_line_error(code, err, "--scenario")

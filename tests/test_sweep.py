@@ -60,12 +60,13 @@ def test_process_pool_writes_every_result_and_the_index(two) -> None:
     assert proc.returncode == 0, f"stdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
     assert "suite suite: 2/2 scenario(s) solved feasibly" in proc.stdout
     index = json.loads((out / "index.json").read_text())
-    assert index["backend"] == "processes" and index["jobs"] == 2 and index["cache"] is None
+    assert index["backend"] == "processes" and index["jobs"] == index["workers"] == 2 and index["cache"] is None
     assert index["suite"] == "suite" and index["version"] is None and index["wall_s"] > 0
     assert sorted(index["scenarios"]) == ["base", "gamma95"]
     for sid, row in index["scenarios"].items():
         result = SolveResult.load(out / f"{sid}.json")
         assert row["status"] == "ok" and row["feasible"] and row["message"] is None and not row["cached"]
+        assert row["source"] == "solved"  # FAST has --no-cache (--resolve)
         assert row["asse"] == result.asse and row["asse_exact"] == result.asse_exact
         assert row["iterations"] == result.iterations <= 3
         assert result.scenario == two["scenarios"][sid]
@@ -90,6 +91,8 @@ def test_ray_gives_the_same_asse_as_the_process_pool(two) -> None:
     ray_index = json.loads((out / "index.json").read_text())
     pool_index = json.loads((two["out"] / "index.json").read_text())
     assert ray_index["backend"] == "ray" and ray_index["ray_address"] is None
+    assert "backend ray, 2 solve(s) at once" in proc.stdout.splitlines()[0] and ray_index["workers"] == 2
+    assert all(", solved in " in line for line in proc.stdout.splitlines() if line.startswith("["))
     assert sorted(ray_index["scenarios"]) == sorted(pool_index["scenarios"])
     for sid, row in ray_index["scenarios"].items():
         pool = pool_index["scenarios"][sid]

@@ -131,7 +131,7 @@ def test_flags_reach_the_model_and_a_resumed_run_keeps_them(small, tmp_path):
     assert settings["env_config"]["energy_penalty"] == 20.0 and settings["config_file"] is None
     from agents import TrainedAgent
 
-    model = TrainedAgent.load(out / "final").model
+    model = TrainedAgent.load(out / "final", trust_pickle=True).model  # the whole SB3 model, hyperparameters too
     assert model.learning_rate == 1e-4 and model.n_epochs == 2
     assert [m.out_features for m in model.policy.mlp_extractor.policy_net if hasattr(m, "out_features")] == [32]
 

@@ -118,8 +118,12 @@ class DualUAVSecureEnv(gym.Env):
     ``randomizer``, every reset draws a new scenario (GD layout, E's track, P) from ``np_random``.
 
     ## Episode end
-    ``terminated`` after the N-th slot. There is no truncation inside the environment; the
-    registered ``max_episode_steps`` is only a safety net far above any N.
+    ``terminated`` (and ``truncated=False``) after the N-th slot: the end of the mission is a true
+    terminal state, with nothing to bootstrap from. The horizon is the scenario's N
+    (``env.unwrapped.scenario.n_slots``, 40 for Table III), which varies with the scenario, so the
+    registered spec has no ``max_episode_steps`` (``gym.make`` adds no ``TimeLimit``) and nothing in
+    the environment truncates. A time limit shorter than N (``gym.make(..., max_episode_steps=M)``)
+    truncates as usual.
 
     ## Arguments
     ``gymnasium.make("DualUAVSecure-v0", scenario=None, config=None, randomizer=None, render_mode=None)``

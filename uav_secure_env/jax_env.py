@@ -33,7 +33,8 @@ it; ``tests/test_jax_env.py`` checks 1e-9). Observations are float32 either way,
 ``DualUAVSecureJaxEnv(observation_dtype=None)`` keeps the computation's type.
 
 ``info`` holds the numpy environment's keys (``slot``, ``scheduled``, the reward's parts and the physics values), and
-gymnax's ``step`` adds ``terminated``, ``truncated`` and ``final_observation``.
+gymnax's ``step`` adds ``terminated``, ``truncated`` and ``final_observation``. An episode ends ``terminated`` (never
+``truncated``) after its N slots, as the numpy environment's; ``Params.max_steps_in_episode`` is N, the horizon.
 """
 
 from __future__ import annotations
@@ -204,6 +205,14 @@ class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
 
     def is_terminated(self, state: State, params: Params) -> jax.Array:
         return state.env.slot >= self.n_slots
+
+    def is_truncated(self, state: State, params: Params) -> jax.Array:
+        """gymnax's time limit, ``params.max_steps_in_episode`` (N by default: the horizon), except on the last slot:
+        the mission's end is a true terminal state, ``terminated`` and never ``truncated`` (gymnax's own test would
+        flag both there, and a learner that bootstraps on ``truncated`` alone would bootstrap from it), as the
+        numpy environments end it. A shorter limit truncates the episodes it cuts."""
+        return jnp.logical_and(state.time >= params.max_steps_in_episode,
+                               jnp.logical_not(self.is_terminated(state, params)))
 
     @property
     def name(self) -> str:

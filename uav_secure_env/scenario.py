@@ -54,7 +54,7 @@ class ScenarioError(ValueError):
 #: (the paper's is -105 dBW); beyond it a limit changes no plan and only overflows ratios to Gamma.
 MAX_GAMMA_W = 1e3
 
-#: Most slots a scenario may have (N = T / delta_t); the registered TimeLimit is far above any N.
+#: Most slots a scenario may have (N = T / delta_t); the environment ends every episode itself after its N slots.
 MAX_SLOTS = 100_000
 #: Most ground devices a scenario may have. The paper has K = 4 and sweeps no further than 8; an environment step,
 #: a plan and the solver's scheduling block all grow with K (the solver's as K * N), and K = 100,000 made a

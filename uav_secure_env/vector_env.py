@@ -62,8 +62,9 @@ class DualUAVSecureVectorEnv(VectorEnv):
     ## Arguments
     ``gymnasium.make_vec("DualUAVSecure-v0", num_envs=B, vectorization_mode="vector_entry_point",
     scenario=None, config=None, randomizer=None, autoreset_mode=AutoresetMode.NEXT_STEP)``.
-    ``max_episode_steps`` (set by the registry) truncates like the single environment's
-    ``TimeLimit``. A ``randomizer`` draws each environment's scenario at its reset from that
+    Every episode ends ``terminated`` after the scenario's N slots; the registry sets no
+    ``max_episode_steps``, and one given (``make_vec(..., max_episode_steps=M)``) truncates like the
+    single environment's ``TimeLimit``. A ``randomizer`` draws each environment's scenario at its reset from that
     environment's generator; it may change the GDs, E's track and P, which are per-environment
     arrays here, and nothing else. Episode plans and rendering are the single environment's job.
     """

@@ -1,0 +1,201 @@
+"""The leaderboard: every shipped agent and baseline on the held-out ``test`` suite, in one generated table.
+
+    python -m agents.leaderboard                          # re-grade every shipped agent and baseline, rewrite both
+    python -m agents.leaderboard add runs/mine/best       # add (or re-grade) one entry: a folder or a named policy
+    python -m agents.leaderboard add --policy my_module:make_policy --name mine --training "1M steps, CleanRL"
+
+writes ``docs/leaderboard.json`` (the entries, each with its summary) and ``docs/leaderboard.md`` (the table made
+from it). An entry is graded exactly as ``evaluate.py --suite test`` grades (the same report writer, one
+deterministic episode per scenario against its shipped BCD result): feasible plans, mean, IQM with its 95 %
+bootstrap interval over the scenarios, and worst % of BCD over the feasible plans (a grade only for a feasible plan),
+the median decision time per scenario (planning and every ``predict`` of the episode; BCD's is the time of the solve
+that made its shipped plan), and the training cost (environment steps; the wall time its training report gives,
+on the machine that trained it). ``add`` grades only the new entry and keeps the others as they are (the suite's
+version must match). Agent folders are read weights-only (``agents.weights``), so an entry's files never run code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import sys
+from pathlib import Path
+from typing import Any
+
+from uav_secure_env.cli import ArgumentParser, path_arg
+from uav_secure_env.scenario import atomic_write_text
+
+__all__ = ["LEADERBOARD_JSON", "LEADERBOARD_MD", "BASELINES", "grade_entries", "render", "main"]
+
+ROOT = Path(__file__).resolve().parents[1]
+LEADERBOARD_JSON = ROOT / "docs" / "leaderboard.json"
+LEADERBOARD_MD = ROOT / "docs" / "leaderboard.md"
+#: the baselines on the board beside the agents (BCD is the reference: 100 % by definition, shown for its time)
+BASELINES = ("bcd", "tour-climb", "tour", "heuristic", "random")
+SUITE = "test"
+
+
+def _training_cost(folder: Path | None, settings: dict | None) -> dict[str, Any]:
+    """Steps and wall time of an agent folder (an ensemble: its members together), from its settings and reports."""
+    if folder is None:
+        return {"steps": None, "wall_s": None, "text": "none (no training)"}
+    reports = sorted(folder.glob("training_report.md")) + sorted(folder.glob("*/training_report.md"))
+    wall = 0.0
+    for report in reports:
+        m = re.search(r"(\d+(?:\.\d+)?) (min|s) of training", report.read_text(encoding="utf-8"))
+        if m:
+            wall += float(m[1]) * (60 if m[2] == "min" else 1)
+    steps = (settings or {}).get("num_timesteps")
+    text = (f"{steps:,} steps" if isinstance(steps, int) else "steps unknown") + (
+        f", {wall / 60:.1f} min" if wall else "")
+    return {"steps": steps if isinstance(steps, int) else None, "wall_s": wall or None, "text": text}
+
+
+def grade_entries(specs, training: dict[str, dict], out: Path | None = None) -> dict[str, dict]:
+    """Grade policy specs on the test suite; each entry's summary, decision time and training cost."""
+    import tempfile
+
+    from uav_secure_env.suites import load_suite
+
+    from .report import summarize_policies, write_report
+
+    suite = load_suite(SUITE)
+    with tempfile.TemporaryDirectory() as tmp:
+        metrics = write_report(out or Path(tmp) / "report", suite.scenarios, specs, figures=False,
+                               inputs=suite.inputs())
+    summary = summarize_policies(metrics)
+    entries = {}
+    for spec in specs:
+        times = [d["policies"][spec.name]["decision_s"] for d in metrics.values()
+                 if d["policies"][spec.name]["status"] == "ok"]
+        entries[spec.name] = {"summary": summary[spec.name], "description": spec.description.replace(f"{ROOT}/", ""),
+                              "decision_s_median": statistics.median(times) if times else None,
+                              "training": training[spec.name], "suite": suite.name, "suite_version": suite.version}
+    return entries
+
+
+def _specs(names: list[str], references: list[str], trust_pickle: bool = False, label: str | None = None):
+    from .report import PolicySpec, distinct_names, resolve_policy
+
+    specs, training = [], {}
+    for name in names:
+        spec = resolve_policy(name, trust_pickle)
+        if label:
+            spec = PolicySpec(label, spec.build, spec.folder, spec.n_gds, spec.description)
+        specs.append(spec)
+    for ref in references:
+        from uav_secure_env.benchmark import CallablePolicy, as_policy, load_policy_reference
+
+        played = as_policy(load_policy_reference(ref), name=ref)
+        specs.append(PolicySpec(label or ref, lambda s, p=played: (p.bind(s) if isinstance(p, CallablePolicy) else p,
+                                                                   0.0), description=f"--policy {ref}"))
+    specs = distinct_names(specs)
+    for spec in specs:
+        settings = None
+        if spec.folder is not None:
+            from .ensemble import load_agent
+
+            settings = load_agent(spec.folder, trust_pickle).settings
+        training[spec.name] = _training_cost(spec.folder, settings)
+    return specs, training
+
+
+def render(board: dict[str, Any]) -> str:
+    """The Markdown table of a leaderboard JSON: more feasible plans first, then the higher score."""
+    pct = lambda v: "n/a" if v is None else f"{100 * v:.1f}"  # noqa: E731
+    entries = board["entries"]
+    order = sorted(entries, key=lambda n: (-entries[n]["summary"]["feasible"], -entries[n]["summary"]["score"]))
+    lines = ["# Leaderboard: the held-out `test` suite", "",
+             f"Generated by `python -m agents.leaderboard` from `leaderboard.json` (suite `{board['suite']}` version "
+             f"{board['suite_version']}, {board['scenarios']} scenarios; do not edit by hand). One deterministic "
+             "episode per scenario, graded by `score_plan` against the scenario's shipped BCD plan; a % of BCD only "
+             "for a feasible plan (mean, IQM with its 95 % percentile-bootstrap interval over the scenarios, worst). "
+             "Decision time: the median per scenario of planning plus every `predict` of the episode (BCD: its "
+             "solve). Training: environment steps and the wall time its training report gives (on the machine that "
+             "trained it). Add an entry with `python -m agents.leaderboard add FOLDER` or `add --policy "
+             "MODULE:NAME --name NAME`.", "",
+             "| rank | entry | feasible | mean % of BCD | IQM [95 % CI] | worst % (scenario) | decision time (s) "
+             "| training | what it is |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for rank, name in enumerate(order, 1):
+        e, m = entries[name], entries[name]["summary"]
+        ci = "" if m.get("iqm_ci") is None else f" [{pct(m['iqm_ci'][0])}, {pct(m['iqm_ci'][1])}]"
+        worst = "n/a" if m["worst"] is None else f"{pct(m['worst']['ratio'])} ({m['worst']['scenario']})"
+        decision = "n/a" if e["decision_s_median"] is None else f"{e['decision_s_median']:.3g}"
+        lines.append(f"| {rank} | {name} | {m['feasible']}/{m['scenarios']} | {pct(m['mean_ratio'])} | "
+                     f"{pct(m['iqm_ratio'])}{ci} | {worst} | {decision} | {e['training']['text']} | "
+                     f"{e['description'].replace('|', '/')} |")
+    info = board["provenance"]
+    lines += ["", f"Graded {info['date_utc']} from commit {info['commit']} on {info['machine']['cpu']} "
+              f"({info['machine']['logical_cpus']} logical CPUs); floats through torch or BLAS differ in their last "
+              "digits between machines."]
+    return "\n".join(lines) + "\n"
+
+
+def _write(board: dict[str, Any], json_path: Path, md_path: Path) -> None:
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(json_path, json.dumps(board, indent=2) + "\n")
+    atomic_write_text(md_path, render(board))
+
+
+def main(argv: list[str] | None = None) -> int:
+    from uav_secure_env.provenance import provenance
+    from uav_secure_env.suites import load_suite
+
+    parser = ArgumentParser(prog="python -m agents.leaderboard", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("command", nargs="?", choices=("build", "add"), default="build",
+                        help="build: re-grade every shipped agent and baseline; add: one more entry")
+    parser.add_argument("policies", nargs="*", metavar="POLICY", help="add: agent folders or named policies")
+    parser.add_argument("--policy", dest="references", action="append", default=[], metavar="MODULE:NAME",
+                        help="add: your own policy (as evaluate.py --policy)")
+    parser.add_argument("--name", help="add: the entry's name (one policy only)")
+    parser.add_argument("--training", help="add: the training cost in words (e.g. '1M steps, 2 min, CleanRL')")
+    parser.add_argument("--trust-pickle", action="store_true", help="load folders with only SB3's model.zip")
+    parser.add_argument("--json", type=path_arg, default=str(LEADERBOARD_JSON), help="the leaderboard JSON")
+    args = parser.parse_args(argv)
+    json_path = Path(args.json)
+    md_path = json_path.with_suffix(".md")
+    suite = load_suite(SUITE)
+    if args.command == "build":
+        if args.policies or args.references or args.name or args.training:
+            parser.error("build takes no policies: it grades the shipped agents and baselines (use add for more)")
+        import evaluate
+
+        specs, training = _specs(evaluate.shipped_agents() + list(BASELINES), [], args.trust_pickle)
+        board = {"suite": suite.name, "suite_version": suite.version, "scenarios": len(suite.entries),
+                 "entries": grade_entries(specs, training), "provenance": provenance()}
+    else:
+        given = len(args.policies) + len(args.references)
+        if given == 0:
+            parser.error("add: give an agent folder, a named policy or --policy MODULE:NAME")
+        if args.name and given != 1:
+            parser.error("--name: names one entry; give one policy")
+        if not json_path.is_file():
+            parser.error(f"--json {json_path}: no leaderboard yet; run `python -m agents.leaderboard` first")
+        board = json.loads(json_path.read_text(encoding="utf-8"))
+        if board.get("suite_version") != suite.version:
+            parser.error(f"{json_path}: graded on {SUITE} version {board.get('suite_version')}, the suite is now "
+                         f"version {suite.version}; rebuild it with `python -m agents.leaderboard`")
+        specs, training = _specs(args.policies, args.references, args.trust_pickle, args.name)
+        if args.training:
+            for name in training:
+                training[name] = {**training[name], "text": args.training}
+        board["entries"].update(grade_entries(specs, training))
+        board["provenance"] = provenance()
+    _write(board, json_path, md_path)
+    for name, e in board["entries"].items():
+        if any(s.name == name for s in specs):
+            from .report import summary_line
+
+            print(summary_line(name, e["summary"], SUITE))
+    print(f"wrote {json_path} and {md_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    from uav_secure_env.cli import run_cli
+
+    run_cli(lambda: main(sys.argv[1:]))
