@@ -36,8 +36,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from agents.report import NAMED_POLICIES
-from uav_secure_env import Plan, score_plan
+from uav_secure_env import Plan, baselines, score_plan
 from uav_secure_env.cli import ArgumentParser, load_scenario, path_arg, print_json, run_cli, seed_arg
 
 SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
@@ -81,7 +80,7 @@ def report_main(argv: list[str]) -> int:
     parser = ArgumentParser(prog="python evaluate.py", description=__doc__,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("policies", nargs="*", metavar="POLICY",
-                        help="agent or ensemble folder, or a named policy: " + ", ".join(NAMED_POLICIES))
+                        help="agent or ensemble folder, or a named policy: " + ", ".join(baselines.names()))
     parser.add_argument("--policy", dest="references", action="append", default=[], metavar="MODULE:NAME",
                         help="your own policy: MODULE:NAME or FILE.py:NAME, a callable observation -> action, an "
                         "object with predict(), or a function with no arguments returning one; repeat for several")

@@ -27,13 +27,20 @@ from typing import Any
 from uav_secure_env.cli import ArgumentParser, path_arg
 from uav_secure_env.scenario import atomic_write_text
 
-__all__ = ["LEADERBOARD_JSON", "LEADERBOARD_MD", "BASELINES", "grade_entries", "render", "main"]
+__all__ = ["LEADERBOARD_JSON", "LEADERBOARD_MD", "board_baselines", "grade_entries", "render", "main"]
 
 ROOT = Path(__file__).resolve().parents[1]
 LEADERBOARD_JSON = ROOT / "docs" / "leaderboard.json"
 LEADERBOARD_MD = ROOT / "docs" / "leaderboard.md"
-#: the baselines on the board beside the agents (BCD is the reference: 100 % by definition, shown for its time)
-BASELINES = ("bcd", "tour-climb", "tour", "heuristic", "random")
+
+
+def board_baselines() -> list[str]:
+    """The baselines on the board beside the agents: BCD (the reference: 100 % by definition, shown for its time) and
+    every registered baseline that plans without a solver (``uav_secure_env.baselines``; the solver's benchmarks
+    have no shipped results on ``test``)."""
+    from uav_secure_env import baselines
+
+    return ["bcd"] + [n for n in baselines.names() if not baselines.get(n).solver]
 SUITE = "test"
 
 
@@ -164,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("build takes no policies: it grades the shipped agents and baselines (use add for more)")
         import evaluate
 
-        specs, training = _specs(evaluate.shipped_agents() + list(BASELINES), [], args.trust_pickle)
+        specs, training = _specs(evaluate.shipped_agents() + board_baselines(), [], args.trust_pickle)
         board = {"suite": suite.name, "suite_version": suite.version, "scenarios": len(suite.entries),
                  "entries": grade_entries(specs, training), "provenance": provenance()}
     else:

@@ -28,8 +28,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from uav_secure_env import PlanPolicy, Scenario, straight_line_plan
-from uav_secure_env.policies import tour_plan
+from uav_secure_env import Scenario, baselines
 from uav_secure_env.provenance import provenance
 from uav_secure_env.outputs import written_whole
 from uav_secure_env.scenario import atomic_write_text
@@ -41,47 +40,9 @@ from .evaluation import Episode, SuiteGrade, play
 from .figures import save_figure, scenario_figures, suite_figure
 
 __all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies",
-           "summary_table", "ranked", "ranked_overall", "violations", "describe_violation", "SOLVER_POLICIES",
-           "NAMED_POLICIES", "NAMED_PREFIX", "POLICY_DESCRIPTIONS", "REPORT_FILES",
+           "summary_table", "ranked", "ranked_overall", "violations", "describe_violation", "NAMED_PREFIX",
+           "REPORT_FILES",
            "worst_violation_text", "summary_line", "metrics_csv", "summary_csv"]
-
-SOLVER_POLICIES = ("bcd", "fuoj", "ujnp", "uj2d")
-NAMED_POLICIES = SOLVER_POLICIES + ("heuristic", "tour", "tour-climb", "random")
-_SCHEME = {"bcd": "proposed", "fuoj": "fuoj", "ujnp": "ujnp", "uj2d": "uj2d"}
-
-#: what each named policy is (the report's "Policies" section; the README's table says the same)
-POLICY_DESCRIPTIONS = {
-    "bcd": "the paper's proposed scheme: BCD with SCA (Algorithm 1) over U's and J's 3D trajectories, the GDs' and "
-           "J's powers and the schedule; the reference of every % of BCD",
-    "fuoj": "the paper's Benchmark I: U's trajectory fixed (at the initial one), J's trajectory, all powers and the "
-            "schedule optimised by the same BCD",
-    "ujnp": "the paper's Benchmark II: both 3D trajectories and the schedule optimised, the powers fixed at their "
-            "averages P_K^ave and P_J^ave",
-    "uj2d": "the paper's Benchmark III: both UAVs at the minimum altitude H_min, their 2D trajectories, the powers "
-            "and the schedule optimised",
-    "heuristic": "straight lines from start to end at constant speed, the nearest GD scheduled, average powers "
-                 "reduced for the IT limit (straight_line_plan; no solver, ignores E)",
-    "tour": "the loitering GD tour (tour_plan: U visits and loiters at every GD, J cruises, the nearest GD "
-            "scheduled, IT-safe average powers; no solver), the base of the residual agents",
-    "tour-climb": "the loitering GD tour with U's altitude of best rate to the scheduled GD in each slot "
-                  "(tour_plan(climb=True): high where U is far from it, low above it, within V_z, the vertical "
-                  "budget and D_min; no solver), the base of the climbing residual agents",
-    "random": "uniform random actions (a floor)",
-}
-
-
-class RandomPolicy:
-    """Uniform random actions from a seeded generator (a floor for every other policy)."""
-
-    def __init__(self, scenario: Scenario, seed: int = 0):
-        from uav_secure_env.actions import action_size
-
-        self._rng = np.random.default_rng(seed)
-        self._size = action_size(scenario.n_gds)
-
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        return self._rng.uniform(-1.0, 1.0, self._size).astype(np.float32), state
-
 
 @dataclass(frozen=True)
 class PolicySpec:
@@ -99,50 +60,35 @@ NAMED_PREFIX = "named:"
 
 
 def resolve_policy(text: str, trust_pickle: bool = False) -> PolicySpec:
-    """``bcd``, ``fuoj``, ``ujnp``, ``uj2d``, ``heuristic`` (straight line), ``tour`` (the loitering GD tour of
-    :func:`~uav_secure_env.policies.tour_plan`), ``random``, or a saved agent folder.
+    """A baseline of the registry (:mod:`uav_secure_env.baselines`: ``bcd``, ``fuoj``, ``ujnp``, ``uj2d``,
+    ``heuristic``, ``tour``, ``tour-climb``, ``random`` and any registered since) or a saved agent folder.
 
     A folder is loaded from its weights-only files (:mod:`agents.weights`), SB3's ``model.zip`` only with
-    ``trust_pickle``. A path stays a path: text with a ``/`` (``./bcd``, ``runs/a/best``) is always a folder. A bare name that is
-    both a named policy and a folder here is an error that says how to write each (``./bcd``, ``named:bcd``).
+    ``trust_pickle``. A path stays a path: text with a ``/`` (``./bcd``, ``runs/a/best``) is always a folder. A bare
+    name that is both a baseline and a folder here is an error that says how to write each (``./bcd``,
+    ``named:bcd``).
     """
+    known = baselines.names()
     if text.startswith(NAMED_PREFIX):
         text = text[len(NAMED_PREFIX):]
-        if text not in NAMED_POLICIES:
-            raise ValueError(f"policy {NAMED_PREFIX}{text}: {text!r} is not one of {list(NAMED_POLICIES)}")
-    elif text in NAMED_POLICIES and Path(text).exists():
+        if text not in known:
+            raise ValueError(f"policy {NAMED_PREFIX}{text}: {text!r} is not one of {list(known)}")
+    elif text in known and Path(text).exists():
         raise ValueError(f"policy {text!r}: names both the policy {text} and the folder ./{text}; write ./{text} "
                          f"for the folder or {NAMED_PREFIX}{text} for the policy")
-    elif text not in NAMED_POLICIES:
+    elif text not in known:
         return _agent_spec(text, trust_pickle)
-    if text in SOLVER_POLICIES:
-        def build(scenario: Scenario, scheme=_SCHEME[text]):
-            from solvers import BCDPolicy, SolverSettings, solve
-
-            result = solve(scenario, SolverSettings(scheme=scheme))  # a suite's scenario: its shipped result
-            return BCDPolicy(result), float(result.timings["total_s"])
-
-        return PolicySpec(text, build, description=POLICY_DESCRIPTIONS[text])
-    if text == "heuristic":
-        return PolicySpec(text, lambda s: (PlanPolicy(s, straight_line_plan(s)), 0.0),
-                          description=POLICY_DESCRIPTIONS[text])
-    if text in ("tour", "tour-climb"):  # the loitering GD tours, built in milliseconds (the residual agents' bases)
-        def build_tour(scenario: Scenario, climb: bool = text == "tour-climb"):
-            start = time.perf_counter()
-            plan = tour_plan(scenario, climb=climb)
-            return PlanPolicy(scenario, plan), time.perf_counter() - start
-
-        return PolicySpec(text, build_tour, description=POLICY_DESCRIPTIONS[text])
-    return PolicySpec(text, lambda s: (RandomPolicy(s), 0.0), description=POLICY_DESCRIPTIONS[text])
+    baseline = baselines.get(text)
+    return PolicySpec(text, baseline.build, description=baseline.description)
 
 
 def _agent_spec(text: str, trust_pickle: bool = False) -> PolicySpec:
     """A saved agent folder as a policy, named after the folder (``ppo:best`` for a run's best/ or final/)."""
     folder = Path(text)
     if not folder.is_dir() and not is_partial_folder(folder):
-        raise ValueError(f"policy {text!r}: not a folder and not one of {list(NAMED_POLICIES)}")
+        raise ValueError(f"policy {text!r}: not a folder and not one of {list(baselines.names())}")
     agent = load_agent(folder, trust_pickle)
-    generic = folder.name in ("best", "final", "latest") or folder.name in NAMED_POLICIES  # never the reference's name
+    generic = folder.name in ("best", "final", "latest") or folder.name in baselines.names()  # never a baseline's name
     name = f"{agent.settings.get('algo', 'agent')}:{folder.name}" if generic else folder.name
 
     def build(scenario: Scenario, a=agent):

@@ -56,6 +56,27 @@ def test_a_callable_grades_as_the_agent_and_the_ratio_is_score_plan_over_bcd(gen
     assert json.loads((tmp_path / "a" / "summary.json").read_text())["general"]["feasible"] == 3
 
 
+def _untimed(metrics: dict) -> dict:
+    """metrics.json without the times, which differ between runs."""
+    timed = ("decision_s", "planning_s", "predict_s")
+    return {tag: {**d, "policies": {n: {k: v for k, v in m.items() if k not in timed} for n, m in d["policies"].items()}}
+            for tag, d in metrics.items()}
+
+
+def test_every_form_of_a_suite(tmp_path):
+    """A suite name, a loaded Suite, a folder of scenario JSONs, a Scenario and a dict grade the same plans."""
+    suite = load_suite("val")
+    policy = lambda obs: np.zeros(13)  # noqa: E731
+    by_name, by_object = grade(policy, "val"), grade(policy, suite)
+    assert _untimed(by_name.metrics) == _untimed(by_object.metrics) and by_name.suite == by_object.suite == "val"
+    Scenario.paper_default().save(tmp_path / "paper.json")
+    folder = grade(policy, tmp_path)
+    single = grade(policy, Scenario.paper_default())
+    assert _untimed(folder.metrics)["paper"] == _untimed(single.metrics)["default"]
+    with pytest.raises(ValueError, match="expected a suite name"):
+        grade(policy, 3)
+
+
 def test_infeasible_plans_get_no_grade_and_say_why():
     result = grade(lambda obs: np.zeros(13), Scenario.paper_default(), name="zeros")
     assert result.feasible == 0 and result.mean is None

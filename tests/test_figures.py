@@ -10,7 +10,7 @@ import uav_secure_env  # noqa: F401  (registers DualUAVSecure-v0)
 from agents import figures
 from agents.animation import animate, frame_caption
 from agents.evaluation import Episode, play
-from agents.report import RandomPolicy
+from uav_secure_env.baselines import RandomPolicy
 from uav_secure_env import Plan, PlanPolicy, score_plan, straight_line_plan
 from uav_secure_env.policies import tour_plan
 from uav_secure_env.rendering import SCENE_COLORS, draw_episode, e_band_polygon, frame_title

@@ -29,7 +29,7 @@ def test_the_shipped_board_is_current(built):
 
     shipped = json.loads(leaderboard.LEADERBOARD_JSON.read_text())
     fresh = json.loads(built.read_text())
-    names = {Path(p).name for p in evaluate.shipped_agents()} | set(leaderboard.BASELINES)
+    names = {Path(p).name for p in evaluate.shipped_agents()} | set(leaderboard.board_baselines())
     assert set(fresh["entries"]) == names and set(shipped["entries"]) == names
     assert shipped["suite_version"] == fresh["suite_version"] and shipped["scenarios"] == 64
     for name, entry in fresh["entries"].items():

@@ -21,7 +21,8 @@ A policy plays in ``config`` (an :class:`~uav_secure_env.EnvConfig`; default: th
 attribute where it has one, else the default configuration), one deterministic episode per scenario, and is graded
 as ``evaluate.py`` grades: by :func:`~uav_secure_env.score_plan` (the paper's metric) against each scenario's BCD plan
 (a suite's shipped result), a ratio only for a feasible plan. ``suite`` is a suite name (``paper``, ``val``,
-``test``), a folder of scenario JSONs, one :class:`~uav_secure_env.Scenario` or a dict of them. With ``out`` the
+``test``), a folder of scenario JSONs, a loaded :class:`~uav_secure_env.suites.Suite`, one
+:class:`~uav_secure_env.Scenario` or a dict of them. With ``out`` the
 report folder of ``evaluate.py`` is written there (``report.md``, ``metrics.json``/``.csv``,
 ``summary.json``/``.csv``, plans, figures with ``figures=True``). ``python evaluate.py --policy MODULE:NAME --suite
 test`` does the same from the command line.
@@ -220,11 +221,13 @@ def _scenarios(suite) -> tuple[str, dict[str, Scenario], dict]:
         if not suite or not all(isinstance(s, Scenario) for s in suite.values()):
             raise ValueError("suite: a dict must map scenario names to Scenario objects (at least one)")
         return f"{len(suite)} scenario(s)", dict(suite), {}
-    if not isinstance(suite, (str, os.PathLike)):
-        raise ValueError(f"suite: expected a suite name, a folder, a Scenario or a dict of them, got "
-                         f"{type(suite).__name__}")
-    from .suites import load_suite
+    from .suites import Suite, load_suite
 
+    if isinstance(suite, Suite):
+        return suite.name, suite.scenarios, suite.inputs()
+    if not isinstance(suite, (str, os.PathLike)):
+        raise ValueError(f"suite: expected a suite name, a folder, a Suite, a Scenario or a dict of scenarios, got "
+                         f"{type(suite).__name__}")
     loaded = load_suite(suite)
     return loaded.name, loaded.scenarios, loaded.inputs()
 

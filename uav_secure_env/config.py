@@ -9,15 +9,21 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 
-__all__ = ["EnvConfig", "GD_ORDERS", "RESIDUAL_BASES", "GdOrder", "ResidualBase", "gd_order"]
+__all__ = ["EnvConfig", "GD_ORDERS", "GdOrder", "ResidualBase", "gd_order"]
 
 #: The type of ``EnvConfig.gd_order`` and its values.
 GdOrder = Literal["scenario", "x"]
 GD_ORDERS = get_args(GdOrder)
-#: The type of ``EnvConfig.residual_to`` and its values.
-ResidualBase = Literal["none", "tour", "tour-climb"]
-RESIDUAL_BASES = get_args(ResidualBase)
-_CHOICES = {"gd_order": GD_ORDERS, "residual_to": RESIDUAL_BASES}
+#: The type of ``EnvConfig.residual_to``: ``"none"`` or the name of a residual base of the baseline registry
+#: (:func:`uav_secure_env.baselines.residual_bases`: ``tour``, ``tour-climb`` and any registered since).
+ResidualBase = str
+_CHOICES = {"gd_order": lambda: GD_ORDERS, "residual_to": lambda: ("none",) + _residual_bases()}
+
+
+def _residual_bases() -> tuple[str, ...]:
+    from .baselines import residual_bases
+
+    return residual_bases()
 
 
 def gd_order(gd_xy, order: str) -> list[int]:
@@ -63,7 +69,8 @@ class EnvConfig:
             do not depend on how a layout's GDs happen to be numbered, which a policy for many layouts
             would otherwise have to learn for each of the K! numberings. Plans always use the
             scenario's numbering.
-        residual_to: ``"none"``, ``"tour"`` or ``"tour-climb"``: the action is a correction to the loitering GD
+        residual_to: ``"none"`` or a residual base of the baseline registry (:mod:`uav_secure_env.baselines`:
+            ``"tour"``, ``"tour-climb"``): the action is a correction to that heuristic's plan, e.g. the loitering GD
             tour heuristic (:func:`~uav_secure_env.policies.tour_plan`, built at every reset in
             milliseconds; ``"tour-climb"`` with U's altitude from
             :func:`~uav_secure_env.policies.climb_altitudes`), residual policy learning. The velocities
@@ -86,8 +93,9 @@ class EnvConfig:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if f.name in _CHOICES:
-                if value not in _CHOICES[f.name]:
-                    raise ValueError(f"config.{f.name}: must be one of {list(_CHOICES[f.name])}, got {value!r}")
+                choices = _CHOICES[f.name]()
+                if value not in choices:
+                    raise ValueError(f"config.{f.name}: must be one of {list(choices)}, got {value!r}")
                 continue
             if f.type in ("bool", bool):
                 if not isinstance(value, (bool, np.bool_)):

@@ -16,7 +16,6 @@ import numpy as np
 from . import actions, budgets, physics
 from .config import EnvConfig, gd_order
 from .plan import tolerance
-from .policies import tour_plan
 from .scenario import Scenario
 from .xp import any_true, namespace, traced
 
@@ -198,7 +197,9 @@ def residual_base(scenario: Scenario, config: EnvConfig) -> ResidualBase | None:
     if config.residual_to == "none":
         return None
     s = scenario
-    plan = tour_plan(s, climb=config.residual_to == "tour-climb")
+    from . import baselines
+
+    plan = baselines.get(config.residual_to).plan(s)
     position = {k: i for i, k in enumerate(gd_order(s.gd_xy, config.gd_order))}
     position[-1] = s.n_gds
     fixed = np.zeros((s.n_slots, actions.action_size(s.n_gds)))
