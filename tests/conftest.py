@@ -25,6 +25,47 @@ settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
+#: The tests marked ``slow`` (``python -m pytest -m "not slow"`` runs the rest, for a quick check while developing):
+#: whole modules that train agents, build venvs or sweep the solver, and single tests of 5 s or more elsewhere
+#: (measured with ``--durations`` on the project's 2-core machine). One home: add a test here, not in its module.
+SLOW_MODULES = {"test_example_rllib", "test_example_skrl", "test_example_cleanrl", "test_seeds", "test_reproduce_paper",
+                "test_train_jax", "test_jax_ppo", "test_fresh_draws", "test_other_libraries", "test_agents",
+                "test_sweep", "test_leaderboard", "test_weights"}
+SLOW_TESTS = {"test_robustness.py::test_fuzz_random_and_extreme_actions",
+              "test_bad_input_round3.py::test_a_sweep_survives_a_killed_worker",
+              "test_bad_input_round3.py::test_only_the_scenario_that_kills_its_worker_fails",
+              "test_bad_input_round3.py::test_a_ray_address_where_nothing_answers_is_one_line_at_once",
+              "test_bad_input_round3.py::test_a_ray_address_that_answers_but_is_no_cluster_is_one_line_in_time",
+              "test_bad_input_round3.py::test_a_report_killed_part_way_leaves_the_earlier_one",
+              "test_bad_input_round3.py::test_an_unwritable_cache_costs_the_reuse_not_the_result",
+              "test_bad_input_round3.py::test_a_sweep_stopped_part_way_leaves_the_earlier_results",
+              "test_suites.py::test_evaluate_on_a_suite_uses_the_shipped_results",
+              "test_suites.py::test_a_failed_scenario_is_a_row_not_an_abort",
+              "test_benchmark.py::test_evaluate_policy_flag",
+              "test_train_cli.py::test_flags_reach_the_model_and_a_resumed_run_keeps_them",
+              "test_train_cli.py::test_help_lists_every_section_with_its_defaults",
+              "test_bad_input.py::test_a_non_finite_solver_flag_is_refused_before_the_solve",
+              "test_bad_input.py::test_an_output_that_would_overwrite_an_input_is_a_one_line_error",
+              "test_figures.py::test_record_video_writes_an_mp4",
+              "test_solver_phase1.py::test_several_starts_keep_the_best",
+              "test_conventions.py::test_the_longest_allowed_episode_ends_terminated_not_truncated"}
+
+
+def pytest_collection_modifyitems(config, items):
+    seen, files = set(), set()
+    for item in items:
+        module = item.path.stem
+        name = f"{item.path.name}::{item.originalname}"
+        seen.add(name)
+        files.add(item.path.name)
+        if module in SLOW_MODULES or name in SLOW_TESTS:
+            item.add_marker(pytest.mark.slow)
+    if not config.getoption("keyword"):  # a renamed slow test must not fall out of the list unnoticed
+        lost = sorted(t for t in SLOW_TESTS if t.split("::")[0] in files and t not in seen)
+        if lost:
+            raise pytest.UsageError(f"tests/conftest.py SLOW_TESTS names tests that do not exist: {lost}")
+
+
 @pytest.fixture(scope="session")
 def scenario() -> Scenario:
     return Scenario.paper_default()

@@ -550,3 +550,22 @@ def test_the_default_layout_of_runs_is_no_kind_of_output(small, tmp_path, monkey
     for out, kind in (("runs/demo", "demo"), ("runs/eval", "report"), ("runs/ppo-seed1", "training run"),
                       ("runs/bcd-test", "suite's solver results"), ("runs/ppo-seeds", "set of seeds")):
         assert claim_folder(out, kind) == Path(out)
+
+
+def test_a_bug_keeps_its_traceback_and_bad_input_stays_one_line(monkeypatch, capsys):
+    """run_cli: a plain ValueError from a library's Python code (a bug reaching numpy) is re-raised with its
+    traceback; one raised by the project's own checks is one line, exit 2; UAV_SECURE_ENV_TRACEBACK=1 keeps all."""
+    import numpy as np
+
+    from uav_secure_env import EnvConfig
+    from uav_secure_env.cli import run_cli
+
+    with pytest.raises(ValueError, match="must be non-negative"):
+        run_cli(lambda: np.linspace(0.0, 1.0, num=-1))
+    with pytest.raises(SystemExit) as exit_:
+        run_cli(lambda: EnvConfig(residual_to="nothing"))  # a plain ValueError of the project's own checks
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and "config.residual_to: must be one of" in err
+    monkeypatch.setenv("UAV_SECURE_ENV_TRACEBACK", "1")
+    with pytest.raises(ValueError):
+        run_cli(lambda: EnvConfig(residual_to="nothing"))

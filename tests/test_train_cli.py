@@ -63,7 +63,7 @@ def test_the_other_algorithms_flags_are_refused(argv, message):
     (["--ppo.gamma", "1.5"], ["ppo.gamma: must be in (0, 1], got 1.5"]),
     (["--ppo.net-arch"], ["ppo.net_arch: must be a non-empty list"]),
     (["--env.it-penalty", "-2"], ["it_penalty: must be >= 0"]),
-    (["--env.residual-to", "plan"], ["'plan'", "--env.residual-to", "('none', 'tour', 'tour-climb')"]),
+    (["--env.residual-to", "plan"], ["'plan'", "residual_to: must be one of", "['none', 'tour', 'tour-climb']"]),
 ])
 def test_bad_values_are_one_line_errors_naming_the_flag(argv, words, capsys):
     with pytest.raises(SystemExit) as exc:

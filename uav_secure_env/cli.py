@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import atexit
 import json
+import os
 import signal
 import sys
 import zipfile
+from pathlib import Path
 from typing import Any, Callable, NoReturn
 
 from .plan import PlanError
@@ -21,6 +23,25 @@ __all__ = ["load_scenario", "run_cli", "print_json", "ArgumentParser", "USER_ERR
 #: errors are ValueErrors; OSError covers FileNotFoundError, IsADirectoryError, NotADirectoryError,
 #: PermissionError and FileExistsError.
 USER_ERRORS = (ScenarioError, PlanError, ValueError, OSError, zipfile.BadZipFile)
+#: Set to 1 to keep the traceback of every error (a developer's switch; the one-line messages stay the default).
+TRACEBACK_ENV = "UAV_SECURE_ENV_TRACEBACK"
+#: The project's own code: a plain ValueError raised anywhere else (inside numpy's, cvxpy's or torch's Python code)
+#: is a bug reaching a library, not a message written for the user, and keeps its traceback.
+_PROJECT = tuple(str(Path(__file__).resolve().parents[1] / d) for d in
+                 ("uav_secure_env", "agents", "solvers", "examples", "scripts", "benchmarks", "evaluate.py", "train.py"))
+
+
+def _is_user_error(exc: BaseException) -> bool:
+    """Whether ``exc`` is bad input (one line) rather than a bug (traceback): every USER_ERRORS type, except a plain
+    ValueError (not a subclass such as JSON's or UTF-8's decoding errors) raised outside the project's own code."""
+    if os.environ.get(TRACEBACK_ENV) == "1" or not isinstance(exc, USER_ERRORS):
+        return False
+    if type(exc) is not ValueError:
+        return True
+    tb = exc.__traceback__
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb.tb_frame.f_code.co_filename.startswith(_PROJECT)
 
 
 def load_scenario(path: str | None) -> Scenario:
@@ -81,6 +102,9 @@ def _one_line(exc: BaseException) -> str:
 def run_cli(main: Callable[[], int | None]) -> None:
     """Run ``main``; a scenario, plan or input error becomes ``error: ...`` on stderr and exit code 2.
 
+    A plain ValueError raised outside the project's code (in a library's Python code: a bug that reached it) keeps
+    its traceback, as does every error with ``UAV_SECURE_ENV_TRACEBACK=1``.
+
     Ctrl-C (KeyboardInterrupt) ends with ``interrupted`` and exit code 130 instead of a traceback. Once ``main``
     has returned (its outputs written), Ctrl-C is ignored while the interpreter exits, so an interrupt there
     cannot print "Exception ignored in atexit callback" over a finished run.
@@ -91,6 +115,8 @@ def run_cli(main: Callable[[], int | None]) -> None:
         sys.stderr.close()
         raise SystemExit(0) from None
     except USER_ERRORS as exc:
+        if not _is_user_error(exc):  # a bug (or UAV_SECURE_ENV_TRACEBACK=1): the traceback, exit code 1
+            raise
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         raise SystemExit(2) from None
     except KeyboardInterrupt:
