@@ -102,21 +102,16 @@ def report_main(argv: list[str]) -> int:
                      "named score is ./score")
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
-    from agents.report import (PolicySpec, distinct_names, ranked, resolve_policy, slug, summary_line,
-                               worst_violation_text, write_report)
+    from agents.report import (distinct_names, ranked, resolve_policy, slug, summary_line, worst_violation_text,
+                               write_report)
 
     names = args.policies
     if not names and not args.references:  # every shipped agent and ensemble folder, and BCD
         names = shipped_agents() + ["bcd"]
-    specs = [resolve_policy(name, args.trust_pickle) for name in names]
-    if args.references:
-        from uav_secure_env.benchmark import CallablePolicy, as_policy, load_policy_reference
+    from uav_secure_env.benchmark import reference_spec
 
-        for ref in args.references:
-            played = as_policy(load_policy_reference(ref), name=ref)
-            specs.append(PolicySpec(ref, lambda s, p=played: (p.bind(s) if isinstance(p, CallablePolicy) else p, 0.0),
-                                    description=f"--policy {ref}"))
-    specs = distinct_names(specs)
+    specs = distinct_names([resolve_policy(name, args.trust_pickle) for name in names]
+                           + [reference_spec(ref) for ref in args.references])
     tags = [Path(p).stem for p in args.scenario or []]
     if len({slug(t) for t in tags}) != len(tags):  # the output folders and figures are named by the slug
         raise ValueError(f"--scenario: the report names each scenario's outputs by its file name (spaces and "

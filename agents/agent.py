@@ -24,7 +24,8 @@ from uav_secure_env.scenario import fsync_dir, read_json
 from .fast_policy import FastPolicy, UnsupportedPolicyError
 
 __all__ = ["TrainedAgent", "save_agent", "AgentError", "MODEL_FILE", "NORMALIZATION_FILE", "VECNORMALIZE_FILE",
-           "SCENARIO_FILE", "SETTINGS_FILE", "POLICY_WEIGHTS_FILE", "POLICY_SPEC_FILE", "has_weights", "is_partial_folder", "agent_source", "read_agent_folder", "load_model",
+           "SCENARIO_FILE", "SETTINGS_FILE", "POLICY_WEIGHTS_FILE", "POLICY_SPEC_FILE", "has_weights",
+           "is_partial_folder", "agent_source", "read_agent_folder", "load_model",
            "load_vec_normalize"]
 
 MODEL_FILE = "model.zip"

@@ -84,29 +84,17 @@ def grade_entries(specs, training: dict[str, dict], out: Path | None = None) -> 
 
 
 def _specs(names: list[str], references: list[str], trust_pickle: bool = False, label: str | None = None):
-    from .report import PolicySpec, distinct_names, resolve_policy
+    import dataclasses
 
-    specs, training = [], {}
-    for name in names:
-        spec = resolve_policy(name, trust_pickle)
-        if label:
-            spec = PolicySpec(label, spec.build, spec.folder, spec.n_gds, spec.description)
-        specs.append(spec)
-    for ref in references:
-        from uav_secure_env.benchmark import CallablePolicy, as_policy, load_policy_reference
+    from uav_secure_env.benchmark import reference_spec
 
-        played = as_policy(load_policy_reference(ref), name=ref)
-        specs.append(PolicySpec(label or ref, lambda s, p=played: (p.bind(s) if isinstance(p, CallablePolicy) else p,
-                                                                   0.0), description=f"--policy {ref}"))
-    specs = distinct_names(specs)
-    for spec in specs:
-        settings = None
-        if spec.folder is not None:
-            from .ensemble import load_agent
+    from .report import distinct_names, resolve_policy
 
-            settings = load_agent(spec.folder, trust_pickle).settings
-        training[spec.name] = _training_cost(spec.folder, settings)
-    return specs, training
+    specs = [resolve_policy(name, trust_pickle) for name in names]
+    if label:
+        specs = [dataclasses.replace(spec, name=label) for spec in specs]
+    specs = distinct_names(specs + [reference_spec(ref, label) for ref in references])
+    return specs, {spec.name: _training_cost(spec.folder, spec.settings) for spec in specs}
 
 
 def render(board: dict[str, Any]) -> str:

@@ -53,6 +53,7 @@ class PolicySpec:
     folder: Path | None = None
     n_gds: int | None = None  # the K an agent was trained for (None: any scenario)
     description: str = ""  # what the policy is (and for an agent, what it was trained on)
+    settings: dict[str, Any] | None = None  # an agent's settings (its settings.json; an ensemble's, summed steps)
 
 
 #: the prefix that names a policy where a folder of the same name exists (``named:bcd`` beside ``./bcd``)
@@ -97,7 +98,7 @@ def _agent_spec(text: str, trust_pickle: bool = False) -> PolicySpec:
                              f"{scenario.n_gds}; an agent plays only scenarios with its K")
         return a, 0.0
 
-    return PolicySpec(name, build, folder, agent.scenario.n_gds, _training(agent, folder))
+    return PolicySpec(name, build, folder, agent.scenario.n_gds, _training(agent, folder), agent.settings)
 
 
 def _training(agent: TrainedAgent | EnsembleAgent, folder: Path) -> str:

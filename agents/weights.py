@@ -57,10 +57,6 @@ _SETTINGS = {
 }
 
 
-def _error(message: str) -> AgentError:
-    return AgentError(message)
-
-
 def _policy_class(algo: str):
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.sac.policies import SACPolicy
@@ -93,8 +89,9 @@ def policy_spec(policy, algo: str) -> dict[str, Any]:
 
 
 def _check_net_arch(net_arch):
-    sizes = lambda v: isinstance(v, list) and all(isinstance(n, int) and not isinstance(n, bool) and 0 < n <= 4096  # noqa: E731
-                                                  for n in v)
+    def sizes(v) -> bool:
+        return isinstance(v, list) and all(isinstance(n, int) and not isinstance(n, bool) and 0 < n <= 4096 for n in v)
+
     if isinstance(net_arch, dict):
         if set(net_arch) - {"pi", "vf", "qf"} or not all(sizes(v) for v in net_arch.values()):
             raise ValueError(f"net_arch must map pi/vf/qf to lists of layer sizes in [1, 4096], got {net_arch!r}")
@@ -107,34 +104,34 @@ def _check_net_arch(net_arch):
 def _check_spec(spec, path) -> dict[str, Any]:
     """``policy.json``'s content, every key and type checked (an unknown key is an error, not ignored)."""
     if not isinstance(spec, dict):
-        raise _error(f"agent policy file {path}: expected a JSON object, got {type(spec).__name__}")
+        raise AgentError(f"agent policy file {path}: expected a JSON object, got {type(spec).__name__}")
     if spec.get("format") != FORMAT:
-        raise _error(f"agent policy file {path}: format must be {FORMAT!r}, got {spec.get('format')!r}")
+        raise AgentError(f"agent policy file {path}: format must be {FORMAT!r}, got {spec.get('format')!r}")
     algo = spec.get("algo")
     if algo not in _SETTINGS:
-        raise _error(f"agent policy file {path}: algo must be one of {sorted(_SETTINGS)}, got {algo!r}")
+        raise AgentError(f"agent policy file {path}: algo must be one of {sorted(_SETTINGS)}, got {algo!r}")
     if spec.get("policy_class") != _policy_class(algo).__name__:
-        raise _error(f"agent policy file {path}: policy_class must be {_policy_class(algo).__name__} for {algo}, got "
-                     f"{spec.get('policy_class')!r}")
+        raise AgentError(f"agent policy file {path}: policy_class must be {_policy_class(algo).__name__} for {algo}, "
+                         f"got {spec.get('policy_class')!r}")
     if spec.get("activation_fn") not in _ACTIVATIONS:
-        raise _error(f"agent policy file {path}: activation_fn must be one of {list(_ACTIVATIONS)}, got "
+        raise AgentError(f"agent policy file {path}: activation_fn must be one of {list(_ACTIVATIONS)}, got "
                      f"{spec.get('activation_fn')!r}")
     try:
         _check_net_arch(spec.get("net_arch"))
     except ValueError as exc:
-        raise _error(f"agent policy file {path}: {exc}") from None
+        raise AgentError(f"agent policy file {path}: {exc}") from None
     allowed = _SETTINGS[algo]
     for key, value in spec.items():
         if key in ("format", "algo", "policy_class", "activation_fn", "net_arch"):
             continue
         if key not in allowed:
-            raise _error(f"agent policy file {path}: unknown key {key!r} (allowed for {algo}: {sorted(allowed)})")
+            raise AgentError(f"agent policy file {path}: unknown key {key!r} (allowed for {algo}: {sorted(allowed)})")
         kind = allowed[key]
         ok = (isinstance(value, bool) if kind is bool else
               isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= 16 if kind is int else
               isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value))
         if not ok:
-            raise _error(f"agent policy file {path}: {key} must be a {kind.__name__}"
+            raise AgentError(f"agent policy file {path}: {key} must be a {kind.__name__}"
                          f"{' in [1, 16]' if kind is int else ''}, got {value!r}")
     return spec
 

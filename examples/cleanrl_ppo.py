@@ -300,25 +300,14 @@ def train(args: Args, log: dict | None = None) -> list[tuple[int, float]]:
 
 def grade_policy(agent: Agent, norm: dict | None, scenario, where) -> dict:
     """The deterministic policy graded against BCD on each of ``where`` (see ``Args.grade_on``), one line each."""
-    from uav_secure_env.benchmark import grade, torch_policy
-    from uav_secure_env.suites import load_suite
+    from uav_secure_env.benchmark import grade_where_it_plays, torch_policy
 
     def normalize(o: np.ndarray) -> np.ndarray:
         if norm is None:
             return o
         return np.clip((o - norm["mean"]) / np.sqrt(norm["var"] + norm["epsilon"]), -norm["clip_obs"], norm["clip_obs"])
 
-    policy = torch_policy(agent.actor_mean, normalize)
-    grades = {}
-    for name in where:
-        suite = scenario if name == "scenario" else load_suite(name)
-        k = {s.n_gds for s in suite.scenarios.values()} if name != "scenario" else {scenario.n_gds}
-        if k != {scenario.n_gds}:
-            print(f"grade on {name}: skipped (its scenarios have K = {sorted(k)} GDs, the policy {scenario.n_gds})")
-            continue
-        grades[name] = grade(policy, suite, name="cleanrl-ppo")
-        print(f"grade: {grades[name]}", flush=True)
-    return grades
+    return grade_where_it_plays(torch_policy(agent.actor_mean, normalize), scenario, where, name="cleanrl-ppo")
 
 
 if __name__ == "__main__":

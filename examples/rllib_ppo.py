@@ -92,19 +92,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def grade_module(module, scenario: Scenario, where) -> dict:
     """The deterministic policy graded against BCD on each of ``where``, one line each (another K: skipped)."""
-    from uav_secure_env.benchmark import grade, rllib_policy
-    from uav_secure_env.suites import load_suite
+    from uav_secure_env.benchmark import grade_where_it_plays, rllib_policy
 
-    policy, grades = rllib_policy(module), {}
-    for name in where:
-        suite = scenario if name == "scenario" else load_suite(name)
-        ks = {scenario.n_gds} if name == "scenario" else {s.n_gds for s in suite.scenarios.values()}
-        if ks != {scenario.n_gds}:
-            print(f"grade on {name}: skipped (its scenarios have K = {sorted(ks)} GDs, the policy {scenario.n_gds})")
-            continue
-        grades[name] = grade(policy, suite, name="rllib-ppo")
-        print(f"grade: {grades[name]}", flush=True)
-    return grades
+    return grade_where_it_plays(rllib_policy(module), scenario, where, name="rllib-ppo")
 
 
 def save_module(folder: str, module, scenario: Scenario, env_config: dict, steps: int, seed: int):

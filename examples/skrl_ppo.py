@@ -92,20 +92,9 @@ def deterministic_return(agent: PPO, scenario: Scenario, seed: int = 0) -> float
 def grade_agent(agent: PPO, scenario: Scenario, where=("scenario", "val"), verbose: bool = True) -> dict:
     """The deterministic policy graded against BCD on each of ``where`` (``scenario``: the one trained on; a suite
     name or folder), one line each; a suite of another K is skipped."""
-    from uav_secure_env.benchmark import grade, skrl_policy
-    from uav_secure_env.suites import load_suite
+    from uav_secure_env.benchmark import grade_where_it_plays, skrl_policy
 
-    policy, grades = skrl_policy(agent), {}
-    for name in where:
-        suite = scenario if name == "scenario" else load_suite(name)
-        ks = {scenario.n_gds} if name == "scenario" else {s.n_gds for s in suite.scenarios.values()}
-        if ks != {scenario.n_gds}:
-            print(f"grade on {name}: skipped (its scenarios have K = {sorted(ks)} GDs, the policy {scenario.n_gds})")
-            continue
-        grades[name] = grade(policy, suite, name="skrl-ppo")
-        if verbose:
-            print(f"grade: {grades[name]}", flush=True)
-    return grades
+    return grade_where_it_plays(skrl_policy(agent), scenario, where, name="skrl-ppo", verbose=verbose)
 
 
 def save_skrl_agent(folder: str, agent: PPO, scenario: Scenario, steps: int, seed: int):

@@ -18,7 +18,8 @@ after NAME|DIR); the header line says how many solves run at once (on Ray: its C
 of status, message, scenario and settings), then ``DIR/index.json`` (the suite, backend, jobs (as
 given), workers (solves at once), settings, cache (the folder, or null with ``--resolve``), total wall time and per
 id: status, asse, asse_exact, feasible, iterations, wall_s, source (``shipped``, ``cache``, ``solved``, or
-``earlier`` for a result kept from DIR), cached (not ``solved``), message). DIR is written whole (``uav_secure_env.outputs``): the results go into a hidden sibling
+``earlier`` for a result kept from DIR), cached (not ``solved``), message). DIR is written whole
+(``uav_secure_env.outputs``): the results go into a hidden sibling
 folder as each one finishes, which replaces DIR at the end, so a sweep that is stopped part-way leaves
 DIR as it was. A failed scenario never stops the others: a worker that dies is replaced and its
 scenario solved again alone (see ``solvers.sweep``), and where DIR held a good result of the same
@@ -199,7 +200,8 @@ def suite_main(args: argparse.Namespace) -> int:
         wall = time.perf_counter() - start
         rows = {sid: index_row(outcome) for sid, outcome in outcomes.items()}
         index = {"suite": suite.name, "version": suite.version, "backend": backend, "ray_address": address,
-                 "jobs": args.jobs, "workers": used.get("workers"), "settings": settings.to_dict(), "cache": cache, "wall_s": wall, "scenarios": rows}
+                 "jobs": args.jobs, "workers": used.get("workers"), "settings": settings.to_dict(), "cache": cache,
+                 "wall_s": wall, "scenarios": rows}
         atomic_write_text(tmp / INDEX, json.dumps(index, indent=1, allow_nan=False) + "\n")
     bad = {sid: "infeasible" if row["status"] == "ok" else row["status"]
            for sid, row in rows.items() if not (row["status"] == "ok" and row["feasible"])}

@@ -155,3 +155,20 @@ def test_evaluate_with_no_policy_lists_every_shipped_folder():
 
     shipped = [Path(p).name for p in evaluate.shipped_agents()]
     assert {"ppo", "sac", "ppo-general"} <= set(shipped)
+
+
+def test_grade_where_it_plays_skips_a_suite_of_another_k(small, tmp_path, capsys):
+    from uav_secure_env.benchmark import grade_where_it_plays
+
+    folder = tmp_path / "k2"
+    folder.mkdir()
+    small.save(folder / "small.json")  # K = 2: the K = 4 policy cannot play it
+    grades = grade_where_it_plays(lambda obs: np.zeros(13), Scenario.paper_default(), ["scenario", str(folder)],
+                                  name="zeros")
+    out = capsys.readouterr().out
+    assert list(grades) == ["scenario"] and grades["scenario"].feasible == 0
+    assert "grade: zeros on the paper's default scenario: feasible 0/1" in out
+    assert f"grade on {folder}: skipped (its scenarios have K = [2] GDs, the policy 4)" in out
+    assert grade_where_it_plays(lambda obs: np.zeros(13), Scenario.paper_default(), [str(folder)],
+                                verbose=False) == {}
+    assert capsys.readouterr().out == ""

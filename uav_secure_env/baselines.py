@@ -141,8 +141,8 @@ register("fuoj", "the paper's Benchmark I: U's trajectory fixed (at the initial 
          "the schedule optimised by the same BCD", build=_solver("fuoj"), solver=True)
 register("ujnp", "the paper's Benchmark II: both 3D trajectories and the schedule optimised, the powers fixed at their "
          "averages P_K^ave and P_J^ave", build=_solver("ujnp"), solver=True)
-register("uj2d", "the paper's Benchmark III: both UAVs at the minimum altitude H_min, their 2D trajectories, the powers "
-         "and the schedule optimised", build=_solver("uj2d"), solver=True)
+register("uj2d", "the paper's Benchmark III: both UAVs at the minimum altitude H_min, their 2D trajectories, the "
+         "powers and the schedule optimised", build=_solver("uj2d"), solver=True)
 register("heuristic", "straight lines from start to end at constant speed, the nearest GD scheduled, average powers "
          "reduced for the IT limit (straight_line_plan; no solver, ignores E)", plan=_straight_line)
 register("tour", "the loitering GD tour (tour_plan: U visits and loiters at every GD, J cruises, the nearest GD "

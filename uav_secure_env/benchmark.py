@@ -46,8 +46,8 @@ from .actions import action_size
 from .config import EnvConfig
 from .scenario import Scenario
 
-__all__ = ["Grade", "grade", "as_policy", "CallablePolicy", "torch_policy", "skrl_policy", "rllib_policy",
-           "load_policy_reference"]
+__all__ = ["Grade", "grade", "grade_where_it_plays", "as_policy", "policy_spec", "reference_spec", "CallablePolicy",
+           "torch_policy", "skrl_policy", "rllib_policy", "load_policy_reference"]
 
 
 class CallablePolicy:
@@ -232,27 +232,63 @@ def _scenarios(suite) -> tuple[str, dict[str, Scenario], dict]:
     return loaded.name, loaded.scenarios, loaded.inputs()
 
 
-def grade(policy, suite="test", *, name: str = "policy", out: str | os.PathLike | None = None,
-          config: EnvConfig | None = None, batched: bool = False, seed: int = 0, figures: bool = False) -> Grade:
-    """Play ``policy`` on every scenario of ``suite`` and grade it against BCD (see the module docstring)."""
-    from agents.report import PolicySpec, summarize_policies, write_report
+def policy_spec(policy, name: str, description: str, *, batched: bool = False, config: EnvConfig | None = None):
+    """``policy`` (any form :func:`as_policy` takes) as the report writer's ``agents.report.PolicySpec`` under
+    ``name``: what :func:`grade`, ``evaluate.py --policy`` and the leaderboard's ``add --policy`` report."""
+    from agents.report import PolicySpec
 
-    label, scenarios, inputs = _scenarios(suite)
     played = as_policy(policy, batched=batched, config=config, name=name)
-    if name == "bcd":
-        raise ValueError("name: 'bcd' is the reference's name in the report; give the policy another one")
 
     def build(scenario: Scenario):
         return (played.bind(scenario) if isinstance(played, CallablePolicy) else played), 0.0
 
-    spec = PolicySpec(name, build, description=f"a policy graded through uav_secure_env.benchmark.grade "
-                                               f"({type(policy).__name__})")
+    return PolicySpec(name, build, description=description)
+
+
+def reference_spec(text: str, name: str | None = None):
+    """The policy named by ``MODULE:NAME`` (:func:`load_policy_reference`) as a PolicySpec, named ``name`` or the
+    reference itself."""
+    return policy_spec(load_policy_reference(text), name or text, f"--policy {text}")
+
+
+def grade(policy, suite="test", *, name: str = "policy", out: str | os.PathLike | None = None,
+          config: EnvConfig | None = None, batched: bool = False, seed: int = 0, figures: bool = False) -> Grade:
+    """Play ``policy`` on every scenario of ``suite`` and grade it against BCD (see the module docstring)."""
+    from agents.report import summarize_policies, write_report
+
+    if name == "bcd":
+        raise ValueError("name: 'bcd' is the reference's name in the report; give the policy another one")
+    label, scenarios, inputs = _scenarios(suite)
+    spec = policy_spec(policy, name, f"a policy graded through uav_secure_env.benchmark.grade "
+                                     f"({type(policy).__name__})", batched=batched, config=config)
     if out is None:
         with tempfile.TemporaryDirectory() as tmp:
             metrics = write_report(Path(tmp) / "report", scenarios, [spec], seed=seed, figures=False, inputs=inputs)
     else:
         metrics = write_report(out, scenarios, [spec], seed=seed, figures=figures, inputs=inputs)
     return Grade(name, label, summarize_policies(metrics)[name], metrics, None if out is None else Path(out))
+
+
+def grade_where_it_plays(policy, trained_on: Scenario, where, *, name: str = "policy",
+                         config: EnvConfig | None = None, verbose: bool = True) -> dict[str, Grade]:
+    """Grade ``policy`` on each of ``where`` and print one line each unless not ``verbose`` (the examples' last step):
+    ``"scenario"`` is ``trained_on``, anything else a suite name or folder; a suite whose K is not ``trained_on``'s is
+    skipped with a note (the policy's observation has that K's size)."""
+    from .suites import load_suite
+
+    grades = {}
+    for target in where:
+        suite = trained_on if target == "scenario" else load_suite(target)
+        ks = {trained_on.n_gds} if target == "scenario" else {s.n_gds for s in suite.scenarios.values()}
+        if ks != {trained_on.n_gds}:
+            if verbose:
+                print(f"grade on {target}: skipped (its scenarios have K = {sorted(ks)} GDs, the policy "
+                      f"{trained_on.n_gds})")
+            continue
+        grades[target] = grade(policy, suite, name=name, config=config)
+        if verbose:
+            print(f"grade: {grades[target]}", flush=True)
+    return grades
 
 
 def load_policy_reference(text: str):

@@ -27,8 +27,9 @@ USER_ERRORS = (ScenarioError, PlanError, ValueError, OSError, zipfile.BadZipFile
 TRACEBACK_ENV = "UAV_SECURE_ENV_TRACEBACK"
 #: The project's own code: a plain ValueError raised anywhere else (inside numpy's, cvxpy's or torch's Python code)
 #: is a bug reaching a library, not a message written for the user, and keeps its traceback.
-_PROJECT = tuple(str(Path(__file__).resolve().parents[1] / d) for d in
-                 ("uav_secure_env", "agents", "solvers", "examples", "scripts", "benchmarks", "evaluate.py", "train.py"))
+_PROJECT = tuple(str(Path(__file__).resolve().parents[1] / d) for d in ("uav_secure_env", "agents", "solvers",
+                                                                        "examples", "scripts", "benchmarks",
+                                                                        "evaluate.py", "train.py"))
 
 
 def _is_user_error(exc: BaseException) -> bool:
