@@ -33,8 +33,8 @@ def _two_val(n=3):
 
 def test_a_callable_grades_as_the_agent_and_the_ratio_is_score_plan_over_bcd(general, tmp_path):
     """The ensemble as an object and as a bare function of the observation get the same grade; each ratio is
-    score_plan's ASSE of the played plan over the shipped BCD result's, recomputed here."""
-    from solvers import SolverSettings, solve
+    score_plan's ASSE of the played plan over BCD's shipped plan re-scored here (both sides in this run)."""
+    from solvers import BCDPolicy, SolverSettings, solve
 
     scenarios = _two_val()
     as_object = grade(general, scenarios, name="general", out=tmp_path / "a")
@@ -45,8 +45,8 @@ def test_a_callable_grades_as_the_agent_and_the_ratio_is_score_plan_over_bcd(gen
         from agents.evaluation import play
 
         plan = play(general, scenario).plan
-        bcd = solve(scenario, SolverSettings())
-        ratio = score_plan(scenario, plan).asse / bcd.asse
+        bcd = play(BCDPolicy(solve(scenario, SolverSettings())), scenario).score  # its plan re-scored here, not
+        ratio = score_plan(scenario, plan).asse / bcd.asse  # the ASSE recorded on the machine that shipped it
         assert as_object.metrics[tag]["policies"]["general"]["ratio_to_bcd"] == pytest.approx(ratio, rel=1e-9)
     assert "IQM" in str(as_object) and "feasible 3/3" in str(as_object)
     rows = list(csv.DictReader(open(tmp_path / "a" / "metrics.csv")))
