@@ -41,8 +41,12 @@ def _versions() -> dict[str, str]:
 
 
 def cache_key(scenario: Scenario, settings: SolverSettings, start_plan: Plan | None = None) -> str:
-    """SHA-256 of the scenario, the settings, the caller's starting plan (if any) and the solver revision."""
-    inputs = {"scenario": scenario.to_dict(), "settings": settings.to_dict(), "revision": SOLVER_REVISION}
+    """SHA-256 of the scenario, the settings, the caller's starting plan (if any) and the solver revision.
+
+    The scenario enters as :meth:`~uav_secure_env.Scenario.canonical_dict` (its version-1 form, a later parameter
+    only where it is not at its default), so the key of a scenario does not change when the scenario file format
+    grows, and shipped and cached results stay found."""
+    inputs = {"scenario": scenario.canonical_dict(), "settings": settings.to_dict(), "revision": SOLVER_REVISION}
     if start_plan is not None:
         inputs["start_plan"] = start_plan.to_dict()
     payload = json.dumps(inputs, sort_keys=True)

@@ -4,7 +4,8 @@
 :class:`~solvers.result.SolveResult` JSON per solved scenario, a failure record (``status``,
 ``message``, ``scenario``, ``settings``, ``cache_key``) per scenario the solver refused. A file whose
 recorded cache key is not the one this solver revision computes (an older revision's) answers
-nothing. :func:`shipped_result` answers a ``(scenario, settings)`` pair from them when the cache key
+nothing, and so does one that cannot be read; :func:`shipped_index` reports both on stderr.
+:func:`shipped_result` answers a ``(scenario, settings)`` pair from them when the cache key
 matches (same scenario, same settings, same ``SOLVER_REVISION``), so evaluating on a suite does not
 re-solve.
 
@@ -16,6 +17,7 @@ bit) and it must be feasible; a result that fails either check is ignored (the c
 from __future__ import annotations
 
 import json
+import logging
 from functools import lru_cache
 from pathlib import Path
 
@@ -27,27 +29,43 @@ from .result import SolveResult, cache_key
 
 __all__ = ["RESCORE_REL", "shipped_result", "shipped_index", "rescore_matches"]
 
+_log = logging.getLogger(__name__)
+
 #: Relative tolerance of a shipped result's re-scored ASSE against the recorded one (across machines).
 RESCORE_REL = 1e-9
 
 
-@lru_cache(maxsize=1)
-def shipped_index() -> dict[str, Path]:
-    """Every shipped result file by its cache key (results of an older solver revision have other keys)."""
+@lru_cache(maxsize=4)
+def shipped_index(root: Path = SUITES_DIR) -> dict[str, Path]:
+    """Every shipped result file under ``root`` (``<suite>/bcd/*.json``) by its cache key.
+
+    A file that cannot be read (damaged, not a result, settings this revision does not know) answers nothing and is
+    reported in one line naming it and why on this module's logger; results recorded under other cache keys (by
+    another solver revision) answer nothing either and are reported in one line for all of them.
+    """
     index: dict[str, Path] = {}
-    for path in sorted(SUITES_DIR.glob("*/bcd/*.json")):
+    stale: list[Path] = []
+    for path in sorted(root.glob("*/bcd/*.json")):
         if path.name == "index.json":
             continue
         try:
             data = json.loads(path.read_text())
-            scenario = Scenario.from_dict(data["scenario"])
+            scenario = Scenario.from_dict(data["scenario"], source=path)
             settings = {**data["settings"], "solvers": tuple(data["settings"]["solvers"]),
                         "starts": tuple(data["settings"]["starts"])}
             key = cache_key(scenario, SolverSettings(**settings))
-        except (OSError, ValueError, KeyError, TypeError):
-            continue  # not a result (or a damaged file, or older settings): it answers nothing
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            _log.warning("shipped result %s: cannot be read (%s); it answers nothing", path,
+                         f"no key {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}")
+            continue
         if data.get("cache_key") == key:  # recorded by this solver revision
             index[key] = path
+        else:
+            stale.append(path)
+    if stale:
+        _log.warning("%d shipped results (the first: %s) were recorded under other cache keys (another solver "
+                     "revision); they answer nothing until re-solved with `python -m solvers suite NAME --out "
+                     "uav_secure_env/suites/NAME/bcd`", len(stale), stale[0])
     return index
 
 

@@ -174,8 +174,8 @@ def test_bad_actions_are_value_errors_and_change_nothing(scenario, action, match
     ({"noise_power_w": 1e-320}, "scenario.noise_power_w: must be large enough"),
     ({"h_min_m": 1e-300}, "scenario.noise_power_w: must be large enough"),
     ({"gamma_w": 1e-320, "pu_xy_m": (-150.0, 50.001)}, "scenario.gamma_w: must be large enough"),
-    ({"u_tip_speed_mps": 1e-200}, "scenario.u_tip_speed_mps: must be a value for which U's rotor"),
-    ({"j_induced_velocity_mps": 1e-200}, "scenario.j_induced_velocity_mps: must be a value for which J's rotor"),
+    ({"u_tip_speed_mps": 1e-200}, "scenario.u_rotor.tip_speed_mps: must be a value for which U's rotor"),
+    ({"j_induced_velocity_mps": 1e-200}, "scenario.j_rotor.induced_velocity_mps: must be a value for which J's rotor"),
     ({"gamma_db": 1e6}, "scenario.gamma_db: .* out of range"),
     ({"gamma_db": "loud"}, "scenario.gamma_db: expected a number"),
     ({"gamma_db": -100.0, "gamma_w": 1e-10}, "not both"),
@@ -190,14 +190,13 @@ def test_bad_scenarios_name_the_field_and_range(scenario, changes, message):
             Scenario.from_dict({**scenario.to_dict(), **changes})
 
 
-def test_from_dict_rejects_non_objects_missing_and_unknown_keys(scenario):
+def test_from_dict_rejects_non_objects_and_unknown_keys(scenario):
     for data in ([1, 2], None, "x", 3.0):
         with pytest.raises(ScenarioError, match="expected a JSON object"):
             Scenario.from_dict(data)
     data = scenario.to_dict()
     del data["r_e_m"]
-    with pytest.raises(ScenarioError, match="missing keys \\['r_e_m'\\]"):
-        Scenario.from_dict(data)
+    assert Scenario.from_dict(data) == scenario  # a missing key takes its default (tests/test_schema.py)
     with pytest.raises(ScenarioError, match="unknown keys"):
         Scenario.from_dict({**scenario.to_dict(), "colour": "red"})
 

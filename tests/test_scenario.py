@@ -64,8 +64,7 @@ def test_json_round_trip(scenario, tmp_path):
     data = json.loads(path.read_text())
     assert data["gd_xy_m"] == [[0.0, -80.0], [100.0, 50.0]]
     del data["h_min_m"]
-    with pytest.raises(ScenarioError, match="missing keys.*h_min_m"):
-        Scenario.from_dict(data)
+    assert Scenario.from_dict(data) == s2  # a missing key takes its default (tests/test_schema.py)
     with pytest.raises(ScenarioError, match="not valid JSON"):
         (tmp_path / "bad.json").write_text("{")
         Scenario.load(tmp_path / "bad.json")

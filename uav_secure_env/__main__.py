@@ -23,11 +23,9 @@ from .scenario import Scenario, atomic_write_text
 
 
 def _describe() -> str:
-    rows = Scenario.describe()
-    default = Scenario.paper_default().to_dict()
     lines = ["| key | default | unit | meaning | source |", "|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| `{r['key']}` | {json.dumps(default[r['key']])} | {r['unit']} | {r['doc']} | {r['source']} |")
+    for r in Scenario.describe():
+        lines.append(f"| `{r['key']}` | {json.dumps(r['default'])} | {r['unit']} | {r['doc']} | {r['source']} |")
     return "\n".join(lines)
 
 

@@ -23,6 +23,20 @@ default is named here with its reasoning (the ``source`` of each field's metadat
 
 Logarithmic units are converted in :mod:`uav_secure_env.units` only; ``replace`` accepts the
 aliases ``gamma_db``, ``noise_power_dbm``, ``rho0_db`` and ``mu_db`` for convenience.
+
+The file format (``schema_version``, :data:`SCHEMA_VERSION`) can grow:
+
+* version 1 (files without ``schema_version``, every file shipped under ``uav_secure_env/suites``): one flat key
+  per parameter (:data:`V1_KEYS`), each UAV's rotor constants as ``u_<field>`` / ``j_<field>`` (``u_tip_speed_mps``);
+* version 2 (what :meth:`Scenario.save` writes): each UAV's rotor constants as one object ``u_rotor`` / ``j_rotor``
+  (the fields of :class:`Rotor`).
+
+:meth:`Scenario.from_dict` reads both. A key missing from a file takes its documented default (the field's
+default), and the first file missing a given set of keys says so in one line on the ``uav_secure_env.scenario``
+logger (stderr unless logging is configured); an unknown key and a ``schema_version`` newer than this code are
+errors. A parameter added with a default therefore leaves every older file loadable, and, since cache keys hash
+:meth:`Scenario.canonical_dict` (the version-1 form, plus a later field only where it differs from its default),
+leaves every cache key, and so every shipped and cached solver result, as it was.
 """
 
 from __future__ import annotations
@@ -30,6 +44,7 @@ from __future__ import annotations
 import dataclasses
 import errno
 import json
+import logging
 import math
 import os
 import secrets
@@ -42,8 +57,9 @@ import numpy as np
 
 from . import physics, units
 
-__all__ = ["Scenario", "ScenarioError", "paper_default", "atomic_write_text", "atomic_write_bytes", "fsync_dir",
-           "read_json", "read_text", "constant_speed_track", "MAX_FILE_BYTES", "MAX_GDS", "MAX_SLOTS", "MAX_LENGTH_M"]
+__all__ = ["Rotor", "Scenario", "ScenarioError", "SCHEMA_VERSION", "V1_KEYS", "paper_default", "atomic_write_text",
+           "atomic_write_bytes", "fsync_dir", "read_json", "read_text", "constant_speed_track", "MAX_FILE_BYTES",
+           "MAX_GDS", "MAX_SLOTS", "MAX_LENGTH_M"]
 
 
 class ScenarioError(ValueError):
@@ -67,12 +83,112 @@ MAX_FILE_BYTES = 256 * 2**20
 MAX_LENGTH_M = 1e9
 
 
+#: The scenario file format :meth:`Scenario.to_dict` writes (see the module docstring).
+SCHEMA_VERSION = 2
+
+
 def _f(default, unit: str, doc: str, source: str = "Table III"):
     return field(default=default, metadata={"unit": unit, "doc": doc, "source": source})
 
 
 _ZENG = "Zeng, Xu, Zhang, IEEE TWC 2019 (rotary-wing example); the paper cites this model without values"
 _XY3 = "x, y, z in m"
+
+
+def _as_float(name: str, value) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ScenarioError(f"scenario.{name}: expected a number, got {_short(value)}")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ScenarioError(f"scenario.{name}: must be a finite number, got an integer of {len(str(value))} "
+                            "digits") from None
+    if not math.isfinite(value):
+        raise ScenarioError(f"scenario.{name}: must be finite, got {value}")
+    return value
+
+
+def _short(value, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _require(ok: bool, name: str, allowed: str, got) -> None:
+    if not ok:
+        raise ScenarioError(f"scenario.{name}: must be {allowed}; got {got}")
+
+
+def _rotor_value(name: str, value) -> float:
+    """A rotor constant: a finite number > 0 (the error names it ``name``)."""
+    value = _as_float(name, value)
+    _require(value > 0.0, name, "> 0", value)
+    return value
+
+
+@dataclass(frozen=True)
+class Rotor:
+    """One rotary-wing UAV's propulsion constants: the rotor of eq. (speedxy) and the weight W_i of eq. (speedz).
+
+    ``P_hor(v) = P0 (1 + 3 v^2 / U_tip^2) + d0 rho s A v^3 / 2 + P1 (sqrt(1 + v^4 / (4 v0^4)) - v^2 / (2 v0^2))^(1/2)``
+    and ``P_ver(v_z) = W v_z`` for a climb. The weight is here, with the rotor, because it is the same UAV's
+    property and Zeng's P1 and v0 follow from it (a heavier UAV needs more induced power), so a UAV's weight and
+    rotor change together. The air density rho is the atmosphere's, shared by both UAVs
+    (``Scenario.air_density_kg_m3``). Hashable and immutable; every field must be finite and > 0.
+    """
+
+    blade_power_w: float = _f(79.86, "W", "blade profile power P0", _ZENG)
+    induced_power_w: float = _f(88.63, "W", "induced power in hover P1", _ZENG)
+    tip_speed_mps: float = _f(120.0, "m/s", "rotor blade tip speed U_tip", _ZENG)
+    induced_velocity_mps: float = _f(4.03, "m/s", "mean rotor induced velocity in hover v0", _ZENG)
+    fuselage_drag_ratio: float = _f(0.6, "-", "fuselage drag ratio d0", _ZENG)
+    rotor_solidity: float = _f(0.05, "-", "rotor solidity s", _ZENG)
+    disc_area_m2: float = _f(0.503, "m^2", "rotor disc area A", _ZENG)
+    weight_n: float = _f(20.0, "N", "weight W (vertical power W v_z, eq. speedz)", _ZENG)
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, _rotor_value(f"rotor.{f.name}", getattr(self, f.name)))
+
+    def replace(self, **changes: float) -> "Rotor":
+        """A validated copy with ``changes`` (field names of :class:`Rotor`)."""
+        unknown = sorted(set(changes) - set(_ROTOR_NAMES))
+        if unknown:
+            raise ScenarioError(f"rotor: unknown keys {unknown}; valid keys are {list(_ROTOR_NAMES)}")
+        return dataclasses.replace(self, **changes)
+
+    def power_kwargs(self, air_density: float) -> dict[str, float]:
+        """Keyword arguments of :func:`physics.propulsion_power_horizontal` (eq. speedxy) in air of ``air_density``."""
+        return {kwarg: air_density if name is None else getattr(self, name) for kwarg, name in _POWER_KWARGS.items()}
+
+
+_ROTOR_NAMES = tuple(f.name for f in dataclasses.fields(Rotor))
+#: keyword of physics.propulsion_power_horizontal -> Rotor field (None: the Scenario's air density)
+_POWER_KWARGS = {"p0": "blade_power_w", "p1": "induced_power_w", "tip_speed": "tip_speed_mps",
+                 "induced_velocity": "induced_velocity_mps", "fuselage_drag_ratio": "fuselage_drag_ratio",
+                 "air_density": None, "rotor_solidity": "rotor_solidity", "disc_area": "disc_area_m2"}
+#: The Scenario fields holding a Rotor, by UAV; in version 1 their constants are the flat keys ``<uav>_<field>``.
+_ROTOR_FIELDS = {"u": "u_rotor", "j": "j_rotor"}
+#: flat (version-1) rotor key -> (Scenario field, Rotor field), e.g. ``u_tip_speed_mps`` -> (``u_rotor``, ...)
+_FLAT_ROTOR = {f"{uav}_{name}": (key, name) for uav, key in _ROTOR_FIELDS.items() for name in _ROTOR_NAMES}
+_FLAT_OF = {where: flat for flat, where in _FLAT_ROTOR.items()}
+
+#: Every key of a version-1 scenario file (no ``schema_version``), frozen: :meth:`Scenario.canonical_dict`, which
+#: cache keys hash, always holds exactly these (a field added later only where it differs from its default).
+V1_KEYS = frozenset((
+    "duration_s", "slot_s", "u_start_m", "u_end_m", "j_start_m", "j_end_m", "e_start_m", "e_end_m", "gd_xy_m",
+    "pu_xy_m", "h_min_m", "h_max_m", "v_xy_max_mps", "v_z_max_mps", "d_min_m", "r_e_m", "noise_power_w", "rho0",
+    "mu", "alpha_los", "alpha_nlos", "alpha_pu", "plos_a", "plos_b", "p_gd_avg_w", "p_gd_max_w", "p_j_avg_w",
+    "p_j_max_w", "gamma_w", "r_min_bps_hz", "u_hor_budget_w", "u_ver_budget_w", "j_hor_budget_w", "j_ver_budget_w",
+    *(f"{uav}_{name}" for uav in "uj" for name in ("blade_power_w", "induced_power_w", "tip_speed_mps",
+                                                    "induced_velocity_mps", "fuselage_drag_ratio",
+                                                    "rotor_solidity", "disc_area_m2", "weight_n")),
+    "air_density_kg_m3"))
+
+
+def _rotor_field(uav: str):
+    name = {"u": "U", "j": "J"}[uav]
+    return field(default=Rotor(), metadata={"doc": f"{name}'s rotor constants and weight "
+                                            "(eqs. speedxy, speedz)", "source": _ZENG, "owner": name})
 
 
 @dataclass(frozen=True)
@@ -130,29 +246,17 @@ class Scenario:
     j_hor_budget_w: float = _f(130.0, "W", "J's average horizontal propulsion power budget (p01d)")
     j_ver_budget_w: float = _f(30.0, "W", "J's average vertical propulsion power budget (p01e)")
     # --- rotor model (speedxy, speedz), per UAV ---
-    u_blade_power_w: float = _f(79.86, "W", "U's blade profile power P0", _ZENG)
-    u_induced_power_w: float = _f(88.63, "W", "U's induced power in hover P1", _ZENG)
-    u_tip_speed_mps: float = _f(120.0, "m/s", "U's rotor blade tip speed U_tip", _ZENG)
-    u_induced_velocity_mps: float = _f(4.03, "m/s", "U's mean rotor induced velocity in hover v0", _ZENG)
-    u_fuselage_drag_ratio: float = _f(0.6, "-", "U's fuselage drag ratio d0", _ZENG)
-    u_rotor_solidity: float = _f(0.05, "-", "U's rotor solidity s", _ZENG)
-    u_disc_area_m2: float = _f(0.503, "m^2", "U's rotor disc area A", _ZENG)
-    u_weight_n: float = _f(20.0, "N", "U's weight W (vertical power W v_z)", _ZENG)
-    j_blade_power_w: float = _f(79.86, "W", "J's blade profile power P0", _ZENG)
-    j_induced_power_w: float = _f(88.63, "W", "J's induced power in hover P1", _ZENG)
-    j_tip_speed_mps: float = _f(120.0, "m/s", "J's rotor blade tip speed U_tip", _ZENG)
-    j_induced_velocity_mps: float = _f(4.03, "m/s", "J's mean rotor induced velocity in hover v0", _ZENG)
-    j_fuselage_drag_ratio: float = _f(0.6, "-", "J's fuselage drag ratio d0", _ZENG)
-    j_rotor_solidity: float = _f(0.05, "-", "J's rotor solidity s", _ZENG)
-    j_disc_area_m2: float = _f(0.503, "m^2", "J's rotor disc area A", _ZENG)
-    j_weight_n: float = _f(20.0, "N", "J's weight W (vertical power W v_z)", _ZENG)
+    u_rotor: Rotor = _rotor_field("u")
+    j_rotor: Rotor = _rotor_field("j")
     air_density_kg_m3: float = _f(1.225, "kg/m^3", "air density rho", _ZENG)
 
     # ------------------------------------------------------------------ construction
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if isinstance(f.default, tuple):
+            if isinstance(f.default, Rotor):
+                object.__setattr__(self, f.name, _as_rotor(f.name, value))
+            elif isinstance(f.default, tuple):
                 object.__setattr__(self, f.name, _as_tuple(f.name, value, np.shape(f.default)[1:]
                                                            if f.name == "gd_xy_m" else np.shape(f.default)))
             else:
@@ -169,7 +273,11 @@ class Scenario:
                    "rho0_db": ("rho0", units.db_to_linear), "mu_db": ("mu", units.db_to_linear)}
 
     def replace(self, **changes: Any) -> "Scenario":
-        """A validated copy with ``changes``; ``gamma_db``, ``noise_power_dbm``, ``rho0_db``, ``mu_db`` convert."""
+        """A validated copy with ``changes``; ``gamma_db``, ``noise_power_dbm``, ``rho0_db``, ``mu_db`` convert.
+
+        A rotor is given whole (``u_rotor=Rotor(...)`` or a dict of its fields, the missing ones at their defaults)
+        or one constant at a time by its version-1 key (``u_tip_speed_mps=100.0``: the rest stay this scenario's).
+        """
         for alias, (name, convert) in self._DB_ALIASES.items():
             if alias in changes:
                 if name in changes:
@@ -180,53 +288,88 @@ class Scenario:
                 except OverflowError:
                     raise ScenarioError(f"scenario.{alias}: {value} dB is out of range (it overflows in "
                                         f"{name})") from None
-        _check_known(changes)
-        return dataclasses.replace(self, **changes)
+        _check_known(changes, [f.name for f in dataclasses.fields(self)] + list(_FLAT_ROTOR))
+        return dataclasses.replace(self, **_nest_flat_rotors(changes, self))
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict[str, Any]:
-        """One key per parameter (SI units in the key names), JSON-ready lists for vectors."""
-        out: dict[str, Any] = {}
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            out[f.name] = np.asarray(value).tolist() if isinstance(value, tuple) else value
-        return out
+        """``schema_version`` (:data:`SCHEMA_VERSION`) and one key per parameter (SI units in the key names):
+        JSON-ready lists for vectors, an object of :class:`Rotor` fields for ``u_rotor`` and ``j_rotor``."""
+        return {"schema_version": SCHEMA_VERSION,
+                **{f.name: _json_value(getattr(self, f.name)) for f in dataclasses.fields(self)}}
+
+    def canonical_dict(self) -> dict[str, Any]:
+        """The scenario as cache keys hash it (:func:`solvers.result.cache_key`): the version-1 form.
+
+        Exactly the keys :data:`V1_KEYS` (the rotor constants flat, ``u_tip_speed_mps``) with :meth:`to_dict`'s
+        values, plus a key added after version 1 only where its value differs from its default. A scenario read from
+        an old file therefore keeps its key when a parameter with a default is added or the format is reorganised,
+        and its shipped and cached solver results stay found.
+        """
+        values = _flat_dict(type(self), lambda f: getattr(self, f.name))
+        defaults = _flat_dict(type(self), _field_default)
+        return {k: v for k, v in values.items() if k in V1_KEYS or v != defaults[k]}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Scenario":
-        """Inverse of :meth:`to_dict`; every key is required and unknown keys are rejected."""
+    def from_dict(cls, data: dict[str, Any], source: str | os.PathLike | None = None) -> "Scenario":
+        """Inverse of :meth:`to_dict`, for every ``schema_version`` from 1 (none given: the flat rotor keys) to
+        :data:`SCHEMA_VERSION`.
+
+        A key missing from ``data`` takes the field's default; the first time in this process a given set of keys is
+        missing, one line on the ``uav_secure_env.scenario`` logger names them and ``source`` (the file). An unknown
+        key or a newer ``schema_version`` is a :class:`ScenarioError` naming it.
+        """
         if not isinstance(data, dict):
             raise ScenarioError(f"scenario: expected a JSON object of parameters, got {type(data).__name__}")
-        _check_known(data)
-        missing = [f.name for f in dataclasses.fields(cls) if f.name not in data]
+        values = dict(data)
+        version = _schema_version(values.pop("schema_version", 1))
+        expected = _file_keys(cls, version)
+        nested_in_v1 = version == 1 and any(key in values for key in _ROTOR_FIELDS.values())
+        _check_known(values, expected, " (a file without schema_version is version 1, whose rotor constants are flat "
+                     "keys such as u_tip_speed_mps)" if nested_in_v1 else "")
+        missing = [k for k in expected if k not in values]
+        missing += [f"{key}.{name}" for key in _ROTOR_FIELDS.values() if isinstance(values.get(key), dict)
+                    for name in _ROTOR_NAMES if name not in values[key]]
         if missing:
-            raise ScenarioError(f"scenario: missing keys {missing}; start from `python -m uav_secure_env scenario`")
-        return cls(**data)
+            _note_defaults(missing, version, source)
+        return cls(**_nest_flat_rotors(values, None))
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write the scenario JSON atomically (temporary file, then rename)."""
+        """Write the scenario JSON (the current ``schema_version``) atomically (temporary file, then rename)."""
         atomic_write_text(path, self.to_json() + "\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Scenario":
-        """Read a scenario JSON written by :meth:`save` (or by ``python -m uav_secure_env scenario``).
+        """Read a scenario JSON written by :meth:`save` (or by ``python -m uav_secure_env scenario``), of any
+        ``schema_version`` :meth:`from_dict` reads.
 
         A bad file raises :class:`ScenarioError` with the path, then the field and its allowed range.
         """
         data = read_json(path, "scenario", ScenarioError)
         try:
-            return cls.from_dict(data)
+            return cls.from_dict(data, source=path)
         except ScenarioError as exc:
             raise ScenarioError(f"scenario file {path}: {exc}") from None
 
     @classmethod
-    def describe(cls) -> list[dict[str, str]]:
-        """One row per parameter: key, unit, meaning, source (the README's parameter table)."""
-        return [{"key": f.name, "unit": f.metadata["unit"], "doc": f.metadata["doc"], "source": f.metadata["source"]}
-                for f in dataclasses.fields(cls)]
+    def describe(cls) -> list[dict[str, Any]]:
+        """One row per parameter: key (``u_rotor.tip_speed_mps`` for a rotor constant), its value in
+        :meth:`paper_default`, unit, meaning, source (the README's parameter table)."""
+        paper = cls.paper_default()
+        rows = []
+        for f in dataclasses.fields(cls):
+            value = _json_value(getattr(paper, f.name))
+            if isinstance(f.default, Rotor):
+                rows += [{"key": f"{f.name}.{g.name}", "default": value[g.name], "unit": g.metadata["unit"],
+                          "doc": f"{f.metadata['owner']}'s {g.metadata['doc']}", "source": g.metadata["source"]}
+                         for g in dataclasses.fields(Rotor)]
+            else:
+                rows.append({"key": f.name, "default": value, "unit": f.metadata["unit"], "doc": f.metadata["doc"],
+                             "source": f.metadata["source"]})
+        return rows
 
     # ------------------------------------------------------------------ derived quantities
     @property
@@ -264,15 +407,13 @@ class Scenario:
         return np.array(getattr(self, f"{uav}_start_m")), np.array(getattr(self, f"{uav}_end_m"))
 
     def rotor(self, uav: str) -> dict[str, float]:
-        """Keyword arguments of :func:`physics.propulsion_power_horizontal` for ``uav`` ('u' or 'j')."""
-        g = lambda name: getattr(self, f"{uav}_{name}")  # noqa: E731
-        return dict(p0=g("blade_power_w"), p1=g("induced_power_w"), tip_speed=g("tip_speed_mps"),
-                    induced_velocity=g("induced_velocity_mps"), fuselage_drag_ratio=g("fuselage_drag_ratio"),
-                    air_density=self.air_density_kg_m3, rotor_solidity=g("rotor_solidity"),
-                    disc_area=g("disc_area_m2"))
+        """Keyword arguments of :func:`physics.propulsion_power_horizontal` (eq. speedxy) for ``uav`` ('u' or 'j'):
+        its :class:`Rotor` (``u_rotor`` / ``j_rotor``) in this scenario's air."""
+        return getattr(self, f"{uav}_rotor").power_kwargs(self.air_density_kg_m3)
 
     def weight(self, uav: str) -> float:
-        return getattr(self, f"{uav}_weight_n")
+        """The weight W_i of ``uav`` in N (eq. speedz)."""
+        return getattr(self, f"{uav}_rotor").weight_n
 
     def budgets(self, uav: str) -> tuple[float, float]:
         """(horizontal, vertical) average propulsion budgets of ``uav`` in W."""
@@ -295,16 +436,18 @@ class Scenario:
         start, end = self.endpoints(uav)
         flight_time = (self.n_slots - 1) * self.slot_s
         mean_speed = float(np.hypot(*(end[:2] - start[:2]))) / flight_time
-        hor = _minimum_mean_horizontal_power(mean_speed, self.v_xy_max_mps, tuple(sorted(self.rotor(uav).items())))
+        hor = _minimum_mean_horizontal_power(mean_speed, self.v_xy_max_mps, getattr(self, f"{uav}_rotor"),
+                                             self.air_density_kg_m3)
         ver = self.weight(uav) * max(end[2] - start[2], 0.0) / flight_time
         return hor, ver
 
 
 @lru_cache(maxsize=256)
-def _minimum_mean_horizontal_power(mean_speed: float, max_speed: float, rotor: tuple) -> float:
+def _minimum_mean_horizontal_power(mean_speed: float, max_speed: float, rotor: Rotor, air_density: float) -> float:
     """Cached :func:`physics.minimum_mean_horizontal_power` (a convex hull of 4001 points, ~20 ms): scenarios
     drawn by the randomiser share their endpoints and rotors, so validating them costs almost nothing."""
-    return physics.minimum_mean_horizontal_power(mean_speed, max_speed=max_speed, rotor=dict(rotor))
+    return physics.minimum_mean_horizontal_power(mean_speed, max_speed=max_speed,
+                                                 rotor=rotor.power_kwargs(air_density))
 
 
 def paper_default() -> Scenario:
@@ -405,30 +548,102 @@ def _frozen(value) -> np.ndarray:
     return arr
 
 
-def _check_known(keys) -> None:
-    known = {f.name for f in dataclasses.fields(Scenario)}
-    unknown = sorted(set(keys) - known)
+def _check_known(keys, known, note: str = "") -> None:
+    unknown = sorted(set(keys) - set(known))
     if unknown:
-        raise ScenarioError(f"scenario: unknown keys {unknown}; valid keys are printed by "
+        raise ScenarioError(f"scenario: unknown keys {unknown}{note}; valid keys are printed by "
                             "`python -m uav_secure_env scenario --describe`")
 
 
-def _as_float(name: str, value) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ScenarioError(f"scenario.{name}: expected a number, got {_short(value)}")
-    try:
-        value = float(value)
-    except OverflowError:
-        raise ScenarioError(f"scenario.{name}: must be a finite number, got an integer of {len(str(value))} "
-                            "digits") from None
-    if not math.isfinite(value):
-        raise ScenarioError(f"scenario.{name}: must be finite, got {value}")
-    return value
+def _schema_version(value) -> int:
+    """A file's ``schema_version``, from 1 to :data:`SCHEMA_VERSION`."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ScenarioError(f"scenario.schema_version: must be an integer in [1, {SCHEMA_VERSION}]; got "
+                            f"{_short(value)}")
+    if value > SCHEMA_VERSION:
+        raise ScenarioError(f"scenario.schema_version: {value} is newer than this code reads (1 to {SCHEMA_VERSION}); "
+                            "update uav-secure-env to read this file")
+    return int(value)
 
 
-def _short(value, limit: int = 80) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit] + "..."
+def _file_keys(cls: type[Scenario], version: int) -> list[str]:
+    """The keys a scenario file of ``version`` holds: the fields, and in version 1 the rotors' constants flat."""
+    names = [f.name for f in dataclasses.fields(cls)]
+    if version > 1:
+        return names
+    return [n for n in names if n not in _ROTOR_FIELDS.values()] + list(_FLAT_ROTOR)
+
+
+_log = logging.getLogger(__name__)
+#: The sets of missing keys already noted in this process (a suite's files all miss the same ones).
+_NOTED_MISSING: set[frozenset[str]] = set()
+
+
+def _note_defaults(missing: list[str], version: int, source) -> None:
+    """Say once per process per set of missing keys that their defaults were used."""
+    if frozenset(missing) in _NOTED_MISSING:
+        return
+    _NOTED_MISSING.add(frozenset(missing))
+    where = f"scenario file {source}" if source is not None else "scenario"
+    _log.warning("%s (schema_version %d) has no %s: using the defaults (`python -m uav_secure_env scenario "
+                 "--describe`); said once for every file without these keys", where, version, ", ".join(missing))
+
+
+def _nest_flat_rotors(values: dict[str, Any], base: Scenario | None) -> dict[str, Any]:
+    """``values`` with the version-1 rotor keys (``u_tip_speed_mps``) folded into ``u_rotor`` / ``j_rotor``, each
+    value checked under the key it came as; a rotor's other constants are ``base``'s (Rotor's defaults if None)."""
+    out: dict[str, Any] = {}
+    flat: dict[str, dict[str, float]] = {}
+    for key, value in values.items():
+        if key in _FLAT_ROTOR:
+            rotor_key, name = _FLAT_ROTOR[key]
+            flat.setdefault(rotor_key, {})[name] = _rotor_value(key, value)
+        else:
+            out[key] = value
+    for rotor_key, changes in flat.items():
+        if rotor_key in out:
+            raise ScenarioError(f"scenario: give {rotor_key} or {', '.join(_FLAT_OF[rotor_key, n] for n in changes)}, "
+                                "not both")
+        out[rotor_key] = (getattr(base, rotor_key) if base is not None else Rotor()).replace(**changes)
+    return out
+
+
+def _as_rotor(name: str, value) -> Rotor:
+    """``value`` as a :class:`Rotor`: one already, or a JSON object of its fields (the missing ones at their
+    defaults)."""
+    if isinstance(value, Rotor):
+        return value
+    if not isinstance(value, dict):
+        raise ScenarioError(f"scenario.{name}: expected an object with keys {list(_ROTOR_NAMES)}, got "
+                            f"{_short(value)}")
+    unknown = sorted(set(value) - set(_ROTOR_NAMES))
+    if unknown:
+        raise ScenarioError(f"scenario.{name}: unknown keys {unknown}; valid keys are {list(_ROTOR_NAMES)}")
+    return Rotor(**{k: _rotor_value(f"{name}.{k}", v) for k, v in value.items()})
+
+
+def _json_value(value):
+    """A field's value as a JSON file holds it: lists for vectors, an object for a :class:`Rotor`."""
+    if isinstance(value, Rotor):
+        return {name: getattr(value, name) for name in _ROTOR_NAMES}
+    return np.asarray(value).tolist() if isinstance(value, tuple) else value
+
+
+def _field_default(f: dataclasses.Field):
+    """A field's default, a ``default_factory``'s included."""
+    return f.default_factory() if f.default is dataclasses.MISSING else f.default
+
+
+def _flat_dict(cls: type[Scenario], value_of) -> dict[str, Any]:
+    """``value_of(field)`` per field of ``cls`` as JSON values, the rotors' constants flat (the version-1 keys)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        value = _json_value(value_of(f))
+        if isinstance(f.default, Rotor):
+            out.update({_FLAT_OF[f.name, name]: v for name, v in value.items()})
+        else:
+            out[f.name] = value
+    return out
 
 
 def _contains_bool(value, depth: int = 0) -> bool:
@@ -482,19 +697,11 @@ def _as_tuple(name: str, value, shape: tuple) -> tuple:
     return tuple(tuple(row) for row in arr.tolist()) if arr.ndim == 2 else tuple(arr.tolist())
 
 
-def _require(ok: bool, name: str, allowed: str, got) -> None:
-    if not ok:
-        raise ScenarioError(f"scenario.{name}: must be {allowed}; got {got}")
-
-
 def _validate(s: Scenario) -> None:
     """Reject impossible scenarios, naming the field and the allowed range."""
     positive = ["duration_s", "slot_s", "h_min_m", "v_xy_max_mps", "v_z_max_mps", "noise_power_w", "rho0", "mu",
                 "alpha_los", "alpha_pu", "plos_a", "plos_b", "p_gd_max_w", "p_j_max_w", "gamma_w",
                 "air_density_kg_m3"]
-    positive += [f"{uav}_{name}" for uav in "uj" for name in
-                 ("blade_power_w", "induced_power_w", "tip_speed_mps", "induced_velocity_mps", "fuselage_drag_ratio",
-                  "rotor_solidity", "disc_area_m2", "weight_n")]
     for name in positive:
         _require(getattr(s, name) > 0.0, name, "> 0", getattr(s, name))
     for name in ("d_min_m", "r_e_m", "p_gd_avg_w", "p_j_avg_w", "r_min_bps_hz", "u_hor_budget_w", "u_ver_budget_w",
@@ -590,23 +797,24 @@ def _validate_channel(s: Scenario) -> None:
 
 
 def _validate_rotors(s: Scenario) -> None:
-    """Reject rotor parameters for which the propulsion power over [0, V_xy] is not finite."""
+    """Reject rotor constants for which the propulsion power (eq. speedxy) over [0, V_xy] is not finite."""
+    default_air = type(s).__dataclass_fields__["air_density_kg_m3"].default
     for uav in "uj":
-        rotor = s.rotor(uav)
-        if _rotor_finite(rotor, s.v_xy_max_mps):
+        key = f"{uav}_rotor"
+        rotor = getattr(s, key)
+        if _rotor_finite(rotor.power_kwargs(s.air_density_kg_m3), s.v_xy_max_mps):
             continue
         # name the parameter that breaks it: the first whose default value repairs the model
-        default = Scenario().rotor(uav)
-        key = next((k for k in rotor if _rotor_finite({**rotor, k: default[k]}, s.v_xy_max_mps)), "tip_speed")
-        name = "air_density_kg_m3" if key == "air_density" else f"{uav}_{_ROTOR_FIELDS[key]}"
+        default = Rotor()
+        repairs = {("air_density_kg_m3" if name is None else f"{key}.{name}"):
+                   (rotor.power_kwargs(default_air) if name is None else
+                    rotor.replace(**{name: getattr(default, name)}).power_kwargs(s.air_density_kg_m3))
+                   for name in _POWER_KWARGS.values()}
+        name = next((n for n, kwargs in repairs.items() if _rotor_finite(kwargs, s.v_xy_max_mps)),
+                    f"{key}.tip_speed_mps")
+        got = s.air_density_kg_m3 if name == "air_density_kg_m3" else getattr(rotor, name.split(".")[1])
         _require(False, name, f"a value for which {uav.upper()}'s rotor model gives a finite propulsion power over "
-                 f"[0, v_xy_max_mps = {s.v_xy_max_mps}] m/s", getattr(s, name))
-
-
-#: keyword of physics.propulsion_power_horizontal -> Scenario field suffix (after "u_" / "j_")
-_ROTOR_FIELDS = {"p0": "blade_power_w", "p1": "induced_power_w", "tip_speed": "tip_speed_mps",
-                 "induced_velocity": "induced_velocity_mps", "fuselage_drag_ratio": "fuselage_drag_ratio",
-                 "rotor_solidity": "rotor_solidity", "disc_area": "disc_area_m2"}
+                 f"[0, v_xy_max_mps = {s.v_xy_max_mps}] m/s", got)
 
 
 def _rotor_finite(rotor: dict, v_max: float) -> bool:
