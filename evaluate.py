@@ -19,7 +19,7 @@ scenario of a suite (``paper``, ``test``, ``val`` or a folder of scenario JSONs;
 ``uav_secure_env.suites``): BCD's plans come from the suite's shipped results, not from new solves. The
 report folder (default ``runs/eval``) gets ``metrics.json`` (per scenario and policy: ``asse``,
 ``asse_exact``, ``ratio_to_bcd``, violations, energy, decision time), ``summary.json`` (per policy over
-the scenarios), both also as CSV (``metrics.csv``, ``summary.csv``), ``report.md``, PNG figures and every
+the scenarios: the grade table of ``agents.grade_table``, a % of BCD only for a feasible plan), both also as CSV (``metrics.csv``, ``summary.csv``), ``report.md``, PNG figures and every
 played episode as a plan JSON. A scenario that BCD
 cannot solve is reported in its rows and never ends the report.
 
@@ -102,8 +102,7 @@ def report_main(argv: list[str]) -> int:
                      "named score is ./score")
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
-    from agents.report import (distinct_names, ranked, resolve_policy, slug, summary_line, worst_violation_text,
-                               write_report)
+    from agents.report import distinct_names, ranked, resolve_policy, slug, worst_violation_text, write_report
 
     names = args.policies
     if not names and not args.references:  # every shipped agent and ensemble folder, and BCD
@@ -145,12 +144,12 @@ def report_main(argv: list[str]) -> int:
                 else:
                     pct = "  n/a" if m["ratio_to_bcd"] is None else f"{100 * m['ratio_to_bcd']:5.1f}"
                     print(f"  {name:<16} ASSE {m['asse']:.4f}  {pct} % of BCD")
-    from agents.report import ranked_overall, summarize_policies
+    from agents import grade_table
 
-    print(f"over {len(metrics)} scenario(s):")
-    summary = summarize_policies(metrics)
-    for name in ranked_overall(summary):
-        print("  " + summary_line(name, summary[name]))
+    print(f"over {len(metrics)} scenario(s):")  # the grade table's rows, as report.md's summary and summary.json
+    rows = grade_table.rows_of_metrics(metrics)
+    for name in grade_table.ranked(rows):
+        print("  " + grade_table.row_line(name, rows[name]))
     print(f"wrote {Path(args.out) / 'report.md'} and {Path(args.out) / 'metrics.json'}")
     return 0
 

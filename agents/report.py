@@ -2,8 +2,8 @@
 
 ``write_report(out, scenarios, policies)`` plays each policy for one deterministic episode per
 scenario and writes, under ``out``: ``metrics.json``; ``report.md`` (a summary over the scenarios
-per policy: scenarios played, feasible plans, mean and worst ratio to BCD over the feasible ones;
-then one table per scenario:
+per policy, the grade table of :mod:`agents.grade_table`: scenarios played, feasible plans, mean, median,
+IQM with its 95 % CI and worst ratio to BCD over the feasible ones, score; then one table per scenario:
 ASSE by the paper's metric and by the exact expected SE, percent of BCD, each GD's average SSE
 against R_min, the worst violation of every constraint, energy used against each budget, decision
 time); ``plans/<scenario>/<policy>.json`` (the Plan schema, re-scorable with ``evaluate.py score``);
@@ -26,8 +26,6 @@ from pathlib import Path
 from collections.abc import Mapping
 from typing import Any, Callable
 
-import numpy as np
-
 from uav_secure_env import Scenario, baselines
 from uav_secure_env.provenance import provenance
 from uav_secure_env.outputs import written_whole
@@ -36,8 +34,10 @@ from uav_secure_env.scenario import atomic_write_text
 from .agent import TrainedAgent, is_partial_folder
 from .ensemble import EnsembleAgent, load_agent
 from .callbacks import LEARNING_CURVE_FILE
-from .evaluation import Episode, SuiteGrade, play
+from .evaluation import Episode, play
 from .figures import save_figure, scenario_figures, suite_figure
+from .grade_table import CSV_COLUMNS, TABLE_NOTE, csv_table, markdown_table, row_line, rows_of_metrics
+from .grade_table import ranked as ranked_rows
 
 __all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies",
            "summary_table", "ranked", "ranked_overall", "violations", "describe_violation", "NAMED_PREFIX",
@@ -305,77 +305,26 @@ def _failed(message: str) -> dict[str, Any]:
 
 
 def summarize_policies(metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
-    """Per policy over the scenarios: played, failed, feasible, and the ratio to BCD of the feasible plans.
-
-    A ratio is only given to a feasible plan on a scenario BCD solved: ``mean_ratio``, ``median_ratio``,
-    ``iqm_ratio`` (interquartile mean) and ``worst`` (the lowest ratio, with its scenario) are over those; the
-    infeasible ones are counted apart. ``score`` is the mean over every scenario with 0 for an infeasible plan
-    (model selection's score, :class:`~agents.evaluation.SuiteGrade`).
-    """
-    from .stats import iqm, summarize
-
-    names = list(dict.fromkeys(name for data in metrics.values() for name in data["policies"]))
-    out = {}
-    for name in names:
-        rows = {tag: data["policies"][name] for tag, data in metrics.items() if name in data["policies"]}
-        grade = SuiteGrade({tag: m["ratio_to_bcd"] for tag, m in rows.items()},
-                           {tag: bool(m["feasible"]) for tag, m in rows.items()})
-        graded = list(grade.graded.values())
-        out[name] = {"scenarios": len(rows), "failed": sum(m["status"] != "ok" for m in rows.values()),
-                     "feasible": grade.n_feasible, "feasible_fraction": grade.n_feasible / max(len(rows), 1),
-                     "graded": len(graded), "mean_ratio": grade.mean_graded,
-                     "median_ratio": float(np.median(graded)) if graded else None,
-                     "iqm_ratio": float(iqm(np.asarray(graded))) if graded else None,
-                     "iqm_ci": _iqm_ci(graded, summarize), "score": grade.score,
-                     "worst": None if grade.worst is None else {"scenario": grade.worst[0], "ratio": grade.worst[1]}}
-    return out
-
-
-def _iqm_ci(graded: list[float], summarize) -> list[float] | None:
-    """The IQM's 95 % percentile-bootstrap interval over the graded scenarios (None under 2 of them)."""
-    if len(graded) < 2:
-        return None
-    s = summarize(graded)
-    return [s.iqm_ci_low, s.iqm_ci_high]
+    """Per policy over the scenarios, the grade table's row (:func:`agents.grade_table.rows_of_metrics`): played,
+    failed, feasible, and the mean, median, IQM with its 95 % CI and worst ratio to BCD of the feasible plans on
+    scenarios BCD solved; ``score`` is the mean over every scenario with 0 for an infeasible plan."""
+    return rows_of_metrics(metrics)
 
 
 def summary_line(name: str, m: dict[str, Any], over: str | None = None) -> str:
-    """One policy's summary in one line: feasible count, mean, IQM with its CI and worst % of BCD."""
-    pct = lambda v: "n/a" if v is None else f"{100 * v:.1f} %"  # noqa: E731
-    where = f" on {over}" if over else ""
-    text = f"{name}{where}: feasible {m['feasible']}/{m['scenarios']}"
-    if m.get("failed"):
-        text += f", failed {m['failed']}"
-    if m["mean_ratio"] is None:
-        return text + ", no feasible plan to grade"
-    ci = "" if m.get("iqm_ci") is None else f" [{100 * m['iqm_ci'][0]:.1f}, {100 * m['iqm_ci'][1]:.1f}]"
-    worst = "" if m["worst"] is None else f", worst {pct(m['worst']['ratio'])} ({m['worst']['scenario']})"
-    return f"{text}, mean {pct(m['mean_ratio'])} of BCD, IQM {pct(m['iqm_ratio'])}{ci}{worst}"
+    """One policy's summary in one line (:func:`agents.grade_table.row_line`)."""
+    return row_line(name, m, over)
 
 
 def ranked_overall(summary: dict[str, dict[str, Any]]) -> list[str]:
     """Policy names in summary order: more feasible plans first, then the higher score (as model selection)."""
-    return sorted(summary, key=lambda n: (-summary[n]["feasible"], -summary[n]["score"]))
+    return ranked_rows(summary)
 
 
 def summary_table(summary: dict[str, dict[str, Any]]) -> str:
-    lines = ["## Summary over the scenarios", "",
-             "Ratios to BCD are over the feasible plans on scenarios BCD solved (a grade is only given to a "
-             "feasible plan); IQM is their interquartile mean; score is the mean over every scenario with 0 for an "
-             "infeasible plan. Policies in order of feasible plans, then score. The IQM's 95 % interval is a "
-             "percentile bootstrap over the scenarios (one deterministic episode each).", "",
-             "| policy | scenarios | feasible | failed | mean % of BCD | median | IQM [95 % CI] | worst % of BCD "
-             "(scenario) | score (%) |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    pct = lambda v: "n/a" if v is None else f"{100 * v:.1f}"  # noqa: E731
-    for name in ranked_overall(summary):
-        m = summary[name]
-        worst = "n/a" if m["worst"] is None else f"{100 * m['worst']['ratio']:.1f} ({m['worst']['scenario']})"
-        ci = "" if m.get("iqm_ci") is None else f" [{pct(m['iqm_ci'][0])}, {pct(m['iqm_ci'][1])}]"
-        lines.append(f"| {name} | {m['scenarios']} | {m['feasible']} ({pct(m['feasible_fraction'])} %) | "
-                     f"{m['failed']} | {pct(m['mean_ratio'])} | {pct(m['median_ratio'])} | {pct(m['iqm_ratio'])}{ci} | "
-                     f"{worst} | {pct(m['score'])} |")
-    return "\n".join(lines)
+    """The report's summary section: the grade table (:func:`agents.grade_table.markdown_table`) of every policy."""
+    return "\n".join(["## Summary over the scenarios", "", TABLE_NOTE + " Policies in order of feasible plans, then "
+                      "score.", "", markdown_table(summary)])
 
 
 def _policies_section(specs: list[PolicySpec]) -> str:
@@ -398,8 +347,7 @@ REPORT_FILES = ("report.md", "metrics.json", "summary.json", "provenance.json", 
 METRICS_COLUMNS = ("scenario", "policy", "status", "feasible", "asse", "asse_exact", "ratio_to_bcd",
                    "ratio_to_bcd_exact", "bcd_asse", "return", "worst_violation", "violations", "decision_s",
                    "planning_s", "planning_source", "predict_s", "message")
-SUMMARY_COLUMNS = ("policy", "scenarios", "failed", "feasible", "feasible_fraction", "graded", "mean_ratio",
-                   "median_ratio", "iqm_ratio", "iqm_ci_low", "iqm_ci_high", "worst_ratio", "worst_scenario", "score")
+SUMMARY_COLUMNS = ("policy", *CSV_COLUMNS)
 
 
 def _csv_text(columns: tuple[str, ...], rows: list[dict[str, Any]]) -> str:
@@ -427,14 +375,8 @@ def metrics_csv(metrics: dict[str, Any]) -> str:
 
 
 def summary_csv(summary: dict[str, dict[str, Any]]) -> str:
-    """summary.json as CSV: one row per policy, in the summary's order."""
-    rows = []
-    for name in ranked_overall(summary):
-        m = summary[name]
-        ci, worst = m.get("iqm_ci") or [None, None], m["worst"] or {}
-        rows.append({**{k: m[k] for k in SUMMARY_COLUMNS if k in m}, "policy": name, "iqm_ci_low": ci[0],
-                     "iqm_ci_high": ci[1], "worst_ratio": worst.get("ratio"), "worst_scenario": worst.get("scenario")})
-    return _csv_text(SUMMARY_COLUMNS, rows)
+    """summary.json as CSV: one row per policy, in the summary's order (:func:`agents.grade_table.csv_table`)."""
+    return csv_table(summary)
 
 
 def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: list[PolicySpec],

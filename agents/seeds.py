@@ -15,15 +15,17 @@ that fails is reported and the others are still aggregated.
 
 * on one scenario (the paper's by default), per seed the ASSE of ``best/`` (the best evaluation that
   met every constraint) as a share of BCD's, whether it is feasible and what it violates, the same
-  for ``final/``, the training minutes and steps; then the mean, min, max and the interquartile mean
-  (IQM) of the feasible seeds' ``best/`` shares with its bootstrap 95 % interval over seeds
-  (:func:`agents.stats.summarize`). The shares are against the present solver's BCD result on the
+  for ``final/``, the training minutes and steps; then the seeds' ``best/`` as one row of the grade
+  table (:mod:`agents.grade_table`, the seeds in the place of scenarios): feasible seeds, the mean,
+  median and interquartile mean (IQM) of the feasible seeds' shares with its bootstrap 95 % interval over
+  seeds, the worst seed and the score. The shares are against the present solver's BCD result on the
   runs' scenario (the shipped one where a suite has it), so a table of earlier runs is re-graded when
   the solver improves; the agents' ASSE does not change. The curve is the evaluations' ASSE as a
   share of that BCD result.
-* over the scenario distribution (``--randomize``), per seed ``best/``'s feasible count on the
-  ``val`` suite, its score (the mean ratio to each scenario's BCD, 0 for an infeasible plan) and its
-  mean ratio over the feasible plans, the same for ``final/``, the minutes and steps; then the
+* over the scenario distribution (``--randomize``), per seed ``best/``'s row of the grade table on the
+  ``val`` suite (:mod:`agents.grade_table`: feasible count, mean, median, IQM with its CI and worst ratio
+  to each scenario's BCD over the feasible plans, score with 0 for an infeasible plan), ``final/``'s
+  feasible count and score, the minutes and steps; then the
   mean, min and max of the seeds' feasible counts and scores, and the IQM of all (seed, scenario)
   scores with its stratified bootstrap 95 % interval (:func:`agents.stats.summarize_tasks`). These
   ratios are the runs' own, against the val suite's shipped BCD results (a summary keeps the ratios,
@@ -59,7 +61,7 @@ from uav_secure_env.outputs import claim_folder
 from uav_secure_env.scenario import atomic_write_text, read_json, read_text
 
 from .evaluation import SuiteGrade
-from .stats import summarize, summarize_tasks
+from .grade_table import TABLE_NOTE, grade_row, markdown_table, over_seeds, over_seeds_line, row_of_grade
 
 __all__ = ["REPORT_MD", "REPORT_JSON", "FIGURE", "TRAIN_SCRIPT", "aggregate", "default_out", "describe_machine",
            "present_bcd_asse", "run_name", "train_flags", "train_seeds"]
@@ -454,21 +456,27 @@ def _paper_report(summaries: dict, runs: Mapping[int, Path], head: list[str], bc
     for r in rows:
         lines.append(f"| {r['seed']} | {_pct(r['best_ratio'])} | {r['best_feasible']} | {_pct(r['final_ratio'])} | "
                      f"{r['final_feasible']} | {r['train_min']:.1f} | {r['steps']:,} |")
+    # the seeds' best/ as one row of the grade table, the seeds in the place of scenarios
+    keys = {r["seed"]: f"seed {r['seed']}" for r in rows}
+    grade = grade_row({keys[r["seed"]]: r["best_ratio"] for r in rows},
+                      {keys[r["seed"]]: r["best_feasible"] for r in rows})
     graded = [r["best_ratio"] for r in rows if r["best_feasible"] and r["best_ratio"] is not None]
-    summary = summarize(graded) if len(graded) >= 2 else None
+    summary = None
+    if grade["graded"] >= 2:
+        summary = {"n": grade["graded"], "mean": grade["mean_ratio"], "min": grade["worst"]["ratio"],
+                   "max": max(graded), "iqm": grade["iqm_ratio"], "iqm_ci_low": grade["iqm_ci"][0],
+                   "iqm_ci_high": grade["iqm_ci"][1]}
+    lines += ["", f"best/ over the {len(rows)} seeds (a seed's % of BCD only where its best/ is feasible):", "",
+              *markdown_table({"best/": grade}, label="agent", over="seed").split("\n")]
+    if summary is None:
+        lines += ["", f"best/ feasible in {len(graded)} seed(s) of {len(rows)}: too few for statistics over seeds"]
     lines.append("")
-    if summary is not None:
-        lines.append(f"best/ over {summary.n} feasible seeds of {len(rows)}: mean {_pct(summary.mean)} %, "
-                     f"min {_pct(summary.min)} %, max {_pct(summary.max)} %, IQM {_pct(summary.iqm)} % "
-                     f"(bootstrap 95 % CI {_pct(summary.iqm_ci_low)}-{_pct(summary.iqm_ci_high)} %)")
-    else:
-        lines.append(f"best/ feasible in {len(graded)} seed(s) of {len(rows)}: too few for statistics over seeds")
     for r in rows:
         if not r["best_feasible"]:
             lines.append(f"seed {r['seed']}: no feasible evaluation; best/ violates {r['best_violations']}")
     report = {"kind": "scenario", "scenario": scenario, "bcd_asse": bcd, "seeds": rows,
               "summary_of": "best_ratio of the seeds whose best/ is feasible",
-              "summary": summary.to_dict() if summary else None}
+              "summary": summary, "grade": grade}
     return lines, report, bcd
 
 
@@ -488,32 +496,29 @@ def _suite_report(summaries: dict, runs: Mapping[int, Path], head: list[str]) ->
     rows = []
     for seed, d in summaries.items():
         best, final = d["policies"]["best"], d["policies"]["final"]
-        scores = SuiteGrade(best["ratios"], best["feasible_by_scenario"]).scores
+        grade = SuiteGrade(best["ratios"], best["feasible_by_scenario"])
         rows.append({"seed": seed, "run": str(runs[seed]), "suite": suite, "scenarios": len(ids),
                      "best_feasible": int(best["feasible"]), "best_score": best["score"],
                      "best_mean_ratio_feasible": best["mean_ratio_feasible"], "final_feasible": int(final["feasible"]),
                      "final_score": final["score"], "final_mean_ratio_feasible": final["mean_ratio_feasible"],
-                     "train_min": d["train_s"] / 60, "steps": _steps(Path(runs[seed]), d), "best_scores": scores})
+                     "train_min": d["train_s"] / 60, "steps": _steps(Path(runs[seed]), d), "best_scores": grade.scores,
+                     "best_grade": row_of_grade(grade)})
     n = len(ids)
-    lines = head + [f"Graded on suite {suite} ({n} scenarios) against its BCD results; score: the mean ratio to BCD "
-                    "with 0 for an infeasible plan.", "",
-                    "| seed | best/ feasible | best/ score (% of BCD) | best/ mean % of BCD, feasible plans | "
-                    "final feasible | final score | training (min) | steps |", "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['seed']} | {r['best_feasible']}/{n} | {_pct(r['best_score'])} | "
-                     f"{_pct(r['best_mean_ratio_feasible'])} | {r['final_feasible']}/{n} | {_pct(r['final_score'])} | "
-                     f"{r['train_min']:.1f} | {r['steps']:,} |")
-    lines.append("")
+    table = {str(r["seed"]): r["best_grade"] for r in rows}
+    extra = {"final/ feasible": {str(r["seed"]): f"{r['final_feasible']}/{n}" for r in rows},
+             "final/ score (%)": {str(r["seed"]): _pct(r["final_score"]) for r in rows},
+             "training (min)": {str(r["seed"]): f"{r['train_min']:.1f}" for r in rows},
+             "steps": {str(r["seed"]): f"{r['steps']:,}" for r in rows}}
+    lines = head + [f"Graded on suite {suite} ({n} scenarios) against its BCD results: per seed, best/'s row of the "
+                    "grade table, then final/'s feasible plans and score. " + TABLE_NOTE, "",
+                    *markdown_table(table, label="seed", order=list(table), extra=extra).split("\n"), ""]
     summary = feasible = None
     if len(rows) >= 2:
-        summary = summarize_tasks([[r["best_scores"][k] for k in ids] for r in rows])
+        summary = over_seeds([r["best_scores"] for r in rows])
         counts = [r["best_feasible"] for r in rows]
         feasible = {"mean": float(np.mean(counts)), "min": min(counts), "max": max(counts)}
-        lines.append(f"best/ over {len(rows)} seeds: feasible on {feasible['mean']:.1f} of {n} scenarios on average "
-                     f"(min {feasible['min']}, max {feasible['max']}); score mean {_pct(summary.mean)} %, "
-                     f"min {_pct(summary.min)} %, max {_pct(summary.max)} %; IQM of the {len(rows) * n} (seed, "
-                     f"scenario) scores {_pct(summary.iqm)} % (stratified bootstrap 95 % CI "
-                     f"{_pct(summary.iqm_ci_low)}-{_pct(summary.iqm_ci_high)} %)")
+        lines.append(over_seeds_line(f"best/ over {len(rows)} seeds", summary, n) + f"; feasible on "
+                     f"{feasible['mean']:.1f} of {n} scenarios on average (min {feasible['min']}, max {feasible['max']})")
     else:
         lines.append("one seed: too few for statistics over seeds")
     report = {"kind": "suite", "suite": suite, "scenario_ids": ids, "seeds": rows,
@@ -537,28 +542,19 @@ def held_out_grades(runs: Mapping[int, Path], suite_name: str) -> tuple[list[str
     bcd = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # the suite's shipped results
     ids = sorted(bcd)
     n = len(ids)
-    rows = []
+    rows, table = [], {}
     for seed, run in sorted(runs.items()):
         grade = grade_on_suite(TrainedAgent.load(Path(run) / "best"), suite.scenarios, bcd)
-        scores = grade.scores
+        table[str(seed)] = row_of_grade(grade)
         rows.append({"seed": seed, "feasible": grade.n_feasible, "score": grade.score,
                      "mean_ratio_feasible": grade.mean_graded, "worst": list(grade.worst) if grade.worst else None,
-                     "scores": scores})
+                     "scores": grade.scores, "grade": table[str(seed)]})
     lines = [f"Held out: `best/` of each seed on suite {suite.name} ({n} scenarios, never drawn in training), against "
-             "its shipped BCD results.", "",
-             "| seed | feasible | mean % of BCD, feasible plans | worst feasible (scenario) | score (% of BCD) |",
-             "|---|---|---|---|---|"]
-    for r in rows:
-        worst = "n/a" if r["worst"] is None else f"{_pct(r['worst'][1])} ({r['worst'][0]})"
-        lines.append(f"| {r['seed']} | {r['feasible']}/{n} | {_pct(r['mean_ratio_feasible'])} | {worst} | "
-                     f"{_pct(r['score'])} |")
+             "its shipped BCD results.", "", *markdown_table(table, label="seed", order=list(table)).split("\n")]
     summary = None
     if len(rows) >= 2:
-        summary = summarize_tasks([[r["scores"][k] for k in ids] for r in rows])
-        lines += ["", f"{suite.name} over {len(rows)} seeds: score mean {_pct(summary.mean)} %, min {_pct(summary.min)} "
-                      f"%, max {_pct(summary.max)} %; IQM of the {len(rows) * n} (seed, scenario) scores "
-                      f"{_pct(summary.iqm)} % (stratified bootstrap 95 % CI {_pct(summary.iqm_ci_low)}-"
-                      f"{_pct(summary.iqm_ci_high)} %)"]
+        summary = over_seeds([r["scores"] for r in rows])
+        lines += ["", over_seeds_line(f"{suite.name} over {len(rows)} seeds", summary, n)]
     return lines, {"suite": suite.name, "scenario_ids": ids, "seeds": rows,
                    "summary": summary.to_dict() if summary else None}
 

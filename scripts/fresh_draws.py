@@ -1,99 +1,179 @@
 """Grade agents on fresh draws of the scenario distribution, each solved by BCD here: a held-out check of one's own.
 
 Run: ``python scripts/fresh_draws.py models/ppo-general models/ppo-general/seed0 [--n 100] [--seed 20261216]
-[--jobs 2]``.
+[--jobs 2] [--no-cache] [--suite-out DIR] [--out REPORT]``.
 
 The shipped ``test`` suite is one sample of 64 scenarios; this draws ``--n`` more from ``ScenarioRandomizer()``
 around the paper's default with a generator seeded ``--seed`` (a stream of its own, not training's ``seed + rank``
-streams; a draw that coincides with a ``test`` scenario is redrawn), solves each with BCD (the default settings,
-reusing the solver's cache unless ``--no-cache``) on ``--jobs`` processes, and plays each agent and the two tour
-heuristics on them. Per policy it prints the
-feasible plans, the mean and worst ratio to BCD over the feasible ones (the paper's metric), and the score (0 for an
-infeasible plan) with a bootstrap 95 % interval of its mean over the draws (``scipy.stats.bootstrap``).
+streams; a draw that coincides with a ``test`` scenario is redrawn) and grades the agents and the two tour heuristics
+on them against BCD, in three steps that are the project's own commands:
+
+1. draw: write the draws as a suite folder, ``--suite-out`` (default ``runs/fresh-draws/seed<S>-n<N>``), laid out as
+   the shipped suites are (``suite.json``, ``scenarios/draw_<i>.json``); ``--draw-only`` stops here and prints the
+   two commands that follow;
+2. solve: ``python -m solvers suite DIR --out DIR/bcd --jobs J`` (BCD with its default settings on ``--jobs``
+   processes, ``solvers.solve_many``; results the solver's cache holds from a previous run of the same ``--seed``
+   are reused);
+3. grade: ``python evaluate.py AGENT ... tour tour-climb --suite DIR --out REPORT --figures none`` (default REPORT
+   ``DIR-report``), which takes BCD's plans from the solver's cache that step 2 filled, and prints and writes the
+   grade table of every evaluation (``agents.grade_table``): per policy the feasible plans, the mean, median,
+   IQM with its bootstrap 95 % interval and worst ratio to BCD over the feasible ones (the paper's metric), and the
+   score (0 for an infeasible plan); this script prints that table last.
+
+``--no-cache`` solves every draw again: steps 2 and 3 use a new, empty solver cache (``UAV_SECURE_ENV_CACHE``, a
+temporary folder, deleted at the end), so the user's cache is neither read nor written. The script prints the
+commands it runs.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
 
-for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one BLAS thread per process
-    os.environ.setdefault(_name, "1")
+import numpy as np
 
-import argparse  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from multiprocessing import Pool  # noqa: E402
-from pathlib import Path  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-import numpy as np  # noqa: E402
+from uav_secure_env import Scenario, ScenarioRandomizer  # noqa: E402
+from uav_secure_env.cli import ArgumentParser, path_arg, positive_int_arg, run_cli, seed_arg  # noqa: E402
+from uav_secure_env.scenario import atomic_write_text  # noqa: E402
+from uav_secure_env.suites import Suite, held_out_fingerprints, load_suite  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from uav_secure_env import Scenario, ScenarioRandomizer, score_plan  # noqa: E402
-from uav_secure_env.policies import tour_plan  # noqa: E402
-from uav_secure_env.cli import ArgumentParser, positive_int_arg, run_cli, seed_arg  # noqa: E402
-from uav_secure_env.suites import held_out_fingerprints  # noqa: E402
+#: the heuristics graded beside the agents (no solver)
+HEURISTICS = ("tour", "tour-climb")
+CACHE_VARIABLE = "UAV_SECURE_ENV_CACHE"
 
 
-def _solve(job: tuple[dict, bool]) -> tuple[float, bool, float, bool]:
-    """BCD's ASSE, feasibility and solve time (the cached result's own where it comes from the cache), and whether
-    it was solved in this run."""
-    from solvers import solve
+def draw(n: int, seed: int) -> list[Scenario]:
+    """The ``n`` fresh draws of ``--seed``: ``ScenarioRandomizer()`` around the paper's default, from one generator
+    seeded ``seed``, a draw that coincides with a shipped ``test`` scenario redrawn."""
+    rng = np.random.default_rng(seed)
+    randomizer = ScenarioRandomizer(exclude=held_out_fingerprints())
+    return [randomizer.sample(Scenario.paper_default(), rng) for _ in range(n)]
 
-    data, use_cache = job
-    result = solve(Scenario.from_dict(data), use_cache=use_cache)
-    return float(result.asse), bool(result.feasible), float(result.timings["total_s"]), result.source != "cache"
+
+def write_draws(folder: str | os.PathLike, n: int, seed: int) -> Suite:
+    """Write the draws as a suite folder (``suite.json`` and ``scenarios/draw_<i>.json``, as the shipped suites),
+    whole (:func:`uav_secure_env.outputs.written_whole`: an earlier folder of fresh draws there is replaced, its
+    ``bcd/`` with it); returns it as loaded by :func:`uav_secure_env.suites.load_suite`."""
+    from uav_secure_env.outputs import written_whole
+
+    scenarios = draw(n, seed)
+    randomizer = ScenarioRandomizer()
+    with written_whole(folder, "suite", flag="--suite-out") as tmp:
+        (tmp / "scenarios").mkdir()
+        index = []
+        for i, scenario in enumerate(scenarios):
+            sid = f"draw_{i:03d}"
+            scenario.save(tmp / "scenarios" / f"{sid}.json")
+            index.append({"id": sid, "file": f"scenarios/{sid}.json", "draw": i})
+        meta = {"name": f"fresh-draws-seed{seed}-n{n}", "version": 1,
+                "description": f"{n} fresh draws of ScenarioRandomizer() from Scenario.paper_default() "
+                               f"(scripts/fresh_draws.py --seed {seed}); a draw that coincides with a test scenario "
+                               "is redrawn",
+                "randomizer": {k: v for k, v in vars(randomizer).items() if k != "exclude"},
+                "seeds": f"np.random.default_rng({seed}), the draws one after the other", "scenarios": index}
+        atomic_write_text(tmp / "suite.json", json.dumps(meta, indent=1) + "\n")
+    return load_suite(Path(folder).resolve())  # a path, never a shipped suite's name
+
+
+def commands(agents: list[str], folder: str, report: Path, jobs: int) -> list[list[str]]:
+    """Steps 2 and 3 as command lines."""
+    return [["python", "-m", "solvers", "suite", folder, "--out", f"{folder}/bcd", "--jobs", str(jobs)],
+            ["python", "evaluate.py", *agents, *HEURISTICS, "--suite", folder, "--out", str(report), "--figures",
+             "none"]]
+
+
+def solved_line(n: int, seed: int, bcd_dir: Path, wall: float, jobs: int) -> str:
+    """What step 2 did, from its ``index.json`` and result files: BCD's feasible draws, the median solve time (of
+    the solve that made a reused result) and how many were solved in this run."""
+    rows = json.loads((bcd_dir / "index.json").read_text())["scenarios"]
+    feasible = sum(bool(r["status"] == "ok" and r["feasible"]) for r in rows.values())
+    solved = sum(r.get("source") == "solved" for r in rows.values())
+    times = []
+    for sid, r in rows.items():
+        if r["status"] == "ok":
+            times.append(float(json.loads((bcd_dir / f"{sid}.json").read_text())["timings"]["total_s"]))
+    median = f"{np.median(times):.2f} s" if times else "n/a"
+    return (f"{n} fresh draws (seed {seed}); BCD feasible on {feasible}, median solve {median} ({solved} solved in "
+            f"this run, the rest from the solver's cache), {wall:.0f} s on {jobs} process(es)")
 
 
 def main() -> int:
     parser = ArgumentParser(prog="python scripts/fresh_draws.py", description=__doc__,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("agents", nargs="+", help="agent or ensemble folders")
+    parser.add_argument("agents", nargs="*", help="agent or ensemble folders (none with --draw-only)")
     parser.add_argument("--n", type=positive_int_arg, default=100, help="fresh draws (default: 100)")
     parser.add_argument("--seed", type=seed_arg, default=20261216, help="the draws' generator seed (default: 20261216)")
     parser.add_argument("--jobs", type=positive_int_arg, default=2, help="BCD processes (default: 2)")
     parser.add_argument("--no-cache", action="store_true",
-                        help="solve every draw again (default: reuse BCD results in the solver's cache, which a "
-                             "previous run with the same --seed left there)")
+                        help="solve every draw again, in a new, empty solver cache (default: reuse BCD results in "
+                             "the solver's cache, which a previous run with the same --seed left there)")
+    parser.add_argument("--suite-out", type=path_arg, default=None, metavar="DIR",
+                        help="the suite folder of the draws (default: runs/fresh-draws/seed<S>-n<N>)")
+    parser.add_argument("--out", type=path_arg, default=None, metavar="REPORT",
+                        help="evaluate.py's report folder (default: the suite folder's name with -report)")
+    parser.add_argument("--draw-only", action="store_true",
+                        help="only write the suite folder, and print the commands that solve and grade it")
     args = parser.parse_args()
     if args.n < 2 or args.jobs < 1 or args.seed < 0:
         parser.error("--n must be >= 2, --jobs >= 1 and --seed >= 0")
+    if not args.agents and not args.draw_only:
+        parser.error("give at least one agent folder (or --draw-only)")
+    suite_dir = Path(args.suite_out or f"runs/fresh-draws/seed{args.seed}-n{args.n}")
+    folder = str(suite_dir) if "/" in str(suite_dir) else f"./{suite_dir}"  # a folder, never a shipped suite's name
+    report = Path(args.out or suite_dir.with_name(suite_dir.name + "-report"))
+    if args.agents:
+        from agents.report import resolve_policy
 
-    import torch
-    from scipy import stats
+        for name in args.agents:  # bad folders fail before the solves
+            resolve_policy(name)
+    suite = write_draws(suite_dir, args.n, args.seed)
+    print(f"{args.n} fresh draws (seed {args.seed}) -> suite folder {suite.folder}", flush=True)
+    solve_cmd, grade_cmd = commands(args.agents or ["AGENT"], folder, report, args.jobs)
+    if args.draw_only:
+        fresh = (f"  export {CACHE_VARIABLE}=$(mktemp -d)  # --no-cache: one new, empty cache for both\n"
+                 if args.no_cache else "")
+        print(f"then solve and grade it:\n{fresh}  {shlex.join(solve_cmd)}\n  {shlex.join(grade_cmd)}")
+        return 0
+    cache = tempfile.mkdtemp(prefix="fresh-draws-cache-") if args.no_cache else None
+    previous = os.environ.get(CACHE_VARIABLE)
+    if cache:  # steps 2 and 3 (a subprocess, and evaluate.py here) see the new cache
+        os.environ[CACHE_VARIABLE] = cache
+    try:
+        env = f"{CACHE_VARIABLE}={cache} " if cache else ""
+        print(f"$ {env}{shlex.join(solve_cmd)}", flush=True)
+        start = time.perf_counter()
+        code = subprocess.run([sys.executable, "-m", "solvers", "suite", str(suite_dir.resolve()), "--out",
+                               str((suite_dir / "bcd").resolve()), "--jobs", str(args.jobs)], cwd=ROOT).returncode
+        if code not in (0, 1):  # 1: some draw has no feasible BCD plan, which the report says
+            raise ValueError(f"python -m solvers suite {suite_dir}: exit code {code} (its error is above)")
+        print(solved_line(args.n, args.seed, suite_dir / "bcd", time.perf_counter() - start, args.jobs), flush=True)
+        print(f"$ {env}{shlex.join(grade_cmd)}", flush=True)
+        import evaluate
 
-    from agents import load_agent
-    from agents.evaluation import SuiteGrade, grade_on_suite
+        code = evaluate.report_main([*args.agents, *HEURISTICS, "--suite", folder, "--out", str(report),
+                                     "--figures", "none"])
+        from agents.grade_table import markdown_table
 
-    torch.set_num_threads(1)
-    policies = {name: load_agent(name) for name in args.agents}  # bad folders fail before the solves
-    rng = np.random.default_rng(args.seed)
-    randomizer = ScenarioRandomizer(exclude=held_out_fingerprints())
-    draws = [randomizer.sample(Scenario.paper_default(), rng) for _ in range(args.n)]
-    start = time.perf_counter()
-    with Pool(args.jobs) as pool:
-        bcd = pool.map(_solve, [(s.to_dict(), not args.no_cache) for s in draws])
-    graded = [i for i, (asse, feasible, _, _) in enumerate(bcd) if feasible and asse > 0]
-    print(f"{args.n} fresh draws (seed {args.seed}); BCD feasible on {len(graded)}, median solve "
-          f"{np.median([b[2] for b in bcd]):.2f} s ({sum(b[3] for b in bcd)} solved in this run, the rest from the "
-          f"solver's cache), {time.perf_counter() - start:.0f} s on {args.jobs} processes")
-    scenarios = {f"draw_{i:03d}": draws[i] for i in graded}
-    bcd_asse = {f"draw_{i:03d}": bcd[i][0] for i in graded}
-    grades = {name: grade_on_suite(p, scenarios, bcd_asse) for name, p in policies.items()}
-    for name, climb in (("tour", False), ("tour-climb", True)):
-        tour = {k: score_plan(s, tour_plan(s, climb=climb)) for k, s in scenarios.items()}
-        grades[name] = SuiteGrade({k: t.asse / bcd_asse[k] for k, t in tour.items()},
-                                  {k: bool(t.feasible) for k, t in tour.items()})
-    print("| policy | feasible | mean % of BCD (feasible) | worst | score [95 % CI of its mean] |")
-    print("|---|---|---|---|---|")
-    for name, grade in grades.items():
-        scores = np.array(list(grade.scores.values()))
-        ci = stats.bootstrap((scores,), np.mean, confidence_level=0.95, n_resamples=10_000,
-                             method="percentile", rng=np.random.default_rng(0)).confidence_interval
-        mean = f"{100 * grade.mean_graded:.2f} | {100 * grade.worst[1]:.1f}" if grade.graded else "n/a | n/a"
-        print(f"| {name} | {grade.n_feasible}/{len(scenarios)} | {mean} | {100 * grade.score:.2f} "
-              f"[{100 * ci.low:.2f}, {100 * ci.high:.2f}] |", flush=True)
-    return 0
+        print("\n" + markdown_table(json.loads((report / "summary.json").read_text())))  # report.md's grade table
+        return code
+    finally:
+        if cache:
+            if previous is None:
+                os.environ.pop(CACHE_VARIABLE, None)
+            else:
+                os.environ[CACHE_VARIABLE] = previous
+            shutil.rmtree(cache, ignore_errors=True)
 
 
 if __name__ == "__main__":

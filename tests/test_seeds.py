@@ -122,7 +122,10 @@ def test_paper_scenario_aggregate_by_hand(tmp_path):
         assert row["train_min"] == pytest.approx(summaries[row["seed"]]["train_s"] / 60, rel=1e-12)
         assert row["steps"] == 7680 and row["bcd_asse"] == 10.0 and row["bcd_asse_at_training"] == 9.0
     assert "| 2 | 95.0 | True | 95.0 | True | 2.3 | 7,680 |" in md
-    assert "mean 78.8 %, min 50.0 %, max 95.0 %, IQM 85.0 %" in md and "the runs trained against 9.0000" in md
+    # the seeds' best/ as one row of the grade table (agents.grade_table), the seeds in the place of scenarios
+    assert "| best/ | 4/5 (80 %) | 0 | 78.8 | 85.0 | 85.0 [" in md and "| 50.0 (seed 3) | 63.0 |" in md
+    assert data["grade"]["worst"] == {"scenario": "seed 3", "ratio": pytest.approx(0.5)}
+    assert data["grade"]["iqm_ci"] == [s["iqm_ci_low"], s["iqm_ci_high"]] and "the runs trained against 9.0000" in md
     assert "seed 4: no feasible evaluation; best/ violates {'propulsion_hor_u': 4.9}" in md
     assert (tmp_path / "seeds.md").read_text() == md and "machine: test" in md
     assert (tmp_path / "learning_curves.png").read_bytes()[:8] == PNG
@@ -153,7 +156,9 @@ def test_suite_aggregate_is_stratified_over_scenarios(tmp_path):
         assert (row["best_feasible"], row["best_score"], row["best_mean_ratio_feasible"]) == \
                (best["feasible"], best["score"], best["mean_ratio_feasible"])
         assert row["steps"] == 200 and row["train_min"] == row["seed"] + 1
-    assert "| 1 | 3/4 | 52.5 | 70.0 | 3/4 | 52.5 | 2.0 | 200 |" in md
+    # each seed's best/ a row of the grade table (mean, median, IQM over its feasible plans), then final/'s columns
+    assert "| 1 | 3/4 (75 %) | 0 | 70.0 | 70.0 | 70.0 [60.0, 80.0] | 60.0 (val_002) | 52.5 | 3/4 | 52.5 | 2.0 | 200 |" in md
+    assert data["seeds"][2]["best_grade"]["graded"] == 2  # feasible on val_001, but BCD's ASSE was 0 there: no ratio
     assert "IQM of the 12 (seed, scenario) scores 31.7 %" in md
     assert (tmp_path / "learning_curves.png").read_bytes()[:8] == PNG
 
@@ -331,3 +336,6 @@ def test_held_out_grades_play_each_seeds_best_agent_on_the_suite(tmp_path):
     assert report["seeds"][0]["score"] == expected.score
     assert report["summary"]["iqm"] == pytest.approx(iqm([[v] for v in report["seeds"][0]["scores"].values()] * 2))
     assert any(line.startswith("| 1 |") for line in lines)
+    from agents.grade_table import row_of_grade
+
+    assert report["seeds"][1]["grade"] == row_of_grade(expected)  # the grade table's row, as evaluate.py's
