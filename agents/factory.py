@@ -46,7 +46,7 @@ def make_vec_env(scenario: Scenario, n_envs: int, seed: int, normalize: bool = T
     and episode statistics for the same seed (tests/test_vector_env.py); the native one is the
     faster from :data:`NATIVE_FROM_N_ENVS` environments on. With a ``randomizer`` every environment
     draws a new scenario around ``scenario`` at each reset (from its own seeded generator); ``config`` is
-the environments' :class:`~uav_secure_env.config.EnvConfig` (e.g. with ``enforce_budgets``).
+    the environments' :class:`~uav_secure_env.config.EnvConfig` (e.g. with ``enforce_budgets``).
 
     Observations are normalised (their entries span very different ranges) and rewards scaled by
     a running estimate of the return's spread; both statistics are saved with the agent, and

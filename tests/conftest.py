@@ -48,7 +48,9 @@ SLOW_TESTS = {"test_robustness.py::test_fuzz_random_and_extreme_actions",
               "test_bad_input.py::test_an_output_that_would_overwrite_an_input_is_a_one_line_error",
               "test_figures.py::test_record_video_writes_an_mp4",
               "test_solver_phase1.py::test_several_starts_keep_the_best",
-              "test_conventions.py::test_the_longest_allowed_episode_ends_terminated_not_truncated"}
+              "test_conventions.py::test_the_longest_allowed_episode_ends_terminated_not_truncated",
+              "test_docs.py::test_the_site_builds_with_warnings_as_errors",
+              "test_docs.py::test_the_readme_examples_run"}
 
 
 def pytest_collection_modifyitems(config, items):

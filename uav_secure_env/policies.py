@@ -11,7 +11,7 @@ from . import actions, physics
 from .config import GD_ORDERS
 from .config import gd_order as order_of_gds
 from .plan import Plan
-from .scenario import Scenario, constant_speed_track
+from .scenario import Rotor, Scenario, constant_speed_track
 
 __all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "climb_altitudes", "tour_track", "cruise_track",
            "axis_order", "plan_on_tracks", "nearest_gd_schedule", "it_safe_powers"]
@@ -125,15 +125,16 @@ def axis_order(scenario: Scenario) -> tuple[int, ...]:
 def _grid_least_power_speed(scenario: Scenario, uav: str) -> float:
     """The least-power horizontal speed of ``uav`` on a grid of 2001 speeds over [0, V_xy] (the heuristics' v*;
     :func:`uav_secure_env.budgets.minimum_power_speed` refines it for the projections)."""
-    return _grid_minimum(tuple(sorted(scenario.rotor(uav).items())), float(scenario.v_xy_max_mps))
+    return _grid_minimum(getattr(scenario, f"{uav}_rotor"), float(scenario.air_density_kg_m3),
+                         float(scenario.v_xy_max_mps))
 
 
 @lru_cache(maxsize=256)
-def _grid_minimum(rotor: tuple[tuple[str, float], ...], v_max: float) -> float:
-    """:func:`_grid_least_power_speed` of rotor constants (as sorted items) and V_xy, computed once per rotor: the
-    scenario distribution keeps the paper's rotors, and a tour needs it at every new scenario."""
+def _grid_minimum(rotor: Rotor, air_density: float, v_max: float) -> float:
+    """:func:`_grid_least_power_speed` of a rotor (the hashable record), the air and V_xy, computed once per rotor:
+    the scenario distribution keeps the paper's rotors, and a tour needs it at every new scenario."""
     v = np.linspace(0.0, v_max, 2001)
-    return float(v[np.argmin(physics.propulsion_power_horizontal(v, **dict(rotor)))])
+    return float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor.power_kwargs(air_density)))])
 
 
 def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.ndarray | None:
