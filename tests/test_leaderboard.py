@@ -56,7 +56,7 @@ def test_add_grades_one_entry_and_keeps_the_others(built, tmp_path, capsys):
     assert set(after["entries"]) == set(before["entries"]) | {"zeros"}
     assert all(after["entries"][n] == e for n, e in before["entries"].items())
     assert after["entries"]["zeros"]["summary"]["feasible"] == 0
-    assert "| zeros | 0/64 |" in path.with_suffix(".md").read_text()
+    assert "| zeros | 0/64 (0 %) |" in path.with_suffix(".md").read_text()
     assert "zeros on test: feasible 0/64" in capsys.readouterr().out
 
 
