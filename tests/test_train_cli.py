@@ -59,11 +59,18 @@ def test_the_other_algorithms_flags_are_refused(argv, message):
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["--ppo.learning-rate", "-1"], ["ppo.learning_rate: must be > 0, got -1.0"]),
-    (["--ppo.gamma", "1.5"], ["ppo.gamma: must be in (0, 1], got 1.5"]),
-    (["--ppo.net-arch"], ["ppo.net_arch: must be a non-empty list"]),
-    (["--env.it-penalty", "-2"], ["it_penalty: must be >= 0"]),
-    (["--env.residual-to", "plan"], ["'plan'", "residual_to: must be one of", "['none', 'tour', 'tour-climb']"]),
+    (["--ppo.learning-rate", "-1"], ["--ppo.learning-rate: must be > 0, got -1.0"]),
+    (["--ppo.gamma", "1.5"], ["--ppo.gamma: must be in (0, 1], got 1.5"]),
+    (["--ppo.net-arch"], ["--ppo.net-arch: must be a non-empty list"]),
+    (["--env.it-penalty", "-2"], ["--env.it-penalty: must be >= 0"]),
+    (["--env.residual-to", "plan"], ["'plan'", "--env.residual-to: must be one of", "['none', 'tour', 'tour-climb']"]),
+    (["--algo", "dqn"], ["invalid choice 'dqn' for argument '--algo'; expected one of ppo, sac"]),
+    (["--env.gd-order", "y"], ["'--env.gd-order'; expected one of scenario, x"]),
+    (["--n-envs", "zero"], ["error parsing --n-envs:", "(--n-envs takes an integer or None)"]),
+    (["--seed"], ["missing value for argument '--seed': it takes an integer"]),
+    (["--seed", "--quick"], ["missing value for argument '--seed'"]),
+    (["--quick=1"], ["--quick: a switch takes no value (--quick turns it on, --no-quick off)"]),
+    (["--quick", "yes"], ["Unrecognized options: yes"]),
 ])
 def test_bad_values_are_one_line_errors_naming_the_flag(argv, words, capsys):
     with pytest.raises(SystemExit) as exc:
