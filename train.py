@@ -7,7 +7,7 @@
     python train.py --randomize --base-scenario my.json --val-suite my_val/ --test-suite my_test/   # another one
     python train.py --randomize --env.enforce-budgets --env.gd-order x --env.residual-to tour-climb \\
         --env.distance-penalty 100 --ppo.anneal-lr --total-timesteps 4000000
-                                         # one seed of models/ppo-general, the generalist (README)
+                                         # one seed of models/ppo-general, the generalist (docs/generalist.md)
     python train.py --config models/ppo-general/seed0/settings.json --seed 5   # the same recipe, another seed
     python train.py --seeds 0 1 2 3 4 --config models/ppo-general/seed0/settings.json   # its five seeds
     python train.py --ppo.learning-rate 1e-4 --ppo.net-arch 128 128 --env.energy-penalty 20   # any setting

@@ -178,7 +178,7 @@ def train_seeds(seeds: Sequence[int], flags: Sequence[str], out: Path, settings:
     if finished:
         command = " ".join(["python train.py", "--seeds", *map(str, seeds), "--out", str(out), *flags])
         text = aggregate(out, finished, command=command, flags=list(flags), failed=failed,
-                         held_out="test" if settings["randomize"] else None)
+                         held_out=(settings.get("test_suite") or "test") if settings["randomize"] else None)
         print(text)
         print(f"wrote {out / REPORT_MD}, {out / REPORT_JSON} and {out / FIGURE}", flush=True)
     for seed, why in failed.items():
@@ -528,17 +528,17 @@ def _suite_report(summaries: dict, runs: Mapping[int, Path], head: list[str]) ->
     return lines, report, None
 
 
-def held_out_grades(runs: Mapping[int, Path], suite_name: str) -> tuple[list[str], dict]:
+def held_out_grades(runs: Mapping[int, Path], suite_name: str | Path) -> tuple[list[str], dict]:
     """Each run's ``best/`` played on every scenario of ``suite_name`` against its shipped BCD results: per seed the
     feasible count, the mean ratio over the feasible plans, the worst, the score (0 for an infeasible plan) and
     the decision time; then the IQM of the (seed, scenario) scores with its stratified bootstrap 95 % CI."""
     from solvers import solve
-    from uav_secure_env.suites import shipped_suite
+    from uav_secure_env.suites import load_suite
 
     from .agent import TrainedAgent
     from .evaluation import grade_on_suite
 
-    suite = shipped_suite(suite_name)
+    suite = load_suite(suite_name)  # a shipped name or a folder: train.py --test-suite
     bcd = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # the suite's shipped results
     ids = sorted(bcd)
     n = len(ids)

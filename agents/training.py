@@ -85,7 +85,8 @@ class Args:
     resume: str | None = None
     """agent or checkpoint folder to continue (its steps, settings and hyperparameters; other flags given win)"""
     config: str | None = None
-    """JSON or YAML file of settings ({"ppo": {"learning_rate": 1e-4}, "env": {...}}) or a run's settings.json"""
+    """JSON or YAML file of settings (the flags' names nested by section, ppo.learning_rate as ppo then
+    learning_rate) or a run's settings.json"""
     quick: bool = False
     """about a minute: 20,000 steps, evaluation every 5,000, checkpoints every 10,000 (flags given win)"""
     randomize: bool = False

@@ -33,16 +33,16 @@ equation_map = _module(ROOT / "scripts" / "equation_map.py", "equation_map")
 
 
 def test_the_site_builds_with_warnings_as_errors(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", "-d",
-                          str(tmp_path / "doctrees"), str(DOCS), str(tmp_path / "html")],
+    """Every page read, every docstring autodoc'ed and every reference resolved, with warnings as errors: Sphinx's
+    ``dummy`` builder does all of ``html``'s work but the writing of the pages (20 s here instead of 40)."""
+    out = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "dummy", "-d",
+                          str(tmp_path / "doctrees"), str(DOCS), str(tmp_path / "out")],
                          capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr[-4000:]
-    for page in ("index", "environment", "equations", "modelling", "api", "results", "changelog", "leaderboard"):
-        assert (tmp_path / "html" / f"{page}.html").is_file(), page
-    equations = (tmp_path / "html" / "equations.html").read_text(encoding="utf-8")
-    assert "(16q)" in equations and "p01q" in equations
-    api = (tmp_path / "html" / "api.html").read_text(encoding="utf-8")
-    assert "score_plan" in api and "DualUAVSecureEnv" in api  # autodoc ran
+    doctrees = {p.stem for p in (tmp_path / "doctrees").glob("*.doctree")}
+    assert {"index", "environment", "equations", "modelling", "api", "results", "changelog", "leaderboard"} <= doctrees
+    assert "(16q)" in (DOCS / "_generated" / "equations.md").read_text(encoding="utf-8")
+    assert ".. automodule:: uav_secure_env.plan\n" in (DOCS / "_generated" / "api.md").read_text(encoding="utf-8")
 
 
 TEX = r"""

@@ -68,7 +68,8 @@ def test_draw_only_writes_the_suite_and_prints_the_two_commands(tmp_path):
 
 
 def test_fresh_draws_solve_through_the_suite_command_and_grade_through_evaluate(tmp_path):
-    """End to end on two draws (BCD solves them here, ~4 s each; the second run reads the solver's cache)."""
+    """End to end on two draws (BCD solves them here, ~4 s each; that a rerun reads them from the solver's cache is the
+    suite command's own behaviour, tested in tests/test_solver.py)."""
     suite, report = tmp_path / "draws", tmp_path / "report"
     cmd = [sys.executable, str(SCRIPT), "models/ppo-general/seed0", "--n", "2", "--jobs", "1", "--seed", "3",
            "--suite-out", str(suite), "--out", str(report)]
@@ -90,6 +91,3 @@ def test_fresh_draws_solve_through_the_suite_command_and_grade_through_evaluate(
     for name, row in summary.items():
         assert row["graded"] == 2 and 0 < row["worst"]["ratio"] <= row["mean_ratio"]  # (no cap: a local optimum)
         assert row["iqm_ci"][0] <= row["iqm_ratio"] <= row["iqm_ci"][1]
-    again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)  # the same draws: cached
-    assert again.returncode == 0 and "(0 solved in this run" in again.stdout, again.stdout + again.stderr[-2000:]
-    assert json.loads((report / "summary.json").read_text()) == summary  # the same table
