@@ -54,6 +54,9 @@ SLOW_TESTS = {"test_robustness.py::test_fuzz_random_and_extreme_actions",
 
 
 def pytest_collection_modifyitems(config, items):
+    # the slow modules first (a stable sort keeps each module's own order): pytest-xdist's loadscope hands modules to
+    # the workers in this order, so the long ones start at once and the short ones fill the gaps at the end
+    items.sort(key=lambda item: item.path.stem not in SLOW_MODULES)
     seen, files = set(), set()
     for item in items:
         module = item.path.stem
