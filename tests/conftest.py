@@ -50,7 +50,15 @@ SLOW_TESTS = {"test_robustness.py::test_fuzz_random_and_extreme_actions",
               "test_solver_phase1.py::test_several_starts_keep_the_best",
               "test_conventions.py::test_the_longest_allowed_episode_ends_terminated_not_truncated",
               "test_docs.py::test_the_site_builds_with_warnings_as_errors",
-              "test_docs.py::test_the_readme_examples_run"}
+              "test_docs.py::test_the_readme_examples_run",
+              "test_solver_faults.py::test_tiny_gamma_is_a_clear_infeasibility_report",
+              "test_solver_phase1.py::test_a_given_plan_is_one_more_start",
+              "test_jax_env.py::test_episodes_equal_the_numpy_vector_environment",
+              "test_jax_env.py::test_padded_scenarios_of_different_k_step_as_their_own_k",
+              "test_suites.py::test_unknown_suite_is_one_line",
+              "test_physics_properties.py::test_propulsion_minimum_matches_grid_argmin_and_minimum_mean_power",
+              "test_solver.py::test_cli_solve", "test_figures.py::test_scenario_figures_eight_policies",
+              "test_suites.py::test_held_out_scenarios_never_come_from_training_seeds"}
 
 
 def pytest_collection_modifyitems(config, items):
