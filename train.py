@@ -52,7 +52,6 @@ from __future__ import annotations
 
 import signal
 import sys
-from pathlib import Path
 
 
 def _interrupted_while_loading(signum, frame):
@@ -64,18 +63,16 @@ def _interrupted_while_loading(signum, frame):
 if __name__ == "__main__":
     signal.signal(signal.SIGINT, _interrupted_while_loading)
 
-from agents.training import (_RECORDED_ONLY, _SECTIONS, Args, WholeRolloutsProgressBar, _interrupt,  # noqa: E402
-                             _received, _StopOnSignal, args_from_config, prepare_run_folder, register_stack_dump,
-                             resolve, run_settings, steps_trained, summary_args, train)
+from agents.training import (Args, WholeRolloutsProgressBar, args_from_config, prepare_run_folder,  # noqa: E402
+                             register_stack_dump, resolve, run_settings, steps_trained, summary_args, train)
 from uav_secure_env.cli import run_cli, tyro_cli  # noqa: E402
 
 if __name__ == "__main__":
     signal.signal(signal.SIGINT, signal.default_int_handler)  # loaded: Ctrl-C is a KeyboardInterrupt again
 
-#: this command's functions, and the names of agents.training that tests and scripts have long read from here
+#: this command's functions, and the public names of agents.training that tests and scripts have long read from here
 __all__ = ["main", "parse", "parse_args", "read_command_line", "Args", "train", "resolve", "run_settings",
-           "summary_args", "prepare_run_folder", "steps_trained", "WholeRolloutsProgressBar", "Path", "_SECTIONS",
-           "_RECORDED_ONLY", "_received", "_interrupt", "_StopOnSignal"]
+           "summary_args", "prepare_run_folder", "steps_trained", "WholeRolloutsProgressBar"]
 
 
 def read_command_line(argv: list[str] | None = None) -> tuple[Args, set[str]]:

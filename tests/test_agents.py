@@ -231,16 +231,16 @@ def test_shipped_sac_agent_replays_its_recorded_evaluation(scenario):
 
 def test_a_first_signal_stops_training_at_the_next_step_and_a_second_one_at_once():
     """The first SIGINT/SIGTERM is recorded (no exception inside a library's lock); a second one raises."""
-    import train
+    from agents import training
 
-    stop = train._StopOnSignal()
-    train._received.clear()
+    stop = training._StopOnSignal()
+    training._received.clear()
     assert stop._on_step()
-    train._interrupt(signal.SIGTERM, None)
-    assert not stop._on_step() and train._received == [signal.SIGTERM]
+    training._interrupt(signal.SIGTERM, None)
+    assert not stop._on_step() and training._received == [signal.SIGTERM]
     with pytest.raises(KeyboardInterrupt):
-        train._interrupt(signal.SIGINT, None)
-    train._received.clear()
+        training._interrupt(signal.SIGINT, None)
+    training._received.clear()
 
 
 def test_killed_training_resumes_to_the_same_final_step_count(small, tmp_path):

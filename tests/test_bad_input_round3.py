@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import train
+from agents import training
 from solvers import SolveResult, SolverSettings
 from solvers.__main__ import main as solvers_main
 from uav_secure_env import Scenario
@@ -298,7 +299,7 @@ def test_every_setting_refuses_a_value_of_the_wrong_type(tmp_path):
             continue
         path = tmp_path / f"{f.name}.json"
         value = {"x": 1}
-        path.write_text(json.dumps({f.name: value} if f.name not in train._SECTIONS else {f.name: [1]}))
+        path.write_text(json.dumps({f.name: value} if f.name not in training._SECTIONS else {f.name: [1]}))
         with pytest.raises(ValueError, match=f"--config {path}: {f.name} must be"):
             train.parse_args(["--config", str(path)])
 

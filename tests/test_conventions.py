@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import sys
 import types
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -355,7 +356,7 @@ def test_the_help_names_the_generalists_recipe():
     start = doc.index("python train.py --randomize --env.enforce-budgets")
     command = doc[start:doc.index("#", start)].replace("\\\n", " ").split()[2:]
     args, given = train.parse(command)
-    shipped = json.loads((train.Path(train.__file__).parent / "models/ppo-general/seed0/settings.json").read_text())
+    shipped = json.loads((Path(train.__file__).parent / "models/ppo-general/seed0/settings.json").read_text())
     ours = json.loads(json.dumps(train.run_settings(args)))  # (tuples as the file's lists)
     assert ours["config"] == shipped["config"] and ours["env_config"] == shipped["env_config"]
     assert args.total_timesteps == shipped["total_timesteps"] and args.randomize == shipped["randomize"]

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 import train
+from agents import training
 from agents.config import PPOConfig, SACConfig
 from uav_secure_env import EnvConfig
 
@@ -102,7 +103,7 @@ def test_a_runs_settings_json_as_config_reproduces_its_settings():
     args = train.parse_args(["--config", str(ROOT / "models" / "ppo-general" / "seed0" / "settings.json")])
     again = json.loads(json.dumps(train.run_settings(args)))
     for key, value in shipped.items():
-        if key not in train._RECORDED_ONLY:
+        if key not in training._RECORDED_ONLY:
             assert again[key] == value, key
     assert again["env_config"]["residual_to"] == "tour-climb" and args.randomize and args.total_timesteps == 4_000_000
     assert args.ppo.anneal_lr and again["env_config"]["distance_penalty"] == 100.0

@@ -142,8 +142,7 @@ def _flag_table(cls: type, prefix: str = "") -> dict[str, tuple[str, Any]]:
             continue
         table[path.replace("_", "-")] = (path, hint)
         if hint is bool:
-            head, dot, leaf = path.rpartition(".")
-            table[f"{head}{dot}no-{leaf}".replace("_", "-")] = (path, hint)
+            table[_negation(path)] = (path, hint)
     return table
 
 
@@ -177,6 +176,7 @@ def _named_paths(argv: list[str], flags: dict[str, tuple[str, Any]]) -> set[str]
 
 
 def _negation(path: str) -> str:
+    """The flag that turns the switch at ``path`` off: ``env.enforce_budgets`` -> ``env.no-enforce-budgets``."""
     head, dot, leaf = path.rpartition(".")
     return f"{head}{dot}no-{leaf}".replace("_", "-")
 
