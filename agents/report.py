@@ -36,11 +36,10 @@ from .ensemble import EnsembleAgent, load_agent
 from .callbacks import LEARNING_CURVE_FILE
 from .evaluation import Episode, play
 from .figures import save_figure, scenario_figures, suite_figure
-from .grade_table import CSV_COLUMNS, TABLE_NOTE, csv_table, markdown_table, row_line, rows_of_metrics
-from .grade_table import ranked as ranked_rows
+from .grade_table import TABLE_NOTE, csv_table, markdown_table, row_line, rows_of_metrics
 
 __all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies",
-           "summary_table", "ranked", "ranked_overall", "violations", "describe_violation", "NAMED_PREFIX",
+           "summary_table", "ranked", "violations", "describe_violation", "NAMED_PREFIX",
            "REPORT_FILES",
            "worst_violation_text", "summary_line", "metrics_csv", "summary_csv"]
 
@@ -316,11 +315,6 @@ def summary_line(name: str, m: dict[str, Any], over: str | None = None) -> str:
     return row_line(name, m, over)
 
 
-def ranked_overall(summary: dict[str, dict[str, Any]]) -> list[str]:
-    """Policy names in summary order: more feasible plans first, then the higher score (as model selection)."""
-    return ranked_rows(summary)
-
-
 def summary_table(summary: dict[str, dict[str, Any]]) -> str:
     """The report's summary section: the grade table (:func:`agents.grade_table.markdown_table`) of every policy."""
     return "\n".join(["## Summary over the scenarios", "", TABLE_NOTE + " Policies in order of feasible plans, then "
@@ -343,11 +337,10 @@ def _provenance_section(info: dict[str, Any]) -> str:
 
 #: the files write_report writes at the top of its folder (besides figures, plans/ and animations/)
 REPORT_FILES = ("report.md", "metrics.json", "summary.json", "provenance.json", "metrics.csv", "summary.csv")
-#: metrics.csv's columns (one row per scenario and policy) and summary.csv's (one row per policy)
+#: metrics.csv's columns, one row per scenario and policy (summary.csv's are agents.grade_table.CSV_COLUMNS)
 METRICS_COLUMNS = ("scenario", "policy", "status", "feasible", "asse", "asse_exact", "ratio_to_bcd",
                    "ratio_to_bcd_exact", "bcd_asse", "return", "worst_violation", "violations", "decision_s",
                    "planning_s", "planning_source", "predict_s", "message")
-SUMMARY_COLUMNS = ("policy", *CSV_COLUMNS)
 
 
 def _csv_text(columns: tuple[str, ...], rows: list[dict[str, Any]]) -> str:
