@@ -45,8 +45,7 @@ sys.path.insert(0, str(ROOT))
 
 from uav_secure_env import Scenario, ScenarioRandomizer  # noqa: E402
 from uav_secure_env.cli import ArgumentParser, path_arg, positive_int_arg, run_cli, seed_arg  # noqa: E402
-from uav_secure_env.scenario import atomic_write_text  # noqa: E402
-from uav_secure_env.suites import Suite, held_out_fingerprints, load_suite  # noqa: E402
+from uav_secure_env.suites import Suite, held_out_fingerprints, load_suite, write_suite_files  # noqa: E402
 
 #: the heuristics graded beside the agents (no solver)
 HEURISTICS = ("tour", "tour-climb")
@@ -70,19 +69,12 @@ def write_draws(folder: str | os.PathLike, n: int, seed: int) -> Suite:
     scenarios = draw(n, seed)
     randomizer = ScenarioRandomizer()
     with written_whole(folder, "suite", flag="--suite-out") as tmp:
-        (tmp / "scenarios").mkdir()
-        index = []
-        for i, scenario in enumerate(scenarios):
-            sid = f"draw_{i:03d}"
-            scenario.save(tmp / "scenarios" / f"{sid}.json")
-            index.append({"id": sid, "file": f"scenarios/{sid}.json", "draw": i})
-        meta = {"name": f"fresh-draws-seed{seed}-n{n}", "version": 1,
-                "description": f"{n} fresh draws of ScenarioRandomizer() from Scenario.paper_default() "
-                               f"(scripts/fresh_draws.py --seed {seed}); a draw that coincides with a test scenario "
-                               "is redrawn",
-                "randomizer": {k: v for k, v in vars(randomizer).items() if k != "exclude"},
-                "seeds": f"np.random.default_rng({seed}), the draws one after the other", "scenarios": index}
-        atomic_write_text(tmp / "suite.json", json.dumps(meta, indent=1) + "\n")
+        write_suite_files(tmp, f"fresh-draws-seed{seed}-n{n}", 1,
+                          f"{n} fresh draws of ScenarioRandomizer() from Scenario.paper_default() "
+                          f"(scripts/fresh_draws.py --seed {seed}); a draw that coincides with a test scenario is "
+                          "redrawn", [(f"draw_{i:03d}", scenario, {"draw": i}) for i, scenario in enumerate(scenarios)],
+                          {"randomizer": {k: v for k, v in vars(randomizer).items() if k != "exclude"},
+                           "seeds": f"np.random.default_rng({seed}), the draws one after the other"})
     return load_suite(Path(folder).resolve())  # a path, never a shipped suite's name
 
 

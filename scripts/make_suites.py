@@ -12,15 +12,14 @@ Changing a suite's scenarios is a new version of it: bump ``VERSION`` and re-sol
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from uav_secure_env import Scenario, ScenarioRandomizer  # noqa: E402
-from uav_secure_env.scenario import atomic_write_text  # noqa: E402
-from uav_secure_env.suites import SUITE_ENTROPY, SUITE_STREAMS, SUITES_DIR, draw_suite_scenarios  # noqa: E402
+from uav_secure_env.suites import (SUITE_ENTROPY, SUITE_STREAMS, SUITES_DIR, draw_suite_scenarios,  # noqa: E402
+                                   write_suite_files)
 
 VERSION = 1
 
@@ -47,12 +46,7 @@ def write_suite(name: str, entries: list[tuple[str, Scenario, dict]], extra: dic
     for stale in (folder / "scenarios").glob("*.json"):
         if stale.stem not in {sid for sid, _, _ in entries}:
             stale.unlink()
-    index = []
-    for sid, scenario, info in entries:
-        scenario.save(folder / "scenarios" / f"{sid}.json")
-        index.append({"id": sid, "file": f"scenarios/{sid}.json", **info})
-    meta = {"name": name, "version": VERSION, "description": DESCRIPTIONS[name], **extra, "scenarios": index}
-    atomic_write_text(folder / "suite.json", json.dumps(meta, indent=1) + "\n")
+    write_suite_files(folder, name, VERSION, DESCRIPTIONS[name], entries, extra)
     print(f"{name}: {len(entries)} scenarios -> {folder}")
 
 

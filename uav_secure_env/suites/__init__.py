@@ -28,6 +28,7 @@ seeds give none).
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -38,7 +39,8 @@ from ..randomizer import ScenarioRandomizer, fingerprint
 from ..scenario import Scenario, ScenarioError, read_json
 
 __all__ = ["SHIPPED_PREFIX", "SUITES_DIR", "SUITE_ENTROPY", "SUITE_STREAMS", "Suite", "SuiteEntry", "available_suites",
-           "load_suite", "shipped_suite", "draw_suite_scenarios", "fingerprint", "held_out_fingerprints"]
+           "load_suite", "shipped_suite", "write_suite_files", "draw_suite_scenarios", "fingerprint",
+           "held_out_fingerprints"]
 
 #: Where the shipped suites live (one folder each).
 SUITES_DIR = Path(__file__).resolve().parent
@@ -152,6 +154,22 @@ def _read_suite(folder: Path) -> Suite:
         except (OSError, ScenarioError) as exc:
             raise ValueError(f"suite {name}, scenario {sid} ({path}): {exc}") from None
     return Suite(name=name, version=version, description=description, folder=folder, entries=tuple(entries))
+
+
+def write_suite_files(folder: Path, name: str, version: int, description: str,
+                      entries: list[tuple[str, Scenario, dict]], extra: dict | None = None) -> None:
+    """Write a suite folder as :func:`load_suite` reads it: ``scenarios/<id>.json`` per ``(id, scenario, info)`` of
+    ``entries`` and ``suite.json`` (``name``, ``version``, ``description``, ``extra``'s keys, then the scenarios with
+    their ``info``), each file atomically. ``folder`` must exist; files already there are left to the caller."""
+    from ..scenario import atomic_write_text
+
+    (folder / "scenarios").mkdir(exist_ok=True)
+    index = []
+    for sid, scenario, info in entries:
+        scenario.save(folder / "scenarios" / f"{sid}.json")
+        index.append({"id": sid, "file": f"scenarios/{sid}.json", **info})
+    meta = {"name": name, "version": version, "description": description, **(extra or {}), "scenarios": index}
+    atomic_write_text(folder / "suite.json", json.dumps(meta, indent=1) + "\n")
 
 
 def draw_suite_scenarios(name: str, n: int, randomizer: ScenarioRandomizer | None = None,
