@@ -529,7 +529,8 @@ def _suite_report(summaries: dict, runs: Mapping[int, Path], head: list[str]) ->
 
 
 def held_out_grades(runs: Mapping[int, Path], suite_name: str | Path) -> tuple[list[str], dict]:
-    """Each run's ``best/`` played on every scenario of ``suite_name`` against its shipped BCD results: per seed the
+    """Each run's ``best/`` played on every scenario of ``suite_name`` (a shipped suite's name or a suite folder)
+    against its BCD results (a shipped suite's shipped ones; a folder's from the solver's cache or solved): per seed the
     feasible count, the mean ratio over the feasible plans, the worst, the score (0 for an infeasible plan) and
     the decision time; then the IQM of the (seed, scenario) scores with its stratified bootstrap 95 % CI."""
     from solvers import solve
@@ -539,7 +540,7 @@ def held_out_grades(runs: Mapping[int, Path], suite_name: str | Path) -> tuple[l
     from .evaluation import grade_on_suite
 
     suite = load_suite(suite_name)  # a shipped name or a folder: train.py --test-suite
-    bcd = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # the suite's shipped results
+    bcd = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # shipped, cached or solved
     ids = sorted(bcd)
     n = len(ids)
     rows, table = [], {}
