@@ -36,6 +36,7 @@ SETTINGS_FILE = "settings.json"
 POLICY_WEIGHTS_FILE = "policy.safetensors"  # the weights-only format (agents.weights): the network's tensors
 POLICY_SPEC_FILE = "policy.json"  # ... and what builds the network, as JSON
 NORMALIZED_KEY = "normalized"  # settings.json: whether the agent was trained on normalised observations
+K_MAX_KEY = "k_max"  # settings.json: the GDs a policy for any K is padded to (issue #24); absent: the scenario's K
 AGENT_FILES = (MODEL_FILE, NORMALIZATION_FILE, VECNORMALIZE_FILE, SCENARIO_FILE, SETTINGS_FILE, POLICY_WEIGHTS_FILE,
                POLICY_SPEC_FILE)
 #: A save goes to ``<folder>.tmp`` and is swapped in through ``<folder>.old``; neither is ever loaded as is.
@@ -205,10 +206,16 @@ def read_agent_folder(folder: str | os.PathLike) -> tuple[Path, dict[str, Any], 
     if not normalized and (src / NORMALIZATION_FILE).exists():
         raise AgentError(f"agent folder {folder}: {NORMALIZATION_FILE} is present but settings.{NORMALIZED_KEY} is "
                          "false; remove one of them")
+    k_max = settings.get(K_MAX_KEY)
+    if k_max is not None and (isinstance(k_max, bool) or not isinstance(k_max, int) or not
+                              scenario.n_gds <= k_max <= 64):
+        raise AgentError(f"agent settings file {src / SETTINGS_FILE}: {K_MAX_KEY} must be an integer from the K = "
+                         f"{scenario.n_gds} of scenario.json to 64 (the GDs the policy is padded to), got {k_max!r}")
     norm = None
     if normalized:
         norm = _check_normalization(read_json(src / NORMALIZATION_FILE, "agent normalization", AgentError),
-                                    src / NORMALIZATION_FILE, scenario.n_gds, _residual(settings))
+                                    src / NORMALIZATION_FILE, k_max or scenario.n_gds, _residual(settings),
+                                    _scenario_block(settings))
     return src, settings, scenario, norm
 
 
@@ -223,9 +230,10 @@ def _check_env_config(value, path: Path) -> dict:
         raise AgentError(f"agent settings file {path}: env_config: {exc}") from None
 
 
-def observation_size(n_gds: int, residual: bool = False) -> int:
-    """The observation size for K GDs (with the heuristic's entries of ``EnvConfig.residual_to``)."""
-    return max(s.stop for s in observation_layout(n_gds, residual).values())
+def observation_size(n_gds: int, residual: bool = False, scenario: bool = False) -> int:
+    """The observation size for K GDs (with the heuristic's entries of ``EnvConfig.residual_to``; with those of
+    ``EnvConfig.observe_scenario``)."""
+    return max(s.stop for s in observation_layout(n_gds, residual, scenario).values())
 
 
 def _residual(settings: dict) -> bool:
@@ -233,8 +241,13 @@ def _residual(settings: dict) -> bool:
     return (settings.get("env_config") or {}).get("residual_to", "none") != "none"
 
 
-def _check_normalization(norm, path: Path, n_gds: int, residual: bool = False) -> dict:
-    size = observation_size(n_gds, residual)
+def _scenario_block(settings: dict) -> bool:
+    """Whether an agent folder's settings say it was trained with ``observe_scenario``."""
+    return bool((settings.get("env_config") or {}).get("observe_scenario", False))
+
+
+def _check_normalization(norm, path: Path, n_gds: int, residual: bool = False, scenario: bool = False) -> dict:
+    size = observation_size(n_gds, residual, scenario)
     if not isinstance(norm, dict):
         raise AgentError(f"agent normalization file {path}: expected a JSON object, got {type(norm).__name__}")
     missing = [k for k in ("mean", "var", "epsilon", "clip_obs") if k not in norm]
@@ -260,16 +273,19 @@ def _check_normalization(norm, path: Path, n_gds: int, residual: bool = False) -
     return norm
 
 
-def load_model(src: Path, algo: str, scenario: Scenario, residual: bool = False, **kwargs):
+def load_model(src: Path, algo: str, scenario: Scenario, residual: bool = False, scenario_block: bool = False,
+               k_max: int | None = None, **kwargs):
     """SB3's ``load`` of ``src/model.zip`` as ``algo``, with a damaged or mismatched file as :class:`AgentError`
-    (``residual``: trained with ``EnvConfig.residual_to``, whose observation is longer)."""
+    (``residual``, ``scenario_block``: trained with ``EnvConfig.residual_to``, ``observe_scenario``, whose observation
+    is longer; ``k_max``: a policy padded to that many GDs)."""
     path = src / MODEL_FILE
     try:
         model = _MODELS[algo].load(path, device="cpu", **kwargs)
     except _LOAD_ERRORS as exc:
         raise AgentError(f"agent model {path}: cannot load it as a {algo.upper()} model "
                          f"({type(exc).__name__}: {_first_line(exc)})") from None
-    obs, act = observation_size(scenario.n_gds, residual), action_size(scenario.n_gds)
+    k = k_max or scenario.n_gds
+    obs, act = observation_size(k, residual, scenario_block), action_size(k)
     if model.observation_space.shape != (obs,) or model.action_space.shape != (act,):
         raise AgentError(f"agent model {path}: built for observations {model.observation_space.shape} and actions "
                          f"{model.action_space.shape}, but the scenario has K = {scenario.n_gds} GDs "
@@ -347,7 +363,8 @@ class TrainedAgent:
             model = load_policy(src, settings["algo"], scenario, None if env_config is None else
                                 EnvConfig().replace(**env_config), settings.get("num_timesteps"))
         elif trust_pickle:
-            model = load_model(src, settings["algo"], scenario, _residual(settings))
+            model = load_model(src, settings["algo"], scenario, _residual(settings), _scenario_block(settings),
+                               settings.get(K_MAX_KEY))
         else:
             raise AgentError(f"agent folder {folder}: only SB3's {MODEL_FILE}, which runs code when it is loaded (it "
                              f"unpickles); if you trust it, convert it once with `python -m agents.weights {folder} "
@@ -361,6 +378,25 @@ class TrainedAgent:
         value = self.settings.get("env_config")
         return None if value is None else EnvConfig().replace(**value)
 
+    @property
+    def k_max(self) -> int | None:
+        """The GDs the policy is padded to (``settings.k_max``: it plays any K up to it), or None (its scenario's K)."""
+        return self.settings.get(K_MAX_KEY)
+
+    def plays(self, n_gds: int) -> bool:
+        """Whether the agent plays scenarios of ``n_gds`` GDs: its own K, or any up to ``k_max``."""
+        return n_gds == self.scenario.n_gds if self.k_max is None else 1 <= n_gds <= self.k_max
+
+    def _padding(self, size: int) -> tuple[int, dict] | None:
+        """For an observation of ``size`` entries, its K and layout flags where it must be padded to ``k_max``."""
+        if self.k_max is None:
+            return None
+        flags = {"residual": _residual(self.settings), "scenario": _scenario_block(self.settings)}
+        for k in range(1, self.k_max + 1):
+            if observation_size(k, **flags) == size:
+                return (k, flags) if k != self.k_max else None
+        raise ValueError(f"observation: {size} entries is no environment's of 1 to k_max = {self.k_max} GDs")
+
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         if self._norm is None:
             return obs
@@ -368,6 +404,17 @@ class TrainedAgent:
         return np.clip((np.asarray(obs, dtype=np.float64) - mean) / std, -clip, clip).astype(np.float32)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        padding = self._padding(np.shape(observation)[-1])
+        if padding is not None:  # a smaller K's observation, as the padded environment shows it (padded_env)
+            from uav_secure_env.transition import pad_observation, unpad_action
+
+            k, flags = padding
+            action, state = self._predict(pad_observation(observation, k, self.k_max, **flags), state,
+                                          episode_start, deterministic)
+            return unpad_action(action, k, self.k_max), state
+        return self._predict(observation, state, episode_start, deterministic)
+
+    def _predict(self, observation, state, episode_start, deterministic: bool):
         fast = self._fast_policy() if deterministic else None
         if fast is not None:  # an MLP policy has no state: SB3 hands ``state`` back as given
             return fast(self.normalize(observation)), state
@@ -384,7 +431,9 @@ class TrainedAgent:
         policy, backend = self.model.policy, self.fast_backend
         if self._fast_for is None or self._fast_for[0] is not policy or self._fast_for[1] != backend:
             self._fast, self._fast_for, self.fast_path_error = None, (policy, backend), None
-            if backend is not None:
+            if backend is not None and hasattr(policy, "mean_action"):  # the GD-set policy's own (agents.gd_set)
+                self._fast = policy.mean_action
+            elif backend is not None:
                 try:
                     self._fast = FastPolicy(policy, backend)
                 except UnsupportedPolicyError as exc:

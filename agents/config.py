@@ -115,6 +115,8 @@ class PPOConfig:
     net_arch: tuple[int, ...] = (64, 64)  # hidden layer widths of the policy and value networks (separate)
     log_std_init: float = -1.0  # initial log standard deviation of the Gaussian policy
     fused_adam: bool = True  # torch's fused Adam kernel: the same update rule, ~8 % faster updates on CPU
+    gd_set: bool = False  # the GDs as a set of tokens (agents.gd_set; --backend jax, EnvConfig.observe_scenario)
+    token_width: int = 32  # with gd_set: the token encoder's width
 
     def __post_init__(self) -> None:
         _check_fields(self, "ppo", {"learning_rate": ("pos", 0, None), "rollout_size": ("int", 1, None),
@@ -122,12 +124,16 @@ class PPOConfig:
                                     "gamma": ("half", 0, 1), "gae_lambda": ("closed", 0, 1),
                                     "clip_range": ("pos", 0, None), "ent_coef": ("closed", 0, None),
                                     "vf_coef": ("closed", 0, None), "max_grad_norm": ("pos", 0, None),
-                                    "log_std_init": ("real", 0, None)})
+                                    "log_std_init": ("real", 0, None), "token_width": ("int", 1, None)})
 
     def sb3_kwargs(self, n_envs: int) -> dict[str, Any]:
         """Keyword arguments of ``stable_baselines3.PPO`` for training on ``n_envs`` environments."""
         d = dataclasses.asdict(self)
         net, log_std, fused = d.pop("net_arch"), d.pop("log_std_init"), d.pop("fused_adam")
+        d.pop("token_width")
+        if d.pop("gd_set"):
+            raise ValueError("ppo.gd_set: the GD-set network trains with --backend jax only (agents.jax_ppo); SB3's "
+                             "PPO trains the MLP")
         n_steps = max(d.pop("rollout_size") // n_envs, 1)
         if d.pop("anneal_lr"):  # SB3 calls it with the fraction of the learn() call's steps still to come
             from stable_baselines3.common.utils import LinearSchedule

@@ -10,7 +10,7 @@ import gymnasium as gym
 import uav_secure_env  # noqa: F401
 from uav_secure_env import Plan, PlanScore, Scenario, score_plan
 
-__all__ = ["Episode", "SuiteGrade", "grade_on_suite", "play"]
+__all__ = ["bcd_references", "left_out_line", "Episode", "SuiteGrade", "grade_on_suite", "play"]
 
 
 @dataclass(frozen=True)
@@ -101,6 +101,31 @@ class SuiteGrade:
         """The mean ratio of every plan, feasible or not (0 when no ratio is defined)."""
         ratios = [r for r in self.ratios.values() if r is not None]
         return sum(ratios) / max(len(ratios), 1)
+
+
+def bcd_references(scenarios: dict[str, Scenario]) -> tuple[dict[str, float], dict[str, str]]:
+    """BCD's ASSE on each scenario it solves (a shipped suite's shipped result, else the solver's cache or a solve) and
+    the message of each it cannot: a grade against BCD leaves those out (there is nothing to grade against) and says
+    so."""
+    from solvers import solve
+    from solvers.bcd import SolverError
+
+    solved, failed = {}, {}
+    for sid, scenario in scenarios.items():
+        try:
+            solved[sid] = solve(scenario).asse
+        except SolverError as exc:
+            failed[sid] = str(exc)
+    return solved, failed
+
+
+def left_out_line(failed: dict[str, str], suite: str) -> str:
+    """The line saying which scenarios of ``suite`` a grade leaves out because BCD has no plan for them ("" if none)."""
+    if not failed:
+        return ""
+    first = next(iter(failed.values())).split(";")[0]
+    return (f"BCD found no feasible plan for {len(failed)} of suite {suite}'s scenarios ({', '.join(sorted(failed))}: "
+            f"{first}); the grade leaves them out.")
 
 
 def grade_on_suite(policy, scenarios: dict[str, Scenario], bcd_asse: dict[str, float]) -> SuiteGrade:

@@ -21,6 +21,9 @@ enter a mean, a median, an IQM or the worst. A row is a plain dict, as ``summary
 * ``score``: the mean over all N scenarios of the graded ratio, 0 for an infeasible plan (model
   selection's score, :class:`agents.evaluation.SuiteGrade`).
 
+**Slices.** Over scenarios that differ in K or Gamma (the wide suites), :func:`slice_rows` gives the same rows per
+slice (:data:`SLICINGS`: by K, and by Gamma in 10 dB bins), and :func:`sliced_table` writes them in one table.
+
 Over several seeds (rows of one kind of agent on the same scenarios), :func:`over_seeds` gives the mean,
 min and max of the seeds' scores and the IQM of all (seed, scenario) scores with its stratified bootstrap
 95 % interval (:func:`agents.stats.summarize_tasks`); :func:`over_seeds_line` says it in one line.
@@ -39,7 +42,8 @@ from .evaluation import SuiteGrade
 from .stats import SeedSummary, iqm, summarize, summarize_tasks
 
 __all__ = ["ROW_KEYS", "CSV_COLUMNS", "TABLE_NOTE", "grade_row", "row_of_grade", "rows_of_metrics", "ranked",
-           "markdown_table", "csv_table", "row_line", "over_seeds", "over_seeds_line", "pct"]
+           "markdown_table", "csv_table", "row_line", "over_seeds", "over_seeds_line", "pct", "SLICINGS", "gamma_bin",
+           "slice_rows", "sliced_table"]
 
 #: a row's keys (see the module docstring), in the order summary.json writes them
 ROW_KEYS = ("scenarios", "failed", "feasible", "feasible_fraction", "graded", "mean_ratio", "median_ratio", "iqm_ratio",
@@ -98,6 +102,38 @@ def rows_of_metrics(metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
                                {tag: bool(m["feasible"]) for tag, m in played.items()},
                                [tag for tag, m in played.items() if m["status"] != "ok"])
     return rows
+
+
+def gamma_bin(gamma_db: float) -> str:
+    """The 10 dB bin of Gamma a scenario falls in, as ``"[-110, -100) dB"`` (the wide range, -120 to -90 dB, is three
+    of them)."""
+    low = 10.0 * np.floor(gamma_db / 10.0 + 1e-9)  # (the 1e-9: -110 dB read back from watts stays in its own bin)
+    return f"[{low:.0f}, {low + 10:.0f}) dB"
+
+
+#: The report's slicings: name -> (column label, a scenario's slice, the slices' sort key).
+SLICINGS = {
+    "k": ("K", lambda s: str(s.n_gds), int),
+    "gamma": ("Gamma", lambda s: gamma_bin(10.0 * float(np.log10(s.gamma_w))),
+              lambda label: float(label.split(",")[0].strip("[("))),
+}
+
+
+def slice_rows(metrics: Mapping[str, Any], scenarios: Mapping[str, Any], slicing: str) -> dict[str, dict[str, Any]]:
+    """``{slice: {policy: row}}`` of a report's ``metrics`` over ``scenarios`` (tag -> Scenario) by ``slicing`` (a key
+    of :data:`SLICINGS`), the slices in their order; each row is :func:`rows_of_metrics`' over the slice's
+    scenarios."""
+    _, label_of, key = SLICINGS[slicing]
+    groups: dict[str, dict[str, Any]] = {}
+    for tag, data in metrics.items():
+        groups.setdefault(label_of(scenarios[tag]), {})[tag] = data
+    return {label: rows_of_metrics(groups[label]) for label in sorted(groups, key=key)}
+
+
+def sliced_table(sliced: Mapping[str, Mapping[str, Mapping[str, Any]]], column: str, digits: int = 1) -> str:
+    """:func:`slice_rows`' result as one Markdown table: a line per slice and policy (``column`` names the slice)."""
+    rows = {f"{label} · {name}": row for label, by_policy in sliced.items() for name, row in by_policy.items()}
+    return markdown_table(rows, label=f"{column} · policy", order=list(rows), digits=digits)
 
 
 def ranked(rows: Mapping[str, Mapping[str, Any]]) -> list[str]:

@@ -40,6 +40,8 @@ except ImportError as missing:  # the core install has no JAX
     raise ImportError(f"agents.jax_ppo needs the jax extra ({missing.name} is not installed): "
                       f"pip install -e '.[jax]'") from missing
 
+from uav_secure_env.actions import IDX_SCHEDULE
+
 from .config import PPOConfig
 
 __all__ = ["Actor", "Critic", "Moments", "Rollout", "TrainState", "Trainer", "make_trainer", "gae",
@@ -109,14 +111,85 @@ class Critic(nn.Module):
         return nn.Dense(1, kernel_init=orthogonal(1.0), bias_init=nn.initializers.zeros)(x)[..., 0]
 
 
-def _log_prob(mean, log_std, action):
-    """The diagonal Gaussian's log-density of ``action`` (summed over its entries)."""
+class SetEncoder(nn.Module):
+    """:class:`agents.gd_set.GDSetEncoder` in flax (the same layers, names and initialisation): ``obs -> (h, e)``."""
+
+    tokens: tuple  # [K][3] observation indices of each GD's token
+    mask: tuple  # [K] of gd_present
+    globals_: tuple  # [G] of the rest
+    hidden: tuple[int, ...]
+    token_width: int
+
+    @nn.compact
+    def __call__(self, obs):
+        gain = orthogonal(np.sqrt(2.0))
+        e = obs[..., np.asarray(self.tokens)]
+        for i in range(2):
+            e = nn.tanh(nn.Dense(self.token_width, kernel_init=gain, bias_init=nn.initializers.zeros,
+                                 name=f"token_{i}")(e))
+        present = (obs[..., np.asarray(self.mask)] > 0.5).astype(obs.dtype)
+        pooled = jnp.sum(e * present[..., None], axis=-2) / jnp.maximum(jnp.sum(present, axis=-1, keepdims=True), 1.0)
+        h = jnp.concatenate((obs[..., np.asarray(self.globals_)], pooled), axis=-1)
+        for i, width in enumerate(self.hidden):
+            h = nn.tanh(nn.Dense(width, kernel_init=gain, bias_init=nn.initializers.zeros, name=f"trunk_{i}")(h))
+        return h, e
+
+
+def set_fields(layout) -> dict:
+    """:class:`SetEncoder`'s index fields (hashable tuples) from an :class:`agents.gd_set.SetLayout`."""
+    return {"tokens": tuple(map(tuple, layout.tokens.tolist())), "mask": tuple(layout.mask.tolist()),
+            "globals_": tuple(layout.globals.tolist())}
+
+
+class SetActor(nn.Module):
+    """:class:`agents.gd_set.GDSetPolicy`'s actor in flax: velocities, powers and "no GD" from ``h``, each GD's
+    score ``q(h) . e_k + c . e_k``; the state-independent log standard deviation."""
+
+    tokens: tuple
+    mask: tuple
+    globals_: tuple
+    hidden: tuple[int, ...]
+    token_width: int
+    log_std_init: float
+
+    @nn.compact
+    def __call__(self, obs):
+        h, e = SetEncoder(self.tokens, self.mask, self.globals_, self.hidden, self.token_width, name="encoder")(obs)
+        small = dict(kernel_init=orthogonal(0.01), bias_init=nn.initializers.zeros)
+        fixed = nn.Dense(IDX_SCHEDULE + 1, name="fixed", **small)(h)
+        query = nn.Dense(self.token_width, name="query", **small)(h)
+        scores = jnp.einsum("...e,...ke->...k", query, e) + nn.Dense(1, name="key", **small)(e)[..., 0]
+        mean = jnp.concatenate((fixed[..., :IDX_SCHEDULE], scores, fixed[..., IDX_SCHEDULE:]), axis=-1)
+        log_std = self.param("log_std", nn.initializers.constant(self.log_std_init), (mean.shape[-1],))
+        return mean, log_std
+
+
+class SetCritic(nn.Module):
+    """:class:`agents.gd_set.GDSetPolicy`'s critic in flax: the value from its own encoder's ``h``."""
+
+    tokens: tuple
+    mask: tuple
+    globals_: tuple
+    hidden: tuple[int, ...]
+    token_width: int
+
+    @nn.compact
+    def __call__(self, obs):
+        h, _ = SetEncoder(self.tokens, self.mask, self.globals_, self.hidden, self.token_width, name="encoder")(obs)
+        return nn.Dense(1, kernel_init=orthogonal(1.0), bias_init=nn.initializers.zeros, name="value")(h)[..., 0]
+
+
+def _log_prob(mean, log_std, action, weights=None):
+    """The diagonal Gaussian's log-density of ``action`` (summed over its entries; ``weights`` 0 leaves an entry out:
+    a padded GD's score, which acts on nothing)."""
     z = (action - mean) / jnp.exp(log_std)
-    return jnp.sum(-0.5 * z * z - log_std - 0.5 * np.log(2.0 * np.pi), axis=-1)
+    terms = -0.5 * z * z - log_std - 0.5 * np.log(2.0 * np.pi)
+    return jnp.sum(terms if weights is None else terms * weights, axis=-1)
 
 
-def _entropy(log_std):
-    return jnp.sum(log_std + 0.5 * np.log(2.0 * np.pi * np.e), axis=-1)
+def _entropy(log_std, weights=None):
+    terms = log_std + 0.5 * np.log(2.0 * np.pi * np.e)
+    return jnp.sum(terms if weights is None else terms * weights, axis=-1)
 
 
 # ------------------------------------------------------------------------------------------------ normalisation
@@ -236,8 +309,35 @@ def make_trainer(config: PPOConfig, env, env_params, n_envs: int, total_timestep
     n_minibatches = max(rollout_steps // batch_size, 1)
     action_dim = env.num_actions
     obs_dim = env.observation_space(env_params).shape[0]
-    actor = Actor(action_dim, tuple(config.net_arch), config.log_std_init)
-    critic = Critic(tuple(config.net_arch))
+    if config.gd_set:
+        from .gd_set import MASK_MOMENTS, SetLayout
+
+        layout = SetLayout.of(env.k_max, env.config.residual_to != "none")
+        if layout.size != obs_dim:
+            raise ValueError(f"ppo.gd_set: needs the environment's observe_scenario (observations of {layout.size} "
+                             f"entries for k_max = {env.k_max}), got {obs_dim}")
+        fields = set_fields(layout)
+        actor = SetActor(**fields, hidden=tuple(config.net_arch), token_width=config.token_width,
+                         log_std_init=config.log_std_init)
+        critic = SetCritic(**fields, hidden=tuple(config.net_arch), token_width=config.token_width)
+        mask = np.asarray(layout.mask)
+
+        def weights_of(obs_n):  # the padded GDs' scores act on nothing: out of the log-probability and entropy
+            present = (obs_n[..., mask] > 0.5).astype(obs_n.dtype)
+            ones = jnp.ones((*obs_n.shape[:-1], 1), obs_n.dtype)
+            return jnp.concatenate([jnp.broadcast_to(ones, (*obs_n.shape[:-1], IDX_SCHEDULE)), present, ones], axis=-1)
+
+        def moments_of(m: Moments) -> Moments:  # the mask passes the normalisation as 0 and 1
+            return m._replace(mean=m.mean.at[mask].set(MASK_MOMENTS[0]), var=m.var.at[mask].set(MASK_MOMENTS[1]))
+    else:
+        actor = Actor(action_dim, tuple(config.net_arch), config.log_std_init)
+        critic = Critic(tuple(config.net_arch))
+
+        def weights_of(obs_n):  # every action entry acts
+            return None
+
+        def moments_of(m: Moments) -> Moments:  # every observation entry is normalised
+            return m
     schedule = lambda count: learning_rate_at(  # noqa: E731  (count: gradient steps so far)
         config, count // (config.n_epochs * n_minibatches), rollout_steps, total_timesteps)
     tx = optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
@@ -251,7 +351,7 @@ def make_trainer(config: PPOConfig, env, env_params, n_envs: int, total_timestep
         nets = {"actor": actor.init(k_actor, dummy), "critic": critic.init(k_critic, dummy)}
         obs, env_state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k_env, n_envs), env_params)
         return TrainState(actor=nets["actor"], critic=nets["critic"], opt=tx.init(nets),
-                          obs_moments=update_moments(Moments.empty(obs_dim), obs),
+                          obs_moments=moments_of(update_moments(Moments.empty(obs_dim), obs)),
                           return_moments=Moments.empty(()), returns=jnp.zeros(n_envs), env_state=env_state,
                           obs=obs, key=key, update=jnp.zeros((), jnp.int32))
 
@@ -269,9 +369,10 @@ def make_trainer(config: PPOConfig, env, env_params, n_envs: int, total_timestep
             returns = s.returns * gamma + reward
             return_moments = update_moments(s.return_moments, returns)
             scaled = jnp.clip(reward / jnp.sqrt(return_moments.var + EPSILON), -CLIP_REWARD, CLIP_REWARD)
-            s = replace(s, obs_moments=update_moments(s.obs_moments, next_obs), return_moments=return_moments,
-                        returns=jnp.where(done, 0.0, returns), env_state=env_state, obs=next_obs)
-            step = Rollout(obs=obs_n, action=action, log_prob=_log_prob(mean, log_std, action), value=value,
+            s = replace(s, obs_moments=moments_of(update_moments(s.obs_moments, next_obs)),
+                        return_moments=return_moments, returns=jnp.where(done, 0.0, returns), env_state=env_state, obs=next_obs)
+            step = Rollout(obs=obs_n, action=action, log_prob=_log_prob(mean, log_std, action, weights_of(obs_n)),
+                           value=value,
                            reward=scaled, done=done.astype(jnp.float32), raw_reward=reward)
             return (s, key), step
 
@@ -280,11 +381,12 @@ def make_trainer(config: PPOConfig, env, env_params, n_envs: int, total_timestep
 
     def loss(nets, batch, advantages, returns):
         mean, log_std = actor.apply(nets["actor"], batch.obs)
-        log_prob = _log_prob(mean, log_std, batch.action)
+        weights = weights_of(batch.obs)
+        log_prob = _log_prob(mean, log_std, batch.action, weights)
         advantages = (advantages - advantages.mean()) / (advantages.std(ddof=1) + 1e-8)  # torch.std, as SB3
         policy_loss = clipped_surrogate(log_prob - batch.log_prob, advantages, config.clip_range)
         value_loss = jnp.mean((returns - critic.apply(nets["critic"], batch.obs)) ** 2)
-        entropy = jnp.mean(_entropy(log_std))
+        entropy = jnp.mean(_entropy(log_std, weights))
         total = policy_loss + config.vf_coef * value_loss - config.ent_coef * entropy
         approx_kl = jnp.mean((jnp.exp(log_prob - batch.log_prob) - 1.0) - (log_prob - batch.log_prob))
         return total, {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": entropy,

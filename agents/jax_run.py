@@ -138,7 +138,8 @@ def train(config, env, env_params, scenario: Scenario, runs: Mapping[int, JaxRun
         sharding = NamedSharding(Mesh(np.asarray(devices), ("seed",)), PartitionSpec("seed"))
         states = jax.device_put(states, sharding)
     done = int(np.asarray(states.update)[0])
-    mirrors = {s: SB3Mirror(config, scenario, env_config, tensorboard=runs[s].run_dir / "tb") for s in seeds}
+    mirrors = {s: SB3Mirror(config, scenario, env_config, tensorboard=runs[s].run_dir / "tb", k_max=env.k_max)
+               for s in seeds}
     host = _host(states)
     for i, s in enumerate(seeds):
         mirrors[s].load(_seed(host, i), done * rollout)

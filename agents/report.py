@@ -36,11 +36,12 @@ from .ensemble import EnsembleAgent, load_agent
 from .callbacks import LEARNING_CURVE_FILE
 from .evaluation import Episode, play
 from .figures import save_figure, scenario_figures, suite_figure
-from .grade_table import TABLE_NOTE, csv_table, markdown_table, row_line, rows_of_metrics
+from .grade_table import (SLICINGS, TABLE_NOTE, csv_table, markdown_table, row_line, rows_of_metrics, slice_rows,
+                          sliced_table)
 
 __all__ = ["PolicySpec", "resolve_policy", "distinct_names", "slug", "write_report", "summarize_policies",
            "summary_table", "ranked", "violations", "describe_violation", "NAMED_PREFIX",
-           "REPORT_FILES",
+           "REPORT_FILES", "SLICES_FILE",
            "worst_violation_text", "summary_line", "metrics_csv", "summary_csv"]
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class PolicySpec:
     build: Callable[[Scenario], tuple[Any, float]]  # -> (policy, seconds spent planning before the episode)
     folder: Path | None = None
     n_gds: int | None = None  # the K an agent was trained for (None: any scenario)
+    k_max: int | None = None  # an agent padded to k_max GDs plays any K up to it (agents.gd_set)
     description: str = ""  # what the policy is (and for an agent, what it was trained on)
     settings: dict[str, Any] | None = None  # an agent's settings (its settings.json; an ensemble's, summed steps)
 
@@ -92,12 +94,24 @@ def _agent_spec(text: str, trust_pickle: bool = False) -> PolicySpec:
     name = f"{agent.settings.get('algo', 'agent')}:{folder.name}" if generic else folder.name
 
     def build(scenario: Scenario, a=agent):
-        if scenario.n_gds != a.scenario.n_gds:
-            raise ValueError(f"policy {text}: trained for K = {a.scenario.n_gds} GDs, the scenario has K = "
-                             f"{scenario.n_gds}; an agent plays only scenarios with its K")
+        if not _plays(a, scenario.n_gds):
+            raise ValueError(f"policy {text}: {_plays_text(a.scenario.n_gds, getattr(a, 'k_max', None))}, the "
+                             f"scenario has K = {scenario.n_gds}")
         return a, 0.0
 
-    return PolicySpec(name, build, folder, agent.scenario.n_gds, _training(agent, folder), agent.settings)
+    return PolicySpec(name, build, folder, agent.scenario.n_gds, getattr(agent, "k_max", None),
+                      _training(agent, folder), agent.settings)
+
+
+def _plays(agent, n_gds: int) -> bool:
+    return agent.plays(n_gds) if hasattr(agent, "plays") else n_gds == agent.scenario.n_gds
+
+
+def _plays_text(n_gds: int, k_max: int | None) -> str:
+    """What K an agent plays, for an error."""
+    if k_max is not None:
+        return f"padded to k_max = {k_max} GDs, it plays scenarios of 1 to {k_max} GDs"
+    return f"trained for K = {n_gds} GDs; an agent plays only scenarios with its K"
 
 
 def _training(agent: TrainedAgent | EnsembleAgent, folder: Path) -> str:
@@ -112,7 +126,10 @@ def _training(agent: TrainedAgent | EnsembleAgent, folder: Path) -> str:
         seeds = ", ".join(str(m.get("seed", "?")) for m in s["members"])
         ensemble = f" ensemble of {len(agent.members)} (seeds {seeds}; the mean of their deterministic actions):"
     steps = s.get("num_timesteps")
-    if s.get("randomize"):
+    if s.get("randomize") and s.get("wide"):
+        trained_on = (f"the wide scenario distribution ScenarioRandomizer.wide(), K from 2 to 8 padded to "
+                      f"{s.get('k_max')} (selected on the {s.get('val_suite', 'val-wide')} suite)")
+    elif s.get("randomize"):
         trained_on = "the scenario distribution ScenarioRandomizer() (selected on the val suite)"
     elif agent.scenario == Scenario.paper_default():
         trained_on = "the paper's default scenario (Table III)"
@@ -321,6 +338,17 @@ def summary_table(summary: dict[str, dict[str, Any]]) -> str:
                       "score.", "", markdown_table(summary)])
 
 
+def _slices_section(slices: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
+    """The report's tables by K and by Gamma bin (where the scenarios have more than one), as lines."""
+    lines = []
+    for name, sliced in slices.items():
+        column = SLICINGS[name][0]
+        lines += [f"## By {column}", "", f"The summary's rows over the scenarios of each {column}"
+                  + (" bin (10 dB wide)" if name == "gamma" else "") + f" (also in `{SLICES_FILE}`).", "",
+                  sliced_table(sliced, column), ""]
+    return lines
+
+
 def _policies_section(specs: list[PolicySpec]) -> str:
     lines = ["## Policies", ""] + [f"- **{s.name}**: {s.description or 'a policy'}" for s in specs]
     return "\n".join(lines)
@@ -337,6 +365,8 @@ def _provenance_section(info: dict[str, Any]) -> str:
 
 #: the files write_report writes at the top of its folder (besides figures, plans/ and animations/)
 REPORT_FILES = ("report.md", "metrics.json", "summary.json", "provenance.json", "metrics.csv", "summary.csv")
+#: the slices' rows (by K, by Gamma bin: agents.grade_table.slice_rows), written where the scenarios differ in one
+SLICES_FILE = "slices.json"
 #: metrics.csv's columns, one row per scenario and policy (summary.csv's are agents.grade_table.CSV_COLUMNS)
 METRICS_COLUMNS = ("scenario", "policy", "status", "feasible", "asse", "asse_exact", "ratio_to_bcd",
                    "ratio_to_bcd_exact", "bcd_asse", "return", "worst_violation", "violations", "decision_s",
@@ -385,9 +415,10 @@ def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: 
     """
     for spec in specs:  # before any work: an agent plays only scenarios with the K it was trained for
         for tag, scenario in scenarios.items():
-            if spec.n_gds is not None and spec.n_gds != scenario.n_gds:
-                raise ValueError(f"policy {spec.folder or spec.name}: trained for K = {spec.n_gds} GDs, scenario "
-                                 f"{tag} has K = {scenario.n_gds}; an agent plays only scenarios with its K")
+            plays = scenario.n_gds <= spec.k_max if spec.k_max is not None else spec.n_gds in (None, scenario.n_gds)
+            if not plays:
+                raise ValueError(f"policy {spec.folder or spec.name}: {_plays_text(spec.n_gds, spec.k_max)}, scenario "
+                                 f"{tag} has K = {scenario.n_gds}")
     inputs = {**{f"POLICY {s.folder}": s.folder for s in specs if s.folder is not None}, **(inputs or {})}
     with written_whole(out, "report", inputs=inputs) as tmp:
         return _write_report(tmp, scenarios, specs, seed, figures, animate)
@@ -451,6 +482,8 @@ def _write_report(out: Path, scenarios: dict[str, Scenario], specs: list[PolicyS
             if name:
                 pictures.append(name)
     summary = summarize_policies(metrics)
+    slices = {name: slice_rows(metrics, scenarios, name) for name in SLICINGS}
+    slices = {name: rows for name, rows in slices.items() if len(rows) > 1}  # only where the scenarios differ
     if len(metrics) > 1:  # the distribution over the scenarios, whatever ``figures`` says
         names = list(summary)
         pictures.insert(0, suite_figure(
@@ -462,11 +495,13 @@ def _write_report(out: Path, scenarios: dict[str, Scenario], specs: list[PolicyS
     text = "\n".join(["# Evaluation report", "",
                       "One deterministic episode per policy and scenario, graded by `score_plan`; plans are in "
                       "`plans/`, each with its scenario (re-score with `python evaluate.py score --plan ...`).", "",
-                      summary_table(summary), "", _policies_section(specs), ""]
+                      summary_table(summary), ""] + _slices_section(slices) + [_policies_section(specs), ""]
                      + [s + "\n" for s in sections] + ["## Figures", ""] + [f"![{f}]({f})" for f in pictures]
                      + ([] if not animations else ["", "## Animations", ""] + [f"- [{a}]({a})" for a in animations])
                      + ["", _provenance_section(info)])
     provenance_data = {**info, "policies": {s.name: s.description for s in specs}}
+    if slices:
+        atomic_write_text(out / SLICES_FILE, json.dumps(slices, indent=2) + "\n")
     for name, content in zip(REPORT_FILES, (text + "\n", json.dumps(metrics, indent=2) + "\n",
                                             json.dumps(summary, indent=2) + "\n",
                                             json.dumps(provenance_data, indent=2) + "\n", metrics_csv(metrics),

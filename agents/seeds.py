@@ -533,30 +533,31 @@ def held_out_grades(runs: Mapping[int, Path], suite_name: str | Path) -> tuple[l
     against its BCD results (a shipped suite's shipped ones; a folder's from the solver's cache or solved): per seed the
     feasible count, the mean ratio over the feasible plans, the worst, the score (0 for an infeasible plan) and
     the decision time; then the IQM of the (seed, scenario) scores with its stratified bootstrap 95 % CI."""
-    from solvers import solve
     from uav_secure_env.suites import load_suite
 
     from .agent import TrainedAgent
-    from .evaluation import grade_on_suite
+    from .evaluation import bcd_references, grade_on_suite, left_out_line
 
     suite = load_suite(suite_name)  # a shipped name or a folder: train.py --test-suite
-    bcd = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # shipped, cached or solved
+    bcd, failed = bcd_references(suite.scenarios)  # shipped, cached or solved
+    scenarios = {sid: suite.scenarios[sid] for sid in bcd}
     ids = sorted(bcd)
     n = len(ids)
     rows, table = [], {}
     for seed, run in sorted(runs.items()):
-        grade = grade_on_suite(TrainedAgent.load(Path(run) / "best"), suite.scenarios, bcd)
+        grade = grade_on_suite(TrainedAgent.load(Path(run) / "best"), scenarios, bcd)
         table[str(seed)] = row_of_grade(grade)
         rows.append({"seed": seed, "feasible": grade.n_feasible, "score": grade.score,
                      "mean_ratio_feasible": grade.mean_graded, "worst": list(grade.worst) if grade.worst else None,
                      "scores": grade.scores, "grade": table[str(seed)]})
     lines = [f"Held out: `best/` of each seed on suite {suite.name} ({n} scenarios, never drawn in training), against "
-             "its shipped BCD results.", "", *markdown_table(table, label="seed", order=list(table)).split("\n")]
+             "its shipped BCD results." + (" " + left_out_line(failed, suite.name) if failed else ""), "",
+             *markdown_table(table, label="seed", order=list(table)).split("\n")]
     summary = None
     if len(rows) >= 2:
         summary = over_seeds([r["scores"] for r in rows])
         lines += ["", over_seeds_line(f"{suite.name} over {len(rows)} seeds", summary, n)]
-    return lines, {"suite": suite.name, "scenario_ids": ids, "seeds": rows,
+    return lines, {"suite": suite.name, "scenario_ids": ids, "seeds": rows, "bcd_failed": failed,
                    "summary": summary.to_dict() if summary else None}
 
 

@@ -44,12 +44,12 @@ from uav_secure_env.randomizer import fingerprint
 from uav_secure_env.scenario import ScenarioError, atomic_write_text
 from uav_secure_env.suites import Suite, load_suite
 
-from .agent import (NORMALIZED_KEY, SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, TrainedAgent, load_model,
-                    load_vec_normalize, read_agent_folder, save_agent)
+from .agent import (K_MAX_KEY, NORMALIZED_KEY, SCENARIO_FILE, VECNORMALIZE_FILE, AgentError, TrainedAgent,
+                    load_model, load_vec_normalize, read_agent_folder, save_agent)
 from .callbacks import BCDEvalCallback, SuiteEvalCallback
 from .config import PPOConfig, SACConfig, config_for
 from .config_file import read_config_file
-from .evaluation import grade_on_suite
+from .evaluation import bcd_references, grade_on_suite, left_out_line
 from .factory import make_vec_env
 from .report import resolve_policy, summarize_policies, summary_table, write_report
 
@@ -91,6 +91,10 @@ class Args:
     """about a minute: 20,000 steps, evaluation every 5,000, checkpoints every 10,000 (flags given win)"""
     randomize: bool = False
     """train over the scenario distribution (a draw around --base-scenario per reset), selected on --val-suite"""
+    wide: bool = False
+    """with --randomize: the wide distribution (ScenarioRandomizer.wide(): K from 2 to 8, Gamma, the budgets, T, the
+    powers, R_min, r_E), every scenario padded to 8 GDs; needs --backend jax; sets --ppo.gd-set and
+    --env.observe-scenario, and the suites val-wide and test-wide, unless given"""
     base_scenario: str | None = None
     """with --randomize: scenario JSON the randomizer draws around, keeping its K, endpoints, budgets (None: paper's)"""
     val_suite: str = "val"
@@ -153,14 +157,16 @@ _SECTIONS = ("ppo", "sac", "env")
 #: scenario.json, the algorithm's and the environment's configurations from its settings), so that ``--resume``
 #: alone continues the same run to the same final step count
 _INHERITED = ("algo", "backend", "jax_bank", "total_timesteps", "seed", "n_envs", "vec_env", "out", "eval_freq",
-              "checkpoint_freq", "torch_threads", "randomize", "val_suite", "test_suite")
+              "checkpoint_freq", "torch_threads", "randomize", "wide", "val_suite", "test_suite")
 
 #: keys of a run's settings.json that record the run rather than set it: a --config file ignores them
 _RECORDED_ONLY = ("out", "resume", "num_timesteps", "best_eval", NORMALIZED_KEY, "config_file", "seeds", "ray",
-                  "force", "enforce_budgets", "gd_order", "residual_to")
+                  "force", "enforce_budgets", "gd_order", "residual_to", K_MAX_KEY)
 
 #: the settings that only a run over the distribution takes, with their defaults
-_RANDOMIZE_ONLY = {"base_scenario": None, "val_suite": "val", "test_suite": "test"}
+_RANDOMIZE_ONLY = {"base_scenario": None, "val_suite": "val", "test_suite": "test", "wide": False}
+#: the wide distribution's suites (--wide), in place of val and test unless given
+_WIDE_SUITES = {"val_suite": "val-wide", "test_suite": "test-wide"}
 
 
 # --------------------------------------------------------------------------- settings
@@ -250,6 +256,19 @@ def resolve(args: Args, given: Iterable[str] | None = None) -> Args:
             if getattr(args, name) != default:
                 raise ValueError(f"--{name.replace('_', '-')}: only with --randomize (a run over the scenario "
                                  "distribution); --scenario names the one scenario a run trains on")
+    if args.wide:
+        if args.backend != "jax":
+            raise ValueError(f"--wide: trains with --backend jax only (its scenarios differ in K and in every number "
+                             f"the SB3 vector environment shares), got --backend {args.backend}")
+        for flag, section, name in (("--ppo.gd-set", "ppo", "gd_set"), ("--env.observe-scenario", "env",
+                                                                       "observe_scenario")):
+            if f"{section}.{name}" in given and not getattr(getattr(args, section), name):
+                raise ValueError(f"--wide: needs {flag} (a policy for every K sees the GDs as a set and the scenario's "
+                                 f"numbers); leave --no-{flag[2:]} out")
+            setattr(args, section, dataclasses.replace(getattr(args, section), **{name: True}))
+        for name, suite in _WIDE_SUITES.items():
+            if name not in given and getattr(args, name) == _RANDOMIZE_ONLY[name]:
+                setattr(args, name, suite)
     if args.total_timesteps is None:
         args.total_timesteps = config_for(args.algo).default_timesteps
     if args.n_envs is None:
@@ -297,7 +316,12 @@ def run_settings(args: Args) -> dict:
     ``env_config`` (the keys agent folders are read by), the ``--config`` file as ``config_file``."""
     top = {f.name: getattr(args, f.name) for f in dataclasses.fields(Args) if f.name not in (*_SECTIONS, "config")}
     return {**top, "config_file": args.config, "config": dataclasses.asdict(args.algo_config()),
-            "env_config": dataclasses.asdict(args.env)}
+            "env_config": dataclasses.asdict(args.env), **({K_MAX_KEY: wide_k_max()} if args.wide else {})}
+
+
+def wide_k_max(base: Scenario | None = None) -> int:
+    """The GDs a policy over the wide distribution is padded to: its largest K."""
+    return max(ScenarioRandomizer.wide().n_gds_of(base or Scenario.paper_default()))
 
 
 # --------------------------------------------------------------------------- the scenarios
@@ -316,14 +340,16 @@ def scenarios_of(args: Args) -> tuple[Scenario, Distribution | None]:
         raise ValueError("--randomize: trains over draws around --base-scenario (default: the paper's Table III); "
                          "--scenario names one scenario to train on: leave it out, or give that file as "
                          "--base-scenario")
-    val, test = _flag_suite("--val-suite", args.val_suite, base), _flag_suite("--test-suite", args.test_suite, base)
+    ks = ScenarioRandomizer.wide().n_gds_of(base) if args.wide else (base.n_gds,)
+    val, test = _flag_suite("--val-suite", args.val_suite, ks), _flag_suite("--test-suite", args.test_suite, ks)
     held_out = frozenset(fingerprint(e.scenario) for e in test.entries)
     shared = [e.id for e in val.entries if fingerprint(e.scenario) in held_out]
     if shared:
         raise ValueError(f"--val-suite {args.val_suite}: {len(shared)} of its scenarios ({', '.join(shared[:3])}"
                          f"{', ...' if len(shared) > 3 else ''}) are in the held-out --test-suite {args.test_suite}, "
                          "which training never sees; choose suites with no scenario in common")
-    return base, Distribution(base, ScenarioRandomizer(exclude=held_out), val, test)
+    randomizer = ScenarioRandomizer.wide(exclude=held_out) if args.wide else ScenarioRandomizer(exclude=held_out)
+    return base, Distribution(base, randomizer, val, test)
 
 
 def _flag_scenario(flag: str, path: str | None) -> Scenario:
@@ -334,18 +360,19 @@ def _flag_scenario(flag: str, path: str | None) -> Scenario:
         raise ValueError(f"{flag}: {exc}") from None
 
 
-def _flag_suite(flag: str, name: str, base: Scenario) -> Suite:
-    """The suite a flag names (:func:`uav_secure_env.suites.load_suite`), with scenarios of ``base``'s K."""
+def _flag_suite(flag: str, name: str, ks: tuple[int, ...]) -> Suite:
+    """The suite a flag names (:func:`uav_secure_env.suites.load_suite`), with scenarios of the K in ``ks`` (the base's,
+    or the wide distribution's)."""
     try:
         suite = load_suite(name)
     except ValueError as exc:
         raise ValueError(f"{flag}: {str(exc).removeprefix('suite: ')}") from None
-    wrong = [e for e in suite.entries if e.scenario.n_gds != base.n_gds]
+    wrong = [e for e in suite.entries if e.scenario.n_gds not in ks]
     if wrong:
+        allowed = f"K = {ks[0]}" if len(ks) == 1 else f"K from {ks[0]} to {ks[-1]}"
         raise ValueError(f"{flag} {name}: {len(wrong)} of its {len(suite.entries)} scenarios ({wrong[0].id}, ...) "
-                         f"have K = {wrong[0].scenario.n_gds} GDs, the base scenario K = {base.n_gds}; a policy plays "
-                         f"only the K it was trained for: name a suite (a folder of scenario JSONs) of K = "
-                         f"{base.n_gds}")
+                         f"have K = {wrong[0].scenario.n_gds} GDs, but the run trains for {allowed}; a policy plays "
+                         f"only the K it was trained for: name a suite (a folder of scenario JSONs) of {allowed}")
     return suite
 
 
@@ -499,16 +526,17 @@ def report(run_dir: Path, scenarios: dict[str, Scenario], args: Args, train_s: f
 
 def _held_out_grade(run_dir: Path, suite: Suite) -> tuple[str, dict]:
     """best/ played on every scenario of the held-out ``suite`` against BCD: the report's line and its figures."""
-    bcd = {sid: solve(s).asse for sid, s in suite.scenarios.items()}  # a shipped suite's results are shipped with it
-    grade = grade_on_suite(TrainedAgent.load(run_dir / "best"), suite.scenarios, bcd)
+    bcd, failed = bcd_references(suite.scenarios)  # a shipped suite's results are shipped with it
+    grade = grade_on_suite(TrainedAgent.load(run_dir / "best"), {sid: suite.scenarios[sid] for sid in bcd}, bcd)
     n, mean, worst = len(bcd), grade.mean_graded, grade.worst
     line = (f"Held out: `best/` on suite {suite.name} ({n} scenarios, never drawn in training) against BCD: feasible "
             f"on {grade.n_feasible} of {n}, score {100 * grade.score:.1f} % (the mean ratio, 0 for an infeasible plan)"
             + (f", {100 * mean:.1f} % of BCD on the feasible plans, worst {100 * worst[1]:.1f} % ({worst[0]})"
-               if mean is not None and worst else "") + ".")
+               if mean is not None and worst else "") + "." + (" " + left_out_line(failed, suite.name) if failed
+                                                                else ""))
     return line, {"suite": suite.name, "scenarios": n, "feasible": grade.n_feasible, "score": grade.score,
                   "mean_ratio_feasible": mean, "worst": list(worst) if worst else None, "ratios": grade.ratios,
-                  "feasible_by_scenario": grade.feasible}
+                  "feasible_by_scenario": grade.feasible, "bcd_failed": failed}
 
 
 def _duration(seconds: float) -> str:
@@ -658,13 +686,16 @@ def _grading(args: Args, scenario: Scenario, run_dir: Path, settings: dict, dist
         if announce and dist.val.version is None:
             print(f"solving BCD on the {len(dist.val.entries)} scenarios of suite {dist.val.name} (cached after the "
                   "first time) ...", flush=True)
-        bcd_val = {sid: solve(s).asse for sid, s in dist.val.scenarios.items()}
+        bcd_val, failed = bcd_references(dist.val.scenarios)
+        if failed and announce:
+            print(left_out_line(failed, dist.val.name), flush=True)
         if announce:
             around = f" around {args.base_scenario}" if args.base_scenario else ""
             print(f"training {what} over the scenario distribution{around} for {args.total_timesteps:,} steps, graded "
                   f"on suite {dist.val.name} ({len(bcd_val)} scenarios, BCD mean ASSE "
                   f"{sum(bcd_val.values()) / len(bcd_val):.4f} bps/Hz) -> {run_dir}", flush=True)
-        return SuiteEvalCallback(scenario, dist.val.scenarios, bcd_val, args.eval_freq, run_dir, settings,
+        return SuiteEvalCallback(scenario, {sid: dist.val.scenarios[sid] for sid in bcd_val}, bcd_val,
+                                 args.eval_freq, run_dir, settings,
                                  restore_best=bool(args.resume))
     if announce:
         print("solving BCD for the benchmark (cached after the first time) ...", flush=True)
@@ -704,7 +735,8 @@ def _train_jax(args: Args, scenario: Scenario, runs: dict, randomizer) -> tuple[
     spread_over_cores(len(runs))  # before the first JAX computation (importing jax_env makes its constants)
     from uav_secure_env.jax_env import DualUAVSecureJaxEnv  # (the jax extra: its ImportError names it)
 
-    env = DualUAVSecureJaxEnv(scenario, config=args.env, randomizer=randomizer)
+    env = DualUAVSecureJaxEnv(scenario, config=args.env, randomizer=randomizer,
+                              k_max=wide_k_max(scenario) if args.wide else None)
     params = env.params_of(scenario) if randomizer is None else env.bank(randomizer, args.jax_bank, seed=args.seed)
     resume_from = None
     if args.resume:

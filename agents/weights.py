@@ -8,8 +8,9 @@ agent folder this project writes holds, beside them:
 * ``policy.safetensors``: the policy network's ``state_dict`` in the `safetensors <https://huggingface.co/docs/
   safetensors>`_ format (a JSON header and raw little-endian tensors: no pickle, no code path at all);
 * ``policy.json``: what builds the network to load them into, as plain JSON values checked against closed lists:
-  the algorithm (``ppo``: SB3's ``ActorCriticPolicy``; ``sac``: ``SACPolicy``), ``net_arch``, the activation's name
-  and the few settings that shape the layers (``use_sde``, ``log_std_init``, ``n_critics``, ...);
+  the algorithm (``ppo``: SB3's ``ActorCriticPolicy``, or :class:`agents.gd_set.GDSetPolicy` with its ``k_max``,
+  ``residual`` and ``token_width``; ``sac``: ``SACPolicy``), ``net_arch``, the activation's name and the few settings
+  that shape the layers (``use_sde``, ``log_std_init``, ``n_critics``, ...);
 * and, as before, ``normalization.json`` (the observation statistics), ``scenario.json`` and ``settings.json``.
 
 The observation and action spaces are the environment's for that scenario and configuration (an agent is only ever
@@ -57,11 +58,25 @@ _SETTINGS = {
 }
 
 
-def _policy_class(algo: str):
+#: the GD-set policy's own constructor settings (agents.gd_set.GDSetPolicy), with their JSON types
+_SET_SETTINGS = {"k_max": int, "residual": bool, "token_width": int}
+
+
+def _policy_class(algo: str, name: str | None = None):
+    """The SB3 policy class of ``algo`` (``name``: ``GDSetPolicy`` for the GD-set network of a PPO agent)."""
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.sac.policies import SACPolicy
 
+    if algo == "ppo" and name == "GDSetPolicy":
+        from .gd_set import GDSetPolicy
+
+        return GDSetPolicy
     return {"ppo": ActorCriticPolicy, "sac": SACPolicy}[algo]
+
+
+def _is_set(spec_or_policy) -> bool:
+    name = spec_or_policy.get("policy_class") if isinstance(spec_or_policy, dict) else type(spec_or_policy).__name__
+    return name == "GDSetPolicy"
 
 
 def policy_spec(policy, algo: str) -> dict[str, Any]:
@@ -70,18 +85,19 @@ def policy_spec(policy, algo: str) -> dict[str, Any]:
 
     if algo not in _SETTINGS:
         raise ValueError(f"weights format: algo must be one of {sorted(_SETTINGS)}, got {algo!r}")
-    if type(policy) is not _policy_class(algo):
+    name = type(policy).__name__ if _is_set(policy) else None
+    if type(policy) is not _policy_class(algo, name):
         raise ValueError(f"weights format: a {algo} agent's policy must be exactly {_policy_class(algo).__name__} "
-                         f"(MlpPolicy), got {type(policy).__name__}")
+                         f"(MlpPolicy){' or GDSetPolicy' if algo == 'ppo' else ''}, got {type(policy).__name__}")
     params = policy._get_constructor_parameters()
     if params.get("features_extractor_class") is not FlattenExtractor or params.get("features_extractor_kwargs"):
         raise ValueError("weights format: only the FlattenExtractor (MlpPolicy) is stored")
     activation = params["activation_fn"].__name__
     if activation not in _ACTIVATIONS or params["activation_fn"].__module__ != "torch.nn.modules.activation":
         raise ValueError(f"weights format: activation must be one of torch.nn's {_ACTIVATIONS}, got {activation}")
-    spec = {"format": FORMAT, "algo": algo, "policy_class": _policy_class(algo).__name__,
+    spec = {"format": FORMAT, "algo": algo, "policy_class": _policy_class(algo, name).__name__,
             "net_arch": _check_net_arch(params["net_arch"]), "activation_fn": activation}
-    for key in _SETTINGS[algo]:
+    for key in {**_SETTINGS[algo], **(_SET_SETTINGS if name else {})}:
         if params.get(key) is not None:
             spec[key] = params[key]
     _check_spec(spec, "policy")
@@ -110,8 +126,9 @@ def _check_spec(spec, path) -> dict[str, Any]:
     algo = spec.get("algo")
     if algo not in _SETTINGS:
         raise AgentError(f"agent policy file {path}: algo must be one of {sorted(_SETTINGS)}, got {algo!r}")
-    if spec.get("policy_class") != _policy_class(algo).__name__:
-        raise AgentError(f"agent policy file {path}: policy_class must be {_policy_class(algo).__name__} for {algo}, "
+    classes = [_policy_class(algo).__name__] + (["GDSetPolicy"] if algo == "ppo" else [])
+    if spec.get("policy_class") not in classes:
+        raise AgentError(f"agent policy file {path}: policy_class must be {' or '.join(classes)} for {algo}, "
                          f"got {spec.get('policy_class')!r}")
     if spec.get("activation_fn") not in _ACTIVATIONS:
         raise AgentError(f"agent policy file {path}: activation_fn must be one of {list(_ACTIVATIONS)}, got "
@@ -120,19 +137,22 @@ def _check_spec(spec, path) -> dict[str, Any]:
         _check_net_arch(spec.get("net_arch"))
     except ValueError as exc:
         raise AgentError(f"agent policy file {path}: {exc}") from None
-    allowed = _SETTINGS[algo]
+    allowed = {**_SETTINGS[algo], **(_SET_SETTINGS if _is_set(spec) else {})}
     for key, value in spec.items():
         if key in ("format", "algo", "policy_class", "activation_fn", "net_arch"):
             continue
         if key not in allowed:
             raise AgentError(f"agent policy file {path}: unknown key {key!r} (allowed for {algo}: {sorted(allowed)})")
         kind = allowed[key]
+        top = 1024 if key == "token_width" else 64 if key == "k_max" else 16
         ok = (isinstance(value, bool) if kind is bool else
-              isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= 16 if kind is int else
+              isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= top if kind is int else
               isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value))
         if not ok:
             raise AgentError(f"agent policy file {path}: {key} must be a {kind.__name__}"
-                         f"{' in [1, 16]' if kind is int else ''}, got {value!r}")
+                             f"{f' in [1, {top}]' if kind is int else ''}, got {value!r}")
+    if _is_set(spec) and not all(key in spec for key in _SET_SETTINGS):
+        raise AgentError(f"agent policy file {path}: a GDSetPolicy needs {sorted(_SET_SETTINGS)}")
     return spec
 
 
@@ -180,10 +200,21 @@ def load_policy(src: Path, algo: str, scenario, env_config=None, num_timesteps: 
     except (SafetensorError, OSError, ValueError) as exc:
         raise AgentError(f"agent weights {path}: cannot read it ({type(exc).__name__}: {exc})") from None
     env = DualUAVSecureEnv(scenario=scenario, config=env_config)
-    kwargs = {k: v for k, v in spec.items() if k in _SETTINGS[algo]}
+    kwargs = {k: v for k, v in spec.items() if k in _SETTINGS[algo] or (_is_set(spec) and k in _SET_SETTINGS)}
+    if _is_set(spec):  # the spaces of k_max GDs (uav_secure_env.padded_env)
+        from uav_secure_env.padded_env import PadGDs
+
+        if spec["k_max"] < scenario.n_gds:
+            raise AgentError(f"agent policy file {src / POLICY_SPEC_FILE}: k_max {spec['k_max']} is below the K = "
+                             f"{scenario.n_gds} of its scenario.json")
+        env = PadGDs(env, spec["k_max"])
     activation = getattr(torch.nn, spec["activation_fn"])
-    policy = _policy_class(algo)(env.observation_space, env.action_space, lambda _: 0.0, net_arch=spec["net_arch"],
-                                 activation_fn=activation, **kwargs)
+    try:
+        policy = _policy_class(algo, spec["policy_class"])(env.observation_space, env.action_space, lambda _: 0.0,
+                                                           net_arch=spec["net_arch"], activation_fn=activation,
+                                                           **kwargs)
+    except ValueError as exc:  # GDSetPolicy's own check of the spaces
+        raise AgentError(f"agent policy file {src / POLICY_SPEC_FILE}: {exc}") from None
     env.close()
     expected = policy.state_dict()
     missing, extra = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))

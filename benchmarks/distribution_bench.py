@@ -1,15 +1,17 @@
 """BCD over the benchmark distribution: feasibility rate, failure reasons, iterations and solve times.
 
-Run: ``python benchmarks/distribution_bench.py [--n 200] [--first-seed 0] [--jobs 2] [--out FILE]``.
+Run: ``python benchmarks/distribution_bench.py [--n 200] [--first-seed 0] [--jobs 2] [--wide] [--out FILE]``.
 
-Draws ``--n`` scenarios of ``ScenarioRandomizer()`` from ``Scenario.paper_default()``, draw ``s``
+Draws ``--n`` scenarios of ``ScenarioRandomizer()`` (with ``--wide``, ``ScenarioRandomizer.wide()``: K from 2 to 8
+and the paper's swept parameters, issue #24) from ``Scenario.paper_default()``, draw ``s``
 with ``np.random.default_rng(s)`` for ``s`` from ``--first-seed`` on (the generator an environment
 seeded ``s`` uses), solves each with the default :class:`solvers.SolverSettings` without the cache
 (``solvers.sweep``, ``--jobs`` worker processes of one thread each) and prints, after the machine:
 
 * the share of draws with a plan that ``score_plan`` finds feasible, and the message of every other;
 * the distribution of outer iterations and of the reasons the solves stopped;
-* solve times (each solve's own wall time, measured in its worker): median, 90th percentile, max.
+* solve times (each solve's own wall time, measured in its worker): median, 90th percentile, max;
+* with more than one K among the draws, a table by K: draws, feasible, solve time and ASSE.
 
 With ``--jobs 2`` on 2 cores both workers share the machine with nothing else; the load average is
 printed first. ``--out`` writes every draw's row as JSON.
@@ -44,14 +46,14 @@ from uav_secure_env.plan import Plan  # noqa: E402
 from uav_secure_env.scenario import atomic_write_text  # noqa: E402
 
 
-def draws(n: int, first: int) -> list[tuple[str, Scenario]]:
-    base, randomizer = Scenario.paper_default(), ScenarioRandomizer()
+def draws(n: int, first: int, wide: bool = False) -> list[tuple[str, Scenario]]:
+    base, randomizer = Scenario.paper_default(), ScenarioRandomizer.wide() if wide else ScenarioRandomizer()
     return [(f"seed{s}", randomizer.sample(base, np.random.default_rng(s))) for s in range(first, first + n)]
 
 
 def row(sid: str, scenario: Scenario, outcome: dict) -> dict:
     """One draw's line: status, re-scored feasibility and ASSE, iterations, stop reason, solve time."""
-    out = {"id": sid, "status": outcome["status"], "wall_s": outcome.get("wall_s")}
+    out = {"id": sid, "k": scenario.n_gds, "status": outcome["status"], "wall_s": outcome.get("wall_s")}
     if outcome["status"] != "ok":
         return {**out, "feasible": False, "message": outcome.get("message", "")}
     result = outcome["result"]
@@ -71,10 +73,11 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=200, help="draws (default: 200)")
     parser.add_argument("--first-seed", type=int, default=0, help="seed of the first draw (default: 0)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default: 2)")
+    parser.add_argument("--wide", action="store_true", help="draw from ScenarioRandomizer.wide() (issue #24)")
     parser.add_argument("--out", help="write every draw's row to this JSON file")
     args = parser.parse_args()
     print(describe(np, cvxpy, clarabel), flush=True)
-    scenarios = dict(draws(args.n, args.first_seed))
+    scenarios = dict(draws(args.n, args.first_seed, args.wide))
     settings = SolverSettings()
     tasks = [(sid, s, settings) for sid, s in scenarios.items()]
     done = 0
@@ -109,9 +112,20 @@ def main() -> None:
         if asse:
             print(f"ASSE of the feasible plans (bps/Hz): median {np.median(asse):.3f}, min {min(asse):.3f}, "
                   f"max {max(asse):.3f}")
+    by_k = collections.defaultdict(list)
+    for r in rows:
+        by_k[r["k"]].append(r)
+    if len(by_k) > 1:
+        print("\n| K | draws | feasible | solve time (s): median | 90th percentile | max | ASSE: median |")
+        print("|---|---|---|---|---|---|---|")
+        for k, group in sorted(by_k.items()):
+            times = [r["wall_s"] for r in group if r["status"] == "ok"] or [float("nan")]
+            asse = [r["asse"] for r in group if r["feasible"]] or [float("nan")]
+            print(f"| {k} | {len(group)} | {sum(r['feasible'] for r in group)} | {np.median(times):.2f} | "
+                  f"{percentile(times, 90):.2f} | {max(times):.2f} | {np.median(asse):.3f} |")
     if args.out:
         atomic_write_text(args.out, json.dumps({"machine": describe(np, cvxpy, clarabel), "rows": rows,
-                                                "wall_s": wall, "jobs": args.jobs}, indent=1) + "\n")
+                                                "wall_s": wall, "jobs": args.jobs, "wide": args.wide}, indent=1) + "\n")
 
 
 if __name__ == "__main__":

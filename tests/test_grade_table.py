@@ -246,3 +246,23 @@ def test_the_row_of_the_shipped_numbers_is_unchanged_by_the_table():
     assert row["mean_ratio"] == pytest.approx(0.9) and row["median_ratio"] == pytest.approx(0.9)
     assert row["iqm_ratio"] == pytest.approx(float(np.mean(values[2:7])))  # trim_mean(0.25) of 9: drops 2 each end
     assert row["score"] == pytest.approx(0.9) and row["worst"] == {"scenario": "t0", "ratio": 0.8}
+
+
+def test_slices_by_k_and_by_gamma_bin_by_hand():
+    """Four scenarios of K 2, 2, 5, 5 and Gamma -115, -105, -105, -91.5 dB: each slice's row is the row of its own
+    scenarios, and the Gamma bins are the 10 dB bins they fall in (-110 dB read back from watts stays in its bin)."""
+    scen = {t: SimpleNamespace(n_gds=k, gamma_w=10.0 ** (g / 10)) for t, k, g in
+            (("a", 2, -115.0), ("b", 2, -105.0), ("c", 5, -105.0), ("d", 5, -91.5))}
+    ratios, feasible = {"a": 0.9, "b": 0.8, "c": 0.7, "d": 1.2}, {"a": True, "b": True, "c": True, "d": False}
+    metrics = {t: {"bcd_asse": 1.0, "policies": {"p": {"status": "ok", "ratio_to_bcd": ratios[t],
+                                                      "feasible": feasible[t]}}} for t in scen}
+    by_k = gt.slice_rows(metrics, scen, "k")
+    assert list(by_k) == ["2", "5"]
+    assert by_k["2"]["p"] == gt.grade_row({"a": 0.9, "b": 0.8}, {"a": True, "b": True})
+    assert by_k["5"]["p"]["feasible"] == 1 and by_k["5"]["p"]["mean_ratio"] == pytest.approx(0.7, rel=1e-15)
+    by_gamma = gt.slice_rows(metrics, scen, "gamma")
+    assert list(by_gamma) == ["[-120, -110) dB", "[-110, -100) dB", "[-100, -90) dB"]
+    assert by_gamma["[-110, -100) dB"]["p"]["scenarios"] == 2 and by_gamma["[-100, -90) dB"]["p"]["graded"] == 0
+    assert gt.gamma_bin(-110.0) == "[-110, -100) dB" and gt.gamma_bin(10 * np.log10(10.0 ** -11.0)) == "[-110, -100) dB"
+    table = gt.sliced_table(by_k, "K")
+    assert table.splitlines()[0].startswith("| K · policy |") and "| 2 · p | 2/2 (100 %)" in table

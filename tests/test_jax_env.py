@@ -186,3 +186,36 @@ def test_the_xla_friendly_forms_equal_numpys(formula):
     scale = np.abs(x.reshape(-1, 5)).sum(axis=1) if formula == "row_sum" else np.abs(ref)
     rtol = {"power": 5e-15, "row_sum": 1e-15}[formula]  # power: about |e log x| roundings
     assert np.all(np.abs(ours - ref) <= rtol * scale)
+
+
+def test_wide_draws_padded_to_k_max_play_as_their_single_environments():
+    """Draws of the wide distribution (K, Gamma, budgets, T, powers, R_min and r_E all differ) in one padded batch
+    with ``observe_scenario``: each row's observations (unpadded), rewards and plan are its own single environment's,
+    and ``pad_observation`` places the single environment's observation where the padded one has it."""
+    config = EnvConfig(gd_order="x", residual_to="tour-climb", enforce_budgets=True, observe_scenario=True)
+    randomizer = ScenarioRandomizer.wide()
+    scenarios = [randomizer.sample(PAPER, np.random.default_rng(s)) for s in (0, 3)]  # K = 8 and 2
+    assert sorted(s.n_gds for s in scenarios) == [2, 8]
+    steps, k_max = PAPER.n_slots, 8
+    rng = np.random.default_rng(1)
+    own = [rng.uniform(-1, 1, (steps, 9 + s.n_gds)) for s in scenarios]
+    actions = np.stack([transition.pad_action(a, s.n_gds, k_max) for a, s in zip(own, scenarios)], axis=1)
+    with jax.enable_x64(True):
+        env = DualUAVSecureJaxEnv(config=config, k_max=k_max, randomizer=randomizer, observation_dtype=None)
+        got = rollout(env, env.batch(scenarios), actions)
+        lay = {"residual": True, "scenario": True}
+        for i, (s, a) in enumerate(zip(scenarios, own)):
+            single = DualUAVSecureEnv(scenario=s, config=config)
+            first, _ = single.reset()
+            padded = transition.pad_observation(first, s.n_gds, k_max, **lay)
+            assert padded[env.layout["gd_present"]].tolist() == [1.0] * s.n_gds + [0.0] * (k_max - s.n_gds)
+            obs, rewards = [], []
+            for step_action in a:
+                o, r, *_ = single.step(step_action.astype(np.float32))
+                obs.append(o)
+                rewards.append(r)
+            mine = transition.unpad_observation(np.asarray(got.obs[:-1, i]), s.n_gds, k_max, **lay)
+            assert np.allclose(mine, np.asarray(obs[:-1]), rtol=1e-6, atol=1e-6)  # float32 observations
+            assert_close(f"K={s.n_gds} reward", got.reward[:, i], rewards, ENFORCED_RTOL)
+            want, mine = score_plan(s, single.episode_plan()), score_plan(s, got.plan(i))
+            assert mine.asse == pytest.approx(want.asse, rel=ENFORCED_RTOL) and mine.feasible == want.feasible

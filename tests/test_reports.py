@@ -5,6 +5,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agents import TrainedAgent, play
@@ -182,3 +183,27 @@ def test_play_warms_a_policy_up_outside_the_timed_decisions(small):
     assert len(policy.warmed) == 1 and episode.decision_s < 0.3
     assert episode.plan == play(PlanPolicy(small, straight_line_plan(small)), small).plan
 
+
+
+def test_a_report_over_scenarios_of_several_k_is_broken_down_by_k_and_gamma(tmp_path):
+    """Four wide scenarios (K = 2, 3, 4, 5; their BCD results are shipped): the report has a table by K and one by
+    Gamma bin, and slices.json holds each slice's row, the summary's row of that slice's scenarios alone."""
+    from agents.grade_table import gamma_bin, grade_row
+    from uav_secure_env.suites import load_suite
+
+    suite = load_suite("val-wide")
+    scenarios = {e.id: e.scenario for e in suite.entries[:4]}
+    metrics = write_report(tmp_path / "r", scenarios, [resolve_policy("tour")], figures=False)
+    text = (tmp_path / "r" / "report.md").read_text()
+    assert "## By K" in text and "## By Gamma" in text and "| 3 · tour |" in text
+    slices = json.loads((tmp_path / "r" / "slices.json").read_text())
+    assert list(slices["k"]) == ["2", "3", "4", "5"]
+    for tag, s in scenarios.items():
+        row = metrics[tag]["policies"]["tour"]
+        want = grade_row({tag: row["ratio_to_bcd"]}, {tag: row["feasible"]})
+        assert slices["k"][str(s.n_gds)]["tour"] == json.loads(json.dumps(want))
+    bins = {gamma_bin(10 * np.log10(s.gamma_w)) for s in scenarios.values()}
+    if len(bins) > 1:  # a slicing is written only where the scenarios differ in it
+        assert set(slices["gamma"]) == bins
+    else:
+        assert "gamma" not in slices

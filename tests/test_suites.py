@@ -38,8 +38,8 @@ def test_randomized_suites_are_the_documented_draws(name):
 def test_held_out_scenarios_never_come_from_training_seeds(scenario):
     """Training draws (an env reset with seed s draws from default_rng(s)) miss the test suite and val."""
     held_out = held_out_fingerprints()
-    assert len(held_out) == len(load_suite("test").entries)
-    val = {fingerprint(e.scenario) for e in load_suite("val").entries}
+    assert len(held_out) == len(load_suite("test").entries) + len(load_suite("test-wide").entries)
+    val = {fingerprint(e.scenario) for name in ("val", "val-wide") for e in load_suite(name).entries}
     assert not held_out & val
     randomizer = ScenarioRandomizer()
     training = {fingerprint(randomizer.sample(scenario, np.random.default_rng(s))) for s in range(2000)}

@@ -78,6 +78,11 @@ class EnvConfig:
             ``V * a``; the powers are the heuristic's plus ``P^max a / 2``; its scheduled GD gets +0.5
             and the others -0.5 added to the scores ``a``, which can overrule it. All zeros replay the
             heuristic exactly. Fixed when the environment is made (like ``position_scale_m``).
+        observe_scenario: add the scenario's numbers to the observation (issue #24's policy over scenarios that
+            differ in more than geometry): ``gd_present`` (1 for each GD, 0 for a padded one in the compiled
+            environment's ``k_max``) and ``scenario``, the numbers :data:`uav_secure_env.core.SCENARIO_FEATURES`
+            names (Gamma, the four budgets, T, P_K^ave, P_J^ave, R_min, r_E), each mapped so that the wide
+            distribution's range is [-1, 1]. Fixed when the environment is made.
     """
 
     it_penalty: float = 10.0
@@ -88,6 +93,7 @@ class EnvConfig:
     enforce_budgets: bool = False
     gd_order: GdOrder = "scenario"
     residual_to: ResidualBase = "none"
+    observe_scenario: bool = False
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

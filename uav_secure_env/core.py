@@ -19,9 +19,40 @@ from .plan import tolerance
 from .scenario import Scenario
 from .xp import any_true, namespace, traced
 
-__all__ = ["StepConstants", "move_towards", "enforce_interference", "energy_left", "keep_apart",
+__all__ = ["SCENARIO_FEATURES", "scenario_features", "StepConstants", "move_towards", "enforce_interference",
+           "energy_left", "keep_apart",
            "ResidualBase", "residual_base", "residual_action", "penalty_it",
            "penalty_distance", "energy_overrun_growth", "rmin_shortfall"]
+
+
+#: The scenario's numbers in the observation under ``EnvConfig.observe_scenario``, in order: name -> (the
+#: :class:`Scenario` field, how it is mapped). Each is mapped so that the wide distribution's range
+#: (:data:`uav_secure_env.randomizer.WIDE`) is [-1, 1] (Table III's values are 0, R_min's 0.3 is 0.2), clipped to
+#: [-10, 10]:
+#: Gamma (dB + 105) / 15; a budget (b / b_TableIII - 1) / 0.15; T (T / 40 s - 1) / 0.25; an average power
+#: log2(P / P_TableIII); R_min (R_min / 0.25 - 1); r_E (r_E / 10 m - 1) / 0.5.
+SCENARIO_FEATURES = {
+    "gamma": ("gamma_w", lambda v, d: (10.0 * np.log10(v) - 10.0 * np.log10(d)) / 15.0),
+    "u_hor_budget": ("u_hor_budget_w", lambda v, d: (v / d - 1.0) / 0.15),
+    "u_ver_budget": ("u_ver_budget_w", lambda v, d: (v / d - 1.0) / 0.15),
+    "j_hor_budget": ("j_hor_budget_w", lambda v, d: (v / d - 1.0) / 0.15),
+    "j_ver_budget": ("j_ver_budget_w", lambda v, d: (v / d - 1.0) / 0.15),
+    "duration": ("duration_s", lambda v, d: (v / d - 1.0) / 0.25),
+    "p_gd_avg": ("p_gd_avg_w", lambda v, d: np.log2(v / d) if v > 0 else -10.0),
+    "p_j_avg": ("p_j_avg_w", lambda v, d: np.log2(v / d) if v > 0 else -10.0),
+    "r_min": ("r_min_bps_hz", lambda v, d: v / 0.25 - 1.0),
+    "r_e": ("r_e_m", lambda v, d: (v / d - 1.0) / 0.5),
+}
+#: The entries' bound in the observation space.
+SCENARIO_FEATURE_BOUND = 10.0
+
+
+def scenario_features(scenario: Scenario) -> np.ndarray:
+    """``[len(SCENARIO_FEATURES)]`` the observation's ``scenario`` entries of ``scenario`` (:data:`SCENARIO_FEATURES`,
+    relative to :class:`Scenario`'s defaults, Table III's)."""
+    table = Scenario()
+    values = [f(float(getattr(scenario, name)), float(getattr(table, name))) for name, f in SCENARIO_FEATURES.values()]
+    return np.clip(np.asarray(values, dtype=float), -SCENARIO_FEATURE_BOUND, SCENARIO_FEATURE_BOUND)
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import actions, budgets, core, float_step
+from .core import SCENARIO_FEATURE_BOUND, SCENARIO_FEATURES
 from .config import EnvConfig
 from .plan import Plan
 from .randomizer import ScenarioRandomizer
@@ -25,19 +26,23 @@ def observation_bounds(layout: dict[str, slice], position_bound: float) -> tuple
     low = np.full(size, -position_bound)
     high = np.full(size, position_bound)
     for name, lo in (("time_left", 0.0), ("energy_left", -1.0), ("power_left", 0.0), ("rmin_progress", 0.0),
-                     ("base_powers", -1.0)):
+                     ("base_powers", -1.0), ("gd_present", 0.0)):
         if name in layout:
             low[layout[name]], high[layout[name]] = lo, 1.0
+    if "scenario" in layout:
+        low[layout["scenario"]], high[layout["scenario"]] = -SCENARIO_FEATURE_BOUND, SCENARIO_FEATURE_BOUND
     return low.astype(np.float32), high.astype(np.float32)
 
 
-def observation_layout(n_gds: int, residual: bool = False) -> dict[str, slice]:
+def observation_layout(n_gds: int, residual: bool = False, scenario: bool = False) -> dict[str, slice]:
     """Name -> slice of the observation vector for K GDs (see the class docstring); ``residual``: with the
-    heuristic's entries of ``EnvConfig.residual_to``."""
+    heuristic's entries of ``EnvConfig.residual_to``; ``scenario``: with those of ``EnvConfig.observe_scenario``."""
     sizes = [("time_left", 1), ("u", 3), ("j", 3), ("e_now", 3), ("e_next", 3), ("u_to_gd", 2 * n_gds),
              ("j_to_pu", 2), ("energy_left", 4), ("power_left", 2), ("rmin_progress", n_gds)]
     if residual:
         sizes += [("base_u", 3), ("base_j", 3), ("base_powers", 2)]
+    if scenario:
+        sizes += [("gd_present", n_gds), ("scenario", len(SCENARIO_FEATURES))]
     layout, start = {}, 0
     for name, size in sizes:
         layout[name] = slice(start, start + size)
@@ -82,7 +87,8 @@ class DualUAVSecureEnv(gym.Env):
     (with ``"tour-climb"``, ``tour_plan(climb=True)``).
 
     ## Observation space
-    ``Box(float32)`` of size 21 + 3K, 29 + 3K with ``residual_to`` (positions relative to the origin, divided by
+    ``Box(float32)`` of size 21 + 3K, 29 + 3K with ``residual_to``, 11 + K more with ``observe_scenario``
+    (positions relative to the origin, divided by
     ``config.position_scale_m``; altitudes mapped so that [H_min, H_max] is [-1, 1]):
 
     | slice          | observation                                                        | range        |
@@ -97,7 +103,10 @@ class DualUAVSecureEnv(gym.Env):
     | rmin_progress  | each GD's secrecy SE so far divided by N R_min, capped at 1        | [0, 1]       |
     | base_u, base_j | with ``residual_to``: the heuristic's next position minus the UAV's | scaled       |
     | base_powers    | with ``residual_to``: the heuristic's GD and J power action entries  | [-1, 1]      |
+    | gd_present     | with ``observe_scenario``: 1 per GD (0 for a compiled env's padded GD) | [0, 1]      |
+    | scenario       | with ``observe_scenario``: Gamma, budgets, T, powers, R_min, r_E     | [-10, 10]    |
 
+    ``scenario``'s ten numbers are :data:`uav_secure_env.core.SCENARIO_FEATURES` (each relative to Table III's).
     The GDs of ``u_to_gd`` and ``rmin_progress`` (and the scheduling scores of the action) come in
     ``config.gd_order``: the scenario's numbering by default, or by ascending x.
     The ``scaled`` entries are bounded by the farthest reachable position, so the Box is finite.
@@ -155,7 +164,11 @@ class DualUAVSecureEnv(gym.Env):
             raise ValueError(f"randomizer: expected a ScenarioRandomizer or None, got {type(randomizer).__name__}")
         self.randomizer = randomizer
         k = self.scenario.n_gds
-        self._layout = observation_layout(k, self.config.residual_to != "none")
+        if randomizer is not None and randomizer.n_gds_of(self.scenario) != (k,):
+            raise ValueError(f"randomizer.n_gds_range: draws K in {randomizer.n_gds_range}, but this environment's "
+                             f"spaces are fixed by K = {k}; play each K in its own environment, or use the JAX "
+                             f"environment with k_max (uav_secure_env.jax_env)")
+        self._layout = observation_layout(k, self.config.residual_to != "none", self.config.observe_scenario)
         self.action_space = spaces.Box(-1.0, 1.0, (actions.action_size(k),), dtype=np.float32)
         self._position_bound = self._position_extent(self.scenario)
         if randomizer is not None:
@@ -238,6 +251,9 @@ class DualUAVSecureEnv(gym.Env):
             if config.residual_to != self.config.residual_to:
                 raise ValueError("options['config'].residual_to: fixed when the environment is made (it changes "
                                  "what an action means); make a new environment to change it")
+            if config.observe_scenario != self.config.observe_scenario:
+                raise ValueError("options['config'].observe_scenario: fixed when the environment is made (it changes "
+                                 "the observation's size); make a new environment to change it")
             self.config = config
         if "scenario" in options:
             self._set_scenario(_as_scenario(options["scenario"]))

@@ -46,7 +46,8 @@ class Geometry:
     """A scenario's per-slot and per-GD data as Python floats (numpy scalars cost about 10x more per entry):
     E's track ``e`` (N triples), the GDs ``gd`` and their gains to P ``gain``, P ``pu``, E's channel table
     ``e_channel`` ``[N][K]`` triples, the slot-only observation entries ``slot_obs``, the GDs in the observation's
-    order ``order`` and, under ``residual_to``, the heuristic's ``base`` (its action rows, U's and J's positions)."""
+    order ``order``, under ``residual_to`` the heuristic's ``base`` (its action rows, U's and J's positions) and, under
+    ``observe_scenario``, the observation's ``gd_present`` and ``scenario`` entries ``features``."""
 
     c: core.StepConstants
     e: list
@@ -57,6 +58,7 @@ class Geometry:
     slot_obs: list
     order: list
     base: tuple | None
+    features: tuple | None = None
 
 
 @dataclass(slots=True)
@@ -88,7 +90,9 @@ def geometry(s: Scenario, c: core.StepConstants, config: EnvConfig, base: core.R
         floats = (base.fixed.tolist(), [tuple(p) for p in base.u.tolist()], [tuple(p) for p in base.j.tolist()])
     return Geometry(c=c, e=e, gd=gd, gain=s.gd_pu_mean_gain.tolist(), pu=tuple(s.pu_xy.tolist()),
                     e_channel=[[tuple(v) for v in per_slot] for per_slot in np.moveaxis(table, 0, -1).tolist()],
-                    slot_obs=slot_obs, order=gd_order(gd, config.gd_order), base=floats)
+                    slot_obs=slot_obs, order=gd_order(gd, config.gd_order), base=floats,
+                    features=(tuple([1.0] * s.n_gds + core.scenario_features(s).tolist()) if config.observe_scenario
+                              else None))
 
 
 def initial_state(g: Geometry) -> State:
@@ -199,6 +203,8 @@ def observe(g: Geometry, cfg: EnvConfig, state: State) -> np.ndarray:
         for pos, wp in ((u, base_u[following]), (j, base_j[following])):
             obs += ((wp[0] - pos[0]) / scale, (wp[1] - pos[1]) / scale, (wp[2] - pos[2]) / z_half)
         obs += (fixed[n][actions.IDX_P_GD], fixed[n][actions.IDX_P_J])
+    if g.features is not None:  # observe_scenario
+        obs += g.features
     return np.array(obs, dtype=np.float32)
 
 

@@ -123,15 +123,22 @@ class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
     def __init__(self, scenario: Scenario | None = None, config: EnvConfig | dict | None = None,
                  k_max: int | None = None, randomizer: ScenarioRandomizer | None = None,
                  observation_dtype: Any = jnp.float32):
-        proto = DualUAVSecureEnv(scenario=scenario, config=config, randomizer=randomizer)
+        # the numpy environment checks the scenario and the configuration and bounds the positions (the randomizer's
+        # draws of K are this environment's to pad: k_max)
+        proto = DualUAVSecureEnv(scenario=scenario, config=config, randomizer=None if randomizer is None else
+                                 dataclasses.replace(randomizer, n_gds_range=None))
         self.scenario, self.config = proto.scenario, proto.config
         k = self.scenario.n_gds
         if k_max is not None and (isinstance(k_max, bool) or not isinstance(k_max, (int, np.integer)) or k_max < k):
             raise ValueError(f"k_max: must be an integer >= the scenario's K = {k}, got {k_max!r}")
         self.k_max = int(k_max if k_max is not None else k)
+        largest = max(randomizer.n_gds_of(self.scenario)) if randomizer is not None else k
+        if largest > self.k_max:
+            raise ValueError(f"k_max: must be at least the randomizer's largest K, {largest} (n_gds_range "
+                             f"{randomizer.n_gds_range}); got {self.k_max}")
         self.n_slots = self.scenario.n_slots
         self._residual = self.config.residual_to != "none"
-        self.layout = observation_layout(self.k_max, self._residual)
+        self.layout = observation_layout(self.k_max, self._residual, self.config.observe_scenario)
         self._position_bound = proto._position_bound
         self.observation_dtype = observation_dtype
         proto.close()

@@ -44,6 +44,7 @@ KINDS: dict[str, tuple[str | tuple[str, ...], ...]] = {
     "report": (("metrics.json", "report.md"),),
     "demo": (("plan.json", "score.json"),),
     "paper reproduction": ("paper_numbers.md",),
+    "sweeps": (("sweeps.csv", "sweeps.json"),),
 }
 #: The kind of the folders a kind of output is made of: a set of seeds is its seeds' run folders (and their logs and
 #: aggregate), which a claim of it does not count as foreign files.

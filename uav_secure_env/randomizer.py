@@ -11,7 +11,13 @@ import numpy as np
 
 from .scenario import Scenario, ScenarioError
 
-__all__ = ["ScenarioRandomizer", "fingerprint"]
+__all__ = ["ScenarioRandomizer", "WIDE", "budget_floor", "fingerprint", "with_duration"]
+
+#: The wide distribution's ranges (issue #24), :meth:`ScenarioRandomizer.wide`'s: each is a field of
+#: :class:`ScenarioRandomizer` (see its docstring for what each range does).
+WIDE = {"n_gds_range": (2, 8), "gamma_db_range": (-120.0, -90.0), "budget_scale_range": (0.85, 1.15),
+        "duration_s_range": (30.0, 50.0), "power_scale_range": (0.5, 2.0), "r_min_range": (0.0, 0.5),
+        "r_e_range": (5.0, 15.0)}
 
 
 def fingerprint(scenario: Scenario) -> str:
@@ -19,6 +25,34 @@ def fingerprint(scenario: Scenario) -> str:
     parts = [scenario.gd_xy_m, scenario.pu_xy_m, scenario.e_start_m, scenario.e_end_m]
     text = json.dumps([np.round(np.asarray(p, dtype=float), 3).tolist() for p in parts])
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+_BUDGETS = ("u_hor_budget_w", "u_ver_budget_w", "j_hor_budget_w", "j_ver_budget_w")
+#: A budget above any flight's need, which lets a draw validate before its own budgets are drawn for its T.
+_PLACEHOLDER_BUDGET_W = 1e6
+def budget_floor(scenario: Scenario, name: str, margin: float) -> float:
+    """The least a scaled propulsion budget ``name`` (``u_hor_budget_w``, ...) may be: ``1 + margin`` times the least
+    any trajectory of its UAV needs in ``scenario`` (:meth:`Scenario.minimum_budgets`), or 0.1 W where that is 0."""
+    uav, axis = name[0], 0 if "_hor_" in name else 1
+    least = scenario.minimum_budgets(uav)[axis]
+    return least * (1.0 + margin) if least > 0 else 0.1
+
+
+def with_duration(scenario: Scenario, duration_s: float) -> Scenario:
+    """``scenario`` with mission time ``duration_s`` and its N kept (delta_t = T / N), as the wide distribution draws T."""
+    return scenario.replace(duration_s=duration_s, slot_s=duration_s / scenario.n_slots)
+
+
+#: (field, lowest low, highest high, the allowed range in words) of each wide range.
+_RANGE_LIMITS = (
+    ("n_gds_range", 1, 64, "1 <= low <= high <= 64"),
+    ("gamma_db_range", -200.0, 0.0, "-200 <= low <= high <= 0 dB"),
+    ("budget_scale_range", 0.0, 10.0, "0 <= low <= high <= 10"),
+    ("duration_s_range", 1e-3, 1e6, "0 < low <= high (s)"),
+    ("power_scale_range", 1e-6, 1e3, "0 < low <= high"),
+    ("r_min_range", 0.0, 1e3, "0 <= low <= high (bps/Hz)"),
+    ("r_e_range", 0.0, 1e4, "0 <= low <= high (m)"),
+)
 
 
 @dataclass(frozen=True)
@@ -40,13 +74,35 @@ class ScenarioRandomizer:
       origin at each end). A track passing within r_E of a GD is redrawn.
 
     Everything else is the base's: U's and J's start and end points, Table III's budgets, powers,
-    channel and Gamma. Why these ranges: U flies from (-200, 0) to (200, 0) m in 39 s; its 175 W
-    average horizontal budget buys a path of about 770 m at the budget's constant speed (J's 130 W
+    channel and Gamma (unless one of the ranges below is set). Why these ranges: U flies from
+    (-200, 0) to (200, 0) m in 39 s; its 175 W average horizontal budget buys a path of about 770 m at the budget's constant speed (J's 130 W
     about 500 m, so J can barely leave its line). GDs spread over the whole 400 m x 400 m square (the
     randomiser's earlier default) put many layouts out of reach (4 of 6 draws had no feasible
     start). Within this rectangle BCD found a feasible plan for 200 of 200 draws
     (``benchmarks/distribution_bench.py``), while the layouts still differ in every GD's side of U's
     path, their order along it, P's GD and E's crossing.
+
+    **The wide distribution** (:meth:`wide`, issue #24) also draws what the paper sweeps, each range a field
+    below (``None``, the default, keeps the base's value and draws nothing, so the default distribution's
+    draws are unchanged):
+
+    | field | range | how |
+    |---|---|---|
+    | ``n_gds_range`` | K from 2 to 8 | uniform integer, drawn first; the GDs as above |
+    | ``gamma_db_range`` | Gamma from -120 to -90 dB | uniform in dB (Fig. 2c sweeps -115 to -95) |
+    | ``budget_scale_range`` | each propulsion budget x 0.85 to 1.15 | uniform factor, each on its own, above a floor |
+    | ``duration_s_range`` | T from 30 to 50 s | uniform; N stays the base's (40), so delta_t = T / N |
+    | ``power_scale_range`` | P_K^ave and P_J^ave x 1/2 to 2 | log-uniform factor, each on its own, at most its peak |
+    | ``r_min_range`` | R_min from 0 to 0.5 bps/Hz | uniform |
+    | ``r_e_range`` | r_E from 5 to 15 m | uniform; a track within r_E of a GD is redrawn, as above |
+
+    A scaled budget's floor is ``budget_floor_margin`` above the least any trajectory needs for the drawn T
+    (:meth:`Scenario.minimum_budgets`): the range's low end is raised to it.
+
+    Why: J's 130 W horizontal budget is 4 W above the least its straight flight needs in 39 s (126 W), so
+    J's budget scaled by 0.85 would admit no flight at all; the floor keeps every draw flyable (2 % above
+    the least, ``budget_floor_margin``). Mission times from 30 s keep U's straight 400 m at 13.3 m/s, inside
+    V_xy; a fixed N keeps the compiled environment's shapes (N is static there) and the policy's horizon.
 
     Attributes:
         gd_x_half_m, gd_y_half_m: each GD is uniform in the rectangle [-gd_x_half_m, gd_x_half_m] x
@@ -63,6 +119,12 @@ class ScenarioRandomizer:
         exclude: fingerprints (:func:`fingerprint`) of scenarios never to return: a draw that
             coincides with one is redrawn. ``train.py --randomize`` passes the held-out ``test``
             suite's (``uav_secure_env.suites.held_out_fingerprints``).
+        n_gds_range, gamma_db_range, budget_scale_range, duration_s_range, power_scale_range,
+            r_min_range, r_e_range: ``(low, high)`` ranges of the wide distribution (table above), or
+            None to keep the base's value.
+        budget_floor_margin: a scaled budget is at least ``1 + budget_floor_margin`` times the least
+            any trajectory needs (:meth:`Scenario.minimum_budgets`), plus 0.1 W for a vertical budget
+            whose least is zero.
     """
 
     gd_x_half_m: float = 170.0
@@ -76,6 +138,30 @@ class ScenarioRandomizer:
     randomize_pu: bool = True
     max_tries: int = 100
     exclude: frozenset[str] = field(default_factory=frozenset, repr=False)
+    n_gds_range: tuple[int, int] | None = None
+    gamma_db_range: tuple[float, float] | None = None
+    budget_scale_range: tuple[float, float] | None = None
+    duration_s_range: tuple[float, float] | None = None
+    power_scale_range: tuple[float, float] | None = None
+    r_min_range: tuple[float, float] | None = None
+    r_e_range: tuple[float, float] | None = None
+    budget_floor_margin: float = 0.02
+
+    @classmethod
+    def wide(cls, **changes) -> "ScenarioRandomizer":
+        """The wide distribution (:data:`WIDE`'s ranges over the default layout ranges), with ``changes``."""
+        return cls(**{**WIDE, **changes})
+
+    @property
+    def is_wide(self) -> bool:
+        """Whether any of the wide ranges is set (a draw may then differ from the base in more than geometry)."""
+        return any(getattr(self, name) is not None for name in WIDE)
+
+    def n_gds_of(self, base: Scenario) -> tuple[int, ...]:
+        """The K a draw can have: ``n_gds_range``'s integers, else the base's K."""
+        if self.n_gds_range is None:
+            return (base.n_gds,)
+        return tuple(range(self.n_gds_range[0], self.n_gds_range[1] + 1))
 
     def __post_init__(self) -> None:
         if not isinstance(self.exclude, (frozenset, set)) or not all(isinstance(f, str) for f in self.exclude):
@@ -93,6 +179,23 @@ class ScenarioRandomizer:
                              f"got {self.pu_max_offset_m}")
         if self.max_tries < 1:
             raise ValueError(f"randomizer.max_tries: must be >= 1; got {self.max_tries}")
+        for name, low_limit, high_limit, allowed in _RANGE_LIMITS:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            try:
+                low, high = (float(v) for v in value)
+            except (TypeError, ValueError):
+                raise ValueError(f"randomizer.{name}: expected (low, high) or None, got {value!r}") from None
+            if not (math.isfinite(low) and math.isfinite(high) and low_limit <= low <= high <= high_limit):
+                raise ValueError(f"randomizer.{name}: must be (low, high) with {allowed}; got {value!r}")
+            if name == "n_gds_range":
+                if low != int(low) or high != int(high):
+                    raise ValueError(f"randomizer.{name}: must be two integers with {allowed}; got {value!r}")
+                low, high = int(low), int(high)
+            object.__setattr__(self, name, (low, high))
+        if not (math.isfinite(self.budget_floor_margin) and 0.0 <= self.budget_floor_margin <= 0.5):
+            raise ValueError(f"randomizer.budget_floor_margin: must be in [0, 0.5]; got {self.budget_floor_margin}")
 
     def max_abs_coordinate_m(self, base: Scenario) -> float:
         """Largest |x| or |y| of any GD, P, endpoint or track point a draw can produce."""
@@ -111,9 +214,11 @@ class ScenarioRandomizer:
         last = None
         for _ in range(self.max_tries):
             changes = {}
+            k = base.n_gds if self.n_gds_range is None else int(rng.integers(self.n_gds_range[0],
+                                                                             self.n_gds_range[1] + 1))
             gd = base.gd_xy
-            if self.randomize_gds:
-                gd = self._draw_gds(base.n_gds, rng)
+            if self.randomize_gds or k != base.n_gds:
+                gd = self._draw_gds(k, rng)
                 changes["gd_xy_m"] = gd
             if self.randomize_e_track:
                 phi = rng.uniform(0.0, 2.0 * math.pi)
@@ -126,8 +231,14 @@ class ScenarioRandomizer:
                 angle = rng.uniform(0.0, 2.0 * math.pi)
                 dist = rng.uniform(self.pu_min_offset_m, self.pu_max_offset_m)
                 changes["pu_xy_m"] = (anchor[0] + dist * math.cos(angle), anchor[1] + dist * math.sin(angle))
+            if self.is_wide:
+                changes.update(self._draw_wide(base, rng))
+            if self.budget_scale_range is not None:  # placeholders until the drawn T gives the budgets' floors
+                changes.update({name: _PLACEHOLDER_BUDGET_W for name in _BUDGETS})
             try:
                 drawn = base.replace(**changes)
+                if self.budget_scale_range is not None:
+                    drawn = self._scale_budgets(base, drawn, rng)
             except ScenarioError as exc:
                 last = exc
                 continue
@@ -136,6 +247,34 @@ class ScenarioRandomizer:
                 continue
             return drawn
         raise ScenarioError(f"randomizer: no valid scenario in {self.max_tries} draws; last error: {last}")
+
+    def _draw_wide(self, base: Scenario, rng: np.random.Generator) -> dict:
+        """The wide ranges' changes other than the budgets (which depend on the drawn T: :meth:`_scale_budgets`)."""
+        changes: dict = {}
+        if self.gamma_db_range is not None:
+            changes["gamma_db"] = float(rng.uniform(*self.gamma_db_range))
+        if self.duration_s_range is not None:  # (with_duration's change, with the others below)
+            duration = float(rng.uniform(*self.duration_s_range))
+            changes.update(duration_s=duration, slot_s=duration / base.n_slots)
+        if self.power_scale_range is not None:
+            low, high = (math.log(v) for v in self.power_scale_range)
+            for avg, peak in (("p_gd_avg_w", "p_gd_max_w"), ("p_j_avg_w", "p_j_max_w")):
+                changes[avg] = min(getattr(base, avg) * math.exp(rng.uniform(low, high)), getattr(base, peak))
+        if self.r_min_range is not None:
+            changes["r_min_bps_hz"] = float(rng.uniform(*self.r_min_range))
+        if self.r_e_range is not None:
+            changes["r_e_m"] = float(rng.uniform(*self.r_e_range))
+        return changes
+
+    def _scale_budgets(self, base: Scenario, drawn: Scenario, rng: np.random.Generator) -> Scenario:
+        """``drawn`` with each of ``base``'s propulsion budgets scaled by a factor of ``budget_scale_range``, never
+        below the floor (``budget_floor_margin`` above the least any of its trajectories needs, for its T)."""
+        low, high = self.budget_scale_range
+        changes = {}
+        for name in _BUDGETS:
+            floor, value = budget_floor(drawn, name, self.budget_floor_margin), getattr(base, name)
+            changes[name] = float(rng.uniform(max(value * low, floor), max(value * high, floor)))
+        return drawn.replace(**changes)
 
     def _draw_gds(self, k: int, rng: np.random.Generator) -> np.ndarray:
         for _ in range(1000):

@@ -27,8 +27,8 @@ from .env import observation_layout
 from .scenario import Scenario
 from .xp import any_true, namespace, row_sum, traced
 
-__all__ = ["EnvParams", "EnvState", "StepValues", "initial_state", "observe", "pad_action", "reset_rows",
-           "scenario_params", "step", "unpad_observation"]
+__all__ = ["EnvParams", "EnvState", "StepValues", "initial_state", "observe", "pad_action", "pad_observation",
+           "reset_rows", "scenario_params", "step", "unpad_action", "unpad_observation"]
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,8 @@ class EnvParams:
         gd_mask: ``[B, K]`` which GDs are real where scenarios of fewer GDs are padded to K (:func:`scenario_params`
             with ``k_max``); None where every GD is (no padding). A padded GD is never scheduled, counts in no
             R_min shortfall and shows as zeros in the observation, so a padded environment steps as its own K does.
+        features: ``[B, F]`` each scenario's numbers for the observation under ``config.observe_scenario``
+            (:func:`~uav_secure_env.core.scenario_features`).
         table_rows: ``[B]`` the row of the per-slot tables (``e_track``, ``e_channel``, ``base_u``, ``base_j``,
             ``base_fixed``) each environment reads; None: row i for environment i. The JAX environment keeps the
             tables of a bank of M scenarios once and points each environment at its scenario's row, so a step reads
@@ -78,6 +80,7 @@ class EnvParams:
     energy_allowed: np.ndarray
     energy_totals: np.ndarray
     energy_norm: np.ndarray
+    features: np.ndarray
     gd_mask: np.ndarray | None = None
     table_rows: np.ndarray | None = None
 
@@ -106,7 +109,8 @@ class EnvParams:
                    uj_rotor=tuple(uj(ru, rj) for ru, rj in zip(c.rotor_u, c.rotor_j)),
                    uj_weight=uj(c.weight_u, c.weight_j), uj_v_star=uj(c.v_star_u, c.v_star_j),
                    energy_allowed=np.array(c.energy_allowed), energy_totals=np.array(c.energy_totals),
-                   energy_norm=np.array(c.energy_norm))
+                   energy_norm=np.array(c.energy_norm),
+                   features=np.broadcast_to(core.scenario_features(scenario), (b, len(core.SCENARIO_FEATURES))).copy())
 
 
 def scenario_params(scenario: Scenario, config: EnvConfig, k_max: int | None = None) -> EnvParams:
@@ -142,9 +146,28 @@ def pad_action(action, k: int, k_max: int):
     return np.concatenate((a[..., :-1], filler, a[..., -1:]), axis=-1)
 
 
-def unpad_observation(observation, k: int, k_max: int, residual: bool = False):
+def pad_observation(observation, k: int, k_max: int, residual: bool = False, scenario: bool = False):
+    """An environment of K GDs' observation (``[..., D(K)]``) as the padded environment's (``[..., D(k_max)]``) shows
+    the same state: the padded GDs' entries zeros (:func:`observe`), the inverse of :func:`unpad_observation`."""
+    padded, own = observation_layout(k_max, residual, scenario), observation_layout(k, residual, scenario)
+    obs = np.asarray(observation)
+    out = np.zeros((*obs.shape[:-1], max(s.stop for s in padded.values())), dtype=obs.dtype)
+    for name, where in own.items():
+        wide = padded[name]
+        out[..., wide.start:wide.start + (where.stop - where.start)] = obs[..., where]
+    return out
+
+
+def unpad_action(action, k: int, k_max: int):
+    """The padded environment's action (``[..., 9 + k_max]``) as the environment of K GDs takes it (``[..., 9 + K]``):
+    the padded GDs' scores dropped, the inverse of :func:`pad_action`."""
+    a = np.asarray(action)
+    return np.concatenate((a[..., :actions.IDX_SCHEDULE + k], a[..., -1:]), axis=-1)
+
+
+def unpad_observation(observation, k: int, k_max: int, residual: bool = False, scenario: bool = False):
     """The entries of a padded environment's observation (``[..., D(k_max)]``) that an environment of K GDs has."""
-    padded, own = observation_layout(k_max, residual), observation_layout(k, residual)
+    padded, own = observation_layout(k_max, residual, scenario), observation_layout(k, residual, scenario)
     obs = np.asarray(observation)
     parts = []
     for name, where in own.items():
@@ -358,5 +381,9 @@ def observe(params: EnvParams, state: EnvState, layout: dict, dtype=np.float32):
         blocks += [(base[trows, following] - pos) / unit
                    for pos, base in ((state.u, params.base_u), (state.j, params.base_j))]
         blocks.append(params.base_fixed[trows, n][:, actions.IDX_P_GD:actions.IDX_P_J + 1])
+    if cfg.observe_scenario:  # the GDs present (the padded ones sit after the real ones in every order), the numbers
+        k = gd_xy.shape[1]
+        blocks.append(xp.ones((b, k)) if params.gd_mask is None else xp.where(params.gd_mask, 1.0, 0.0))
+        blocks.append(xp.broadcast_to(params.features, (b, params.features.shape[-1])))
     obs = xp.concatenate(blocks, axis=1)
     return obs if dtype is None else obs.astype(dtype)

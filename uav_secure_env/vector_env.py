@@ -87,6 +87,10 @@ class DualUAVSecureVectorEnv(VectorEnv):
                              f"{autoreset_mode!r}") from None
         if max_episode_steps is not None and max_episode_steps < 1:
             raise ValueError(f"max_episode_steps: must be >= 1 or None, got {max_episode_steps}")
+        if randomizer is not None and randomizer.is_wide:
+            raise ValueError("randomizer: draws more than the GDs, E's track and P (its wide ranges), but this "
+                             "vector environment shares every other scenario number across its environments; use "
+                             "the JAX environment's bank (uav_secure_env.jax_env) for it")
         self._proto = DualUAVSecureEnv(scenario=scenario, config=config, randomizer=randomizer)
         n = self._proto.scenario.n_slots
         if num_envs * n > MAX_SLOT_ROWS:
@@ -106,7 +110,7 @@ class DualUAVSecureVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         base = self._proto.scenario
         self._k = base.n_gds
-        self._layout = observation_layout(self._k, self.config.residual_to != "none")
+        self._layout = observation_layout(self._k, self.config.residual_to != "none", self.config.observe_scenario)
         self._scenarios = [base] * self.num_envs
         self._params = transition.EnvParams.of(base, self.config, self.num_envs)  # rows overwritten by resets
         self._c = self._params.c

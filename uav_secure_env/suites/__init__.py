@@ -15,19 +15,23 @@ Shipped suites (``scripts/make_suites.py`` writes them, ``python -m solvers suit
 * ``test``: held-out draws of ``ScenarioRandomizer()`` from ``Scenario.paper_default()``.
   No training run may use them.
 * ``val``: draws for the periodic evaluation during training (model selection), disjoint from ``test``.
+* ``test-wide`` and ``val-wide``: the same roles for the wide distribution (``ScenarioRandomizer.wide()``: K from 2
+  to 8 and the paper's swept parameters, issue #24), stratified by K (draw i has the (i mod 7)-th K, 2 to 8).
 
 Held-out draws. Draw i of a randomized suite comes from the generator
 ``np.random.default_rng(np.random.SeedSequence(SUITE_ENTROPY, spawn_key=(stream, i)))`` with the
 suite's own ``stream`` (:data:`SUITE_STREAMS`). An environment's randomizer draws from the
 generator Gymnasium seeds with ``reset(seed=s)``, ``SeedSequence(s)`` with an empty spawn key: a
 different stream for every integer seed, so training draws and suite draws never share a
-generator. :func:`held_out_fingerprints` gives the fingerprints of the ``test`` scenarios, with
+generator. A randomizer with a range of K (``n_gds_range``) is stratified: draw i has the (i mod m)-th of its m
+values of K. :func:`held_out_fingerprints` gives the fingerprints of the ``test`` and ``test-wide`` scenarios, with
 which a training loop can refuse a coincident draw (and a test checks that the first training
 seeds give none).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from functools import lru_cache
@@ -40,14 +44,19 @@ from ..scenario import Scenario, ScenarioError, read_json
 
 __all__ = ["SHIPPED_PREFIX", "SUITES_DIR", "SUITE_ENTROPY", "SUITE_STREAMS", "Suite", "SuiteEntry", "available_suites",
            "load_suite", "shipped_suite", "write_suite_files", "draw_suite_scenarios", "fingerprint",
-           "held_out_fingerprints"]
+           "held_out_fingerprints", "suite_randomizer", "HELD_OUT_SUITES", "WIDE_SUITES"]
 
 #: Where the shipped suites live (one folder each).
 SUITES_DIR = Path(__file__).resolve().parent
 #: The entropy of every randomized suite's seed sequences (a fixed 128-bit number drawn once).
 SUITE_ENTROPY = 0x5EC0_DA7A_0C0D_E5E7_2026_1216_4A7E_11A5
 #: Each randomized suite's stream (the first spawn-key word).
-SUITE_STREAMS = {"test": 1, "val": 2}
+SUITE_STREAMS = {"test": 1, "val": 2, "val-wide": 3, "test-wide": 4}
+#: The randomized suites drawn from the wide distribution (:meth:`ScenarioRandomizer.wide`), the others from
+#: ``ScenarioRandomizer()``.
+WIDE_SUITES = ("val-wide", "test-wide")
+#: The held-out suites: no training run may draw one of their scenarios.
+HELD_OUT_SUITES = ("test", "test-wide")
 
 
 @dataclass(frozen=True)
@@ -177,15 +186,26 @@ def draw_suite_scenarios(name: str, n: int, randomizer: ScenarioRandomizer | Non
     """The first ``n`` draws of randomized suite ``name`` (see "Held-out draws" in the module docstring)."""
     if name not in SUITE_STREAMS:
         raise ValueError(f"suite: {name!r} is not a randomized suite ({', '.join(SUITE_STREAMS)})")
-    randomizer = randomizer or ScenarioRandomizer()
+    randomizer = randomizer or suite_randomizer(name)
     base = base or Scenario.paper_default()
-    return [randomizer.sample(base, np.random.default_rng(np.random.SeedSequence(
-        SUITE_ENTROPY, spawn_key=(SUITE_STREAMS[name], i)))) for i in range(n)]
+    ks = randomizer.n_gds_of(base)
+    out = []
+    for i in range(n):
+        rng = np.random.default_rng(np.random.SeedSequence(SUITE_ENTROPY, spawn_key=(SUITE_STREAMS[name], i)))
+        k = ks[i % len(ks)]
+        out.append((randomizer if len(ks) == 1 else dataclasses.replace(randomizer, n_gds_range=(k, k))).sample(
+            base, rng))
+    return out
+
+
+def suite_randomizer(name: str) -> ScenarioRandomizer:
+    """The distribution randomized suite ``name`` is drawn from: ``ScenarioRandomizer.wide()`` for
+    :data:`WIDE_SUITES`, else ``ScenarioRandomizer()``."""
+    return ScenarioRandomizer.wide() if name in WIDE_SUITES else ScenarioRandomizer()
 
 
 @lru_cache(maxsize=1)
 def held_out_fingerprints() -> frozenset[str]:
-    """Fingerprints of the shipped ``test`` suite's scenarios (empty if it is not shipped)."""
-    if not (SUITES_DIR / "test" / "suite.json").is_file():
-        return frozenset()
-    return frozenset(fingerprint(e.scenario) for e in shipped_suite("test").entries)
+    """Fingerprints of the shipped held-out suites' scenarios (:data:`HELD_OUT_SUITES`; those not shipped add none)."""
+    return frozenset(fingerprint(e.scenario) for name in HELD_OUT_SUITES if (SUITES_DIR / name / "suite.json").is_file()
+                     for e in shipped_suite(name).entries)

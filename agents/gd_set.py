@@ -1,0 +1,201 @@
+"""A policy for any number of GDs (issue #24): the GDs as a set of tokens through a permutation-invariant encoder.
+
+The observation of an environment padded to ``k_max`` GDs (:class:`~uav_secure_env.jax_env.DualUAVSecureJaxEnv` with
+``k_max``, or :func:`uav_secure_env.transition.pad_observation` of a smaller K's) under
+``EnvConfig.observe_scenario`` splits into (:class:`SetLayout`):
+
+* one **token** per GD: U's offset to it (``u_to_gd``, 2 entries) and its progress toward R_min (``rmin_progress``);
+* the **mask**: ``gd_present`` (1 for a GD, 0 for padding), which the trainer keeps out of the observation
+  normalisation (its moments stay at mean 0, variance 1 - 1e-8, so it reaches the network as 0 or 1);
+* the **globals**: everything else (time left, U, J, E, J to P, the energies and powers left, the heuristic's
+  entries of ``residual_to``, the scenario's numbers).
+
+The network (the same in torch, here, and in flax, :mod:`agents.jax_ppo`'s ``SetActor`` / ``SetCritic``):
+
+1. each token through the token encoder phi (two tanh layers of ``token_width``): ``e_k``;
+2. the mean of the present GDs' ``e_k`` (masked; a deep set, invariant to the GDs' order), with the globals, through
+   the trunk (``net_arch`` tanh layers): ``h``;
+3. the actor's head: U's and J's velocities, the two powers and the "no GD" score from ``h`` (a linear layer), and
+   each GD's scheduling score ``q(h) . e_k + c . e_k`` (a query from ``h`` against each token, as attention scores
+   it), so the scores move with their GDs under any permutation (equivariant); the critic's value from its own ``h``.
+
+The same weights play every K up to ``k_max``: a padded GD's score is never scheduled by the environment, and its
+token is left out of the mean. Initialised as SB3's ``MlpPolicy``: orthogonal weights (gain sqrt(2) in the hidden
+layers, 0.01 for the action outputs, 1 for the value), zero biases, a state-independent log standard deviation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+from torch import nn
+
+from uav_secure_env.actions import IDX_SCHEDULE
+from uav_secure_env.env import observation_layout
+
+__all__ = ["SetLayout", "GDSetEncoder", "GDSetActionHead", "GDSetExtractor", "GDSetPolicy", "TOKEN_KEYS",
+           "MASK_KEY", "DEFAULT_TOKEN_WIDTH"]
+
+#: a token's entries: the observation's per-GD blocks, in this order (``u_to_gd`` is two per GD)
+TOKEN_KEYS = ("u_to_gd", "rmin_progress")
+#: the block that says which GDs are present
+MASK_KEY = "gd_present"
+#: the token encoder's width
+DEFAULT_TOKEN_WIDTH = 32
+#: the mask entries' moments, which leave 0 and 1 as they are through the observation normalisation
+MASK_MOMENTS = (0.0, 1.0 - 1e-8)
+
+
+@dataclass(frozen=True)
+class SetLayout:
+    """Where the tokens, the mask and the globals are in an observation of ``k_max`` GDs (index arrays)."""
+
+    k_max: int
+    residual: bool
+    tokens: np.ndarray  # [k_max, 3]: per GD, its u_to_gd x, y and rmin_progress entries
+    mask: np.ndarray  # [k_max]
+    globals: np.ndarray  # [G]
+    size: int
+
+    @classmethod
+    def of(cls, k_max: int, residual: bool = True) -> "SetLayout":
+        layout = observation_layout(k_max, residual, scenario=True)
+        u_to_gd, progress = layout["u_to_gd"], layout["rmin_progress"]
+        tokens = np.array([[u_to_gd.start + 2 * k, u_to_gd.start + 2 * k + 1, progress.start + k]
+                           for k in range(k_max)])
+        mask = np.arange(layout[MASK_KEY].start, layout[MASK_KEY].stop)
+        per_gd = set(tokens.ravel()) | set(mask)
+        size = max(s.stop for s in layout.values())
+        return cls(k_max=k_max, residual=residual, tokens=tokens, mask=mask,
+                   globals=np.array([i for i in range(size) if i not in per_gd]), size=size)
+
+    @property
+    def action_dim(self) -> int:
+        return IDX_SCHEDULE + self.k_max + 1
+
+
+def _orthogonal(layer: nn.Linear, gain: float) -> nn.Linear:
+    nn.init.orthogonal_(layer.weight, gain=gain)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+class GDSetEncoder(nn.Module):
+    """Steps 1-2 of the module docstring: ``(obs [B, D]) -> (h [B, H], e [B, K, E], mask [B, K])``."""
+
+    def __init__(self, layout: SetLayout, net_arch: tuple[int, ...], token_width: int = DEFAULT_TOKEN_WIDTH):
+        super().__init__()
+        self.layout = layout
+        for name in ("tokens", "mask", "globals"):
+            self.register_buffer(f"_{name}", torch.as_tensor(getattr(layout, name), dtype=torch.long),
+                                 persistent=False)
+        gain = float(np.sqrt(2.0))
+        self.token = nn.ModuleList([_orthogonal(nn.Linear(3, token_width), gain),
+                                    _orthogonal(nn.Linear(token_width, token_width), gain)])
+        widths = [len(layout.globals) + token_width, *net_arch]
+        self.trunk = nn.ModuleList([_orthogonal(nn.Linear(a, b), gain) for a, b in zip(widths[:-1], widths[1:])])
+        self.width = widths[-1]
+
+    def forward(self, obs: torch.Tensor):
+        e = obs[:, self._tokens]  # [B, K, 3]
+        for layer in self.token:
+            e = torch.tanh(layer(e))
+        mask = (obs[:, self._mask] > 0.5).to(obs.dtype)
+        pooled = (e * mask[..., None]).sum(dim=1) / mask.sum(dim=1, keepdim=True).clamp(min=1.0)
+        h = torch.cat((obs[:, self._globals], pooled), dim=-1)
+        for layer in self.trunk:
+            h = torch.tanh(layer(h))
+        return h, e, mask
+
+
+class GDSetActionHead(nn.Module):
+    """Step 3, the actor's: ``(h, e) -> mean [B, 9 + K]`` (velocities and powers, the GDs' scores, "no GD")."""
+
+    def __init__(self, width: int, token_width: int):
+        super().__init__()
+        self.fixed = _orthogonal(nn.Linear(width, IDX_SCHEDULE + 1), 0.01)
+        self.query = _orthogonal(nn.Linear(width, token_width), 0.01)
+        self.key = _orthogonal(nn.Linear(token_width, 1), 0.01)
+
+    def forward(self, h: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
+        fixed = self.fixed(h)
+        scores = torch.einsum("be,bke->bk", self.query(h), e) + self.key(e)[..., 0]
+        return torch.cat((fixed[:, :IDX_SCHEDULE], scores, fixed[:, IDX_SCHEDULE:]), dim=-1)
+
+
+class GDSetExtractor(nn.Module):
+    """SB3's ``mlp_extractor`` for :class:`GDSetPolicy`: the actor's latent is ``h`` and the tokens flattened (the
+    head needs both), the critic's its own ``h``."""
+
+    def __init__(self, layout: SetLayout, net_arch: tuple[int, ...], token_width: int):
+        super().__init__()
+        self.actor = GDSetEncoder(layout, net_arch, token_width)
+        self.critic = GDSetEncoder(layout, net_arch, token_width)
+        self.token_width = token_width
+        self.latent_dim_pi = self.actor.width + layout.k_max * token_width
+        self.latent_dim_vf = self.critic.width
+
+    def forward(self, features: torch.Tensor):
+        return self.forward_actor(features), self.forward_critic(features)
+
+    def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+        h, e, _ = self.actor(features)
+        return torch.cat((h, e.flatten(1)), dim=-1)
+
+    def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
+        return self.critic(features)[0]
+
+
+class _LatentHead(nn.Module):
+    """SB3's ``action_net`` slot: :class:`GDSetActionHead` on the actor's latent (``h`` then the tokens)."""
+
+    def __init__(self, width: int, k_max: int, token_width: int):
+        super().__init__()
+        self.width, self.k_max, self.token_width = width, k_max, token_width
+        self.head = GDSetActionHead(width, token_width)
+
+    def forward(self, latent: torch.Tensor) -> torch.Tensor:
+        h, e = latent[:, :self.width], latent[:, self.width:]
+        return self.head(h, e.reshape(-1, self.k_max, self.token_width))
+
+
+class GDSetPolicy(ActorCriticPolicy):
+    """SB3's ``ActorCriticPolicy`` with the set network (module docstring) in place of its MLPs, for playing (and
+    grading) policies the compiled trainer trained; ``k_max`` and ``token_width`` are its own settings, ``net_arch``
+    the trunk's widths (the same for actor and critic)."""
+
+    def __init__(self, observation_space, action_space, lr_schedule, net_arch=(64, 64), *args, k_max: int,
+                 residual: bool = True, token_width: int = DEFAULT_TOKEN_WIDTH, **kwargs):
+        self.k_max, self.residual, self.token_width = int(k_max), bool(residual), int(token_width)
+        self.set_layout = SetLayout.of(self.k_max, self.residual)
+        if observation_space.shape != (self.set_layout.size,) or action_space.shape != (self.set_layout.action_dim,):
+            raise ValueError(f"GDSetPolicy: built for observations ({self.set_layout.size},) and actions "
+                             f"({self.set_layout.action_dim},) of k_max = {self.k_max} GDs, got "
+                             f"{observation_space.shape} and {action_space.shape}")
+        self.trunk_arch = tuple(int(n) for n in (net_arch["pi"] if isinstance(net_arch, dict) else net_arch))
+        kwargs["ortho_init"] = False  # the modules initialise themselves (SB3's gains, module docstring)
+        super().__init__(observation_space, action_space, lr_schedule, list(self.trunk_arch), *args, **kwargs)
+
+    def _build_mlp_extractor(self) -> None:
+        self.mlp_extractor = GDSetExtractor(self.set_layout, self.trunk_arch, self.token_width)
+
+    def _build(self, lr_schedule) -> None:
+        super()._build(lr_schedule)
+        self.action_net = _LatentHead(self.mlp_extractor.actor.width, self.k_max, self.token_width)
+        self.value_net = _orthogonal(nn.Linear(self.mlp_extractor.latent_dim_vf, 1), 1.0)
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def mean_action(self, observation) -> np.ndarray:
+        """The deterministic action of normalised observations ``[D]`` or ``[B, D]`` (the Gaussian's mean clipped to
+        [-1, 1], as SB3's ``predict(deterministic=True)``) without SB3's ``predict`` machinery."""
+        obs = torch.as_tensor(np.asarray(observation, dtype=np.float32))
+        with torch.no_grad():
+            mean = self.action_net(self.mlp_extractor.forward_actor(obs.reshape(-1, obs.shape[-1])))
+        return np.clip(mean.numpy(), -1.0, 1.0).reshape(*obs.shape[:-1], -1)
+
+    def _get_constructor_parameters(self) -> dict:
+        return {**super()._get_constructor_parameters(), "net_arch": list(self.trunk_arch), "k_max": self.k_max,
+                "residual": self.residual, "token_width": self.token_width}
