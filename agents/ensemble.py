@@ -15,7 +15,8 @@ normalises the observation with its own statistics. :class:`EnsembleAgent` compu
 actions in one batched forward pass: their layers stacked (``torch.baddbmm``, one matrix product for all members
 per layer), each member's mean clipped to the action bounds as SB3's ``predict`` clips it, then averaged. The
 result equals the mean of the members' own :meth:`TrainedAgent.predict` to float32 rounding (another summation
-order), which ``tests/test_ensemble.py`` checks.
+order), which ``tests/test_ensemble.py`` checks. Members with the GD-set network (:mod:`agents.gd_set`, padded to one
+``k_max``) each play through their own ``predict`` (padding and normalising), and the ensemble plays any K up to it.
 
     python -m agents.ensemble runs/ppo-general-ensemble runs/ppo-general-seeds/ppo-general-seed{0,1,2,3,4}/best
 
@@ -83,6 +84,8 @@ class EnsembleAgent:
             raise AgentError("ensemble: needs at least one member")
         first = members[0]
         for i, m in enumerate(members[1:], 1):
+            if m.k_max != first.k_max:
+                raise AgentError(f"ensemble member {i}: padded to k_max = {m.k_max} GDs, member 0 to {first.k_max}")
             if m.scenario.n_gds != first.scenario.n_gds:
                 raise AgentError(f"ensemble member {i}: trained for K = {m.scenario.n_gds}, member 0 for K = "
                                  f"{first.scenario.n_gds}")
@@ -150,10 +153,22 @@ class EnsembleAgent:
         clips = np.array([[m._norm[2] if m._norm else np.inf] for m in self.members])
         return layers, (means, stds, clips), (fast[0]._low, fast[0]._high), fast[0]._obs_shape
 
+    @property
+    def k_max(self) -> int | None:
+        """The GDs every member is padded to (GD-set members, :mod:`agents.gd_set`), or None."""
+        return self.members[0].k_max
+
+    def plays(self, n_gds: int) -> bool:
+        """Whether the ensemble plays scenarios of ``n_gds`` GDs (its members' K, or any up to their ``k_max``)."""
+        return self.members[0].plays(n_gds)
+
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """The mean of the members' deterministic actions for one observation (``[obs_dim]`` -> ``[act_dim]``)."""
         if not deterministic:
             raise ValueError("EnsembleAgent.predict: only deterministic actions (the mean of the members')")
+        if self.k_max is not None:  # GD-set members: each plays (padding, normalising) through its own predict
+            actions = np.stack([m.predict(observation, deterministic=True)[0] for m in self.members])
+            return (np.add.reduce(actions, axis=0, dtype=np.float64) / len(actions)).astype(np.float32), state
         if self._stack is None:
             self._stack = self._stacked()
         layers, (mean, std, clip), (low, high), shape = self._stack
@@ -208,7 +223,9 @@ def save_ensemble(folder: str | os.PathLike, members: list[str | os.PathLike],
             raise AgentError(f"ensemble member {member}: {same}; each member plays once")
         seen[digest] = member
     agents = [TrainedAgent.load(m) for m in paths]
-    EnsembleAgent(agents)._stacked()  # the members are compatible, their layers too
+    ensemble = EnsembleAgent(agents)
+    if ensemble.k_max is None:
+        ensemble._stacked()  # the members are compatible, their layers too
     if names is None:
         seeds = [a.settings.get("seed") for a in agents]
         names = [f"seed{s}" for s in seeds] if len(set(seeds)) == len(seeds) and None not in seeds else \
@@ -221,7 +238,9 @@ def save_ensemble(folder: str | os.PathLike, members: list[str | os.PathLike],
                     shutil.copyfile(src / file, tmp / name / file)
         atomic_write_text(tmp / ENSEMBLE_FILE, json.dumps({"members": names, "combine": "mean",
                                                            "sources": [str(m) for m in paths]}, indent=2) + "\n")
-        EnsembleAgent.load(tmp)._stacked()  # loaded back as a check
+        again = EnsembleAgent.load(tmp)  # loaded back as a check
+        if again.k_max is None:
+            again._stacked()
     return folder
 
 

@@ -53,7 +53,7 @@ def test_a_registered_toy_is_known_everywhere(toy, small, capsys):
 
 
 def test_unknown_and_bad_registrations_are_errors(toy):
-    with pytest.raises(ValueError, match="residual_to: must be one of \\['none', 'tour', 'tour-climb', 'toy-tour'\\]"):
+    with pytest.raises(ValueError, match="residual_to: must be one of \\['none', 'tour', 'tour-climb', 'tour-fair', 'toy-tour'\\]"):
         EnvConfig(residual_to="nothing")
     with pytest.raises(ValueError, match="already registered"):
         baselines.register("tour", "again", plan=toy)
@@ -67,11 +67,12 @@ def test_unknown_and_bad_registrations_are_errors(toy):
 
 
 def test_the_built_in_registry():
-    assert baselines.names() == ("bcd", "fuoj", "ujnp", "uj2d", "heuristic", "tour", "tour-climb", "random")
+    assert baselines.names() == ("bcd", "fuoj", "ujnp", "uj2d", "heuristic", "tour", "tour-climb", "tour-fair",
+                                 "random")
     assert baselines.solver_names() == ("bcd", "fuoj", "ujnp", "uj2d")
-    assert baselines.residual_bases() == ("tour", "tour-climb")
+    assert baselines.residual_bases() == ("tour", "tour-climb", "tour-fair")
     scenario = Scenario.paper_default()
-    for name in ("tour", "tour-climb"):  # the residual bases are the plans the tour policies play
+    for name in ("tour", "tour-climb", "tour-fair"):  # the residual bases are the plans the tour policies play
         policy, _ = baselines.get(name).build(scenario)
         assert play(policy, scenario).score.asse == pytest.approx(
-            score_plan(scenario, tour_plan(scenario, climb=name == "tour-climb")).asse, rel=1e-9)
+            score_plan(scenario, tour_plan(scenario, climb=name != "tour", fair=name == "tour-fair")).asse, rel=1e-9)

@@ -107,3 +107,42 @@ def test_over_the_distribution_the_climb_is_feasible_and_every_slots_rate_at_lea
     assert np.all(climb.slots["rate_u"] >= tour.slots["rate_u"] - 1e-12)
     assert climb.asse >= tour.asse - 1e-12
 
+
+
+
+def test_rmin_schedule_by_hand_on_a_two_gd_table(monkeypatch):
+    """Two GDs, four slots, R_min 1 bps/Hz: each GD's target is 4 x 1 x 1.02 = 4.08. All slots start on GD 0 (its
+    total 10.5); GD 1 (0) takes slot 1 first (0.5 lost for 3.0 gained, the cheapest ratio), then, at 3.0, slot 2 (4.0
+    for 2.0; slot 0 would cost 5.0 for 0.1, slot 3 gains nothing); then GD 0 has 6.0 and GD 1 5.0, and it stops."""
+    from types import SimpleNamespace
+
+    from uav_secure_env import policies
+
+    table = np.array([[5.0, 0.1], [0.5, 3.0], [4.0, 2.0], [1.0, 0.0]])  # [slot, GD] secrecy SE
+    monkeypatch.setattr(policies, "it_safe_powers", lambda s, j, sched, p, q: (np.zeros(4), np.zeros(4)))
+    monkeypatch.setattr(policies.physics, "slot_outcome",
+                        lambda s, u, j, e, p_gd, p_j, sched: SimpleNamespace(sse=table[np.arange(4), sched]))
+    s = SimpleNamespace(n_slots=4, n_gds=2, r_min_bps_hz=1.0, p_gd_avg_w=0.05, p_gd_max_w=0.2, p_j_avg_w=0.025,
+                        p_j_max_w=0.1, e_track=None)
+    assert policies.rmin_schedule(s, None, None, np.zeros(4, dtype=int)).tolist() == [0, 1, 1, 0]
+    assert policies.rmin_schedule(s, None, None, np.array([0, 1, 1, 0])).tolist() == [0, 1, 1, 0]  # met: as it is
+    s.r_min_bps_hz = 2.0  # targets 8.16: GD 1 can reach 5.1 at most; it takes what keeps GD 0 above its own
+    out = policies.rmin_schedule(s, None, None, np.zeros(4, dtype=int))
+    assert out.tolist() == [0, 1, 0, 0]  # after slot 1 GD 0 has 10.0; slot 2 would leave it 6.0 < 8.16: stop
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_fair_tour_never_leaves_a_gd_further_short_of_r_min(seed):
+    """On wide draws: a GD that met R_min under the climbing tour's schedule still does under the fair one, the total
+    shortfall never grows, and where nothing was short the plan is the climbing tour's."""
+    from uav_secure_env.policies import RMIN_MARGIN
+
+    s = ScenarioRandomizer.wide().sample(Scenario.paper_default(), np.random.default_rng(100 + seed))
+    climb, fair = score_plan(s, tour_plan(s, climb=True)), score_plan(s, tour_plan(s, climb=True, fair=True))
+    target = s.r_min_bps_hz * (1.0 + RMIN_MARGIN)
+    met = climb.gd_sse >= target
+    assert np.all(fair.gd_sse[met] >= target - 1e-12)
+    short = lambda x: np.maximum(s.r_min_bps_hz - x, 0.0).sum()  # noqa: E731
+    assert short(fair.gd_sse) <= short(climb.gd_sse) + 1e-12
+    if met.all():
+        assert fair.asse == climb.asse

@@ -218,6 +218,18 @@ def test_the_compiled_trainer_s_set_network_is_the_saved_agent_s_and_plays_every
     nine = base.replace(gd_xy_m=tuple((-160.0 + 40.0 * i, 60.0 * (-1) ** i) for i in range(9)))
     with pytest.raises(ValueError, match="padded to k_max = 8 GDs, it plays scenarios of 1 to 8 GDs"):
         spec.build(nine)
+    other, _ = trainer.train(trainer.init(jax.random.key(2)), 2)  # an ensemble of two seeds plays any K as well
+    from agents.ensemble import EnsembleAgent
+
+    second = TrainedAgent.load(save_jax_agent(tmp_path / "agent2", other, config, base, agent.settings,
+                                              env_config=WIDE_CONFIG, k_max=K_MAX))
+    ensemble = EnsembleAgent([agent, second])
+    assert ensemble.k_max == K_MAX and ensemble.plays(3)
+    obs3, _ = DualUAVSecureEnv(s3 := dataclasses.replace(wide, n_gds_range=(3, 3)).sample(
+        base, np.random.default_rng(3)), config=WIDE_CONFIG).reset(seed=0)
+    mean = (agent.predict(obs3)[0].astype(np.float64) + second.predict(obs3)[0]) / 2
+    np.testing.assert_allclose(ensemble.predict(obs3)[0], mean, rtol=1e-6, atol=1e-7)
+    assert ensemble.predict(obs3)[0].shape == (9 + 3,) and np.isfinite(play(ensemble, s3).score.asse)
     weights = jax_ppo._log_prob(jax.numpy.zeros(3), jax.numpy.zeros(3), jax.numpy.ones(3),
                                 jax.numpy.asarray([1.0, 0.0, 1.0]))
     assert float(weights) == pytest.approx(2 * (-0.5 - 0.5 * np.log(2 * np.pi)), rel=1e-6)  # two entries, by hand

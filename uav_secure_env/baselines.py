@@ -126,11 +126,11 @@ def _straight_line(scenario: Scenario):
     return straight_line_plan(scenario)
 
 
-def _tour(climb: bool):
+def _tour(climb: bool, fair: bool = False):
     def plan(scenario: Scenario):
         from .policies import tour_plan
 
-        return tour_plan(scenario, climb=climb)
+        return tour_plan(scenario, climb=climb, fair=fair)
 
     return plan
 
@@ -151,4 +151,7 @@ register("tour", "the loitering GD tour (tour_plan: U visits and loiters at ever
 register("tour-climb", "the loitering GD tour with U's altitude of best rate to the scheduled GD in each slot "
          "(tour_plan(climb=True): high where U is far from it, low above it, within V_z, the vertical budget and "
          "D_min; no solver), the base of the climbing residual agents", plan=_tour(True), residual_base=True)
+register("tour-fair", "the climbing tour with slots moved to the GDs short of R_min (tour_plan(climb=True, fair=True): "
+         "rmin_schedule; where the nearest GD schedule meets R_min, the climbing tour), the base of the wide agents",
+         plan=_tour(True, True), residual_base=True)
 register("random", "uniform random actions (a floor)", build=lambda s: (RandomPolicy(s), 0.0))

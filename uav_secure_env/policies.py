@@ -14,7 +14,7 @@ from .plan import Plan
 from .scenario import Rotor, Scenario, constant_speed_track
 
 __all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "climb_altitudes", "tour_track", "cruise_track",
-           "axis_order", "plan_on_tracks", "nearest_gd_schedule", "it_safe_powers"]
+           "axis_order", "plan_on_tracks", "nearest_gd_schedule", "it_safe_powers", "rmin_schedule", "RMIN_MARGIN"]
 
 
 class PlanPolicy:
@@ -254,7 +254,49 @@ def cruise_track(scenario: Scenario, uav: str) -> np.ndarray:
     return out
 
 
-def tour_plan(scenario: Scenario, climb: bool = False) -> Plan:
+#: :func:`rmin_schedule` aims this far above each GD's R_min (a share of N R_min), room for the SE's rounding
+RMIN_MARGIN = 0.02
+
+
+def rmin_schedule(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: np.ndarray) -> np.ndarray:
+    """``schedule`` (``[N]``, -1 idle) with slots moved to the GDs short of R_min (p01r), on the tracks ``u``, ``j``
+    and the heuristics' IT-safe average powers (:func:`it_safe_powers`).
+
+    Each GD's secrecy SE in each slot is tabulated (``[N, K]``, keda1 with the r_E bounds, the objective's). While a
+    GD's total falls short of ``(1 + RMIN_MARGIN) N R_min``, the one furthest short takes the slot where it costs
+    least: the smallest ratio of the SE lost by the slot's present GD (0 for an idle slot) to the SE it gains, among
+    slots whose present GD stays above its own target. It stops when no GD is short, or none can take a slot (the
+    tracks do not pass close enough: a trajectory's problem, not a schedule's). A schedule that meets R_min is
+    returned as it is.
+    """
+    s = scenario
+    n, k = s.n_slots, s.n_gds
+    target = n * s.r_min_bps_hz * (1.0 + RMIN_MARGIN)
+    p_gd_avg, p_j_avg = min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w)
+    table = np.zeros((n, k))
+    for g in range(k):
+        every = np.full(n, g)
+        p_gd, p_j = it_safe_powers(s, j, every, p_gd_avg, p_j_avg)
+        table[:, g] = physics.slot_outcome(s, u, j, s.e_track, p_gd, p_j, every).sse
+    sched = np.array(schedule, dtype=int)
+    rows = np.arange(n)
+    for _ in range(n * k):
+        present = np.where(sched >= 0, table[rows, np.maximum(sched, 0)], 0.0)
+        totals = np.bincount(np.maximum(sched, 0), weights=np.where(sched >= 0, present, 0.0), minlength=k)
+        short = np.flatnonzero(totals < target)
+        if short.size == 0:
+            break
+        g = short[np.argmin(totals[short] - target)]
+        keeps = (sched < 0) | (totals[np.maximum(sched, 0)] - present >= target)  # the slot's GD stays above
+        ok = keeps & (sched != g) & (table[:, g] > 0)
+        if not ok.any():
+            break
+        cost = np.where(ok, present / np.where(ok, table[:, g], 1.0), np.inf)
+        sched[int(np.argmin(cost))] = g
+    return sched
+
+
+def tour_plan(scenario: Scenario, climb: bool = False, fair: bool = False) -> Plan:
     """The loitering GD tour heuristic, a plan built in milliseconds without a solver (``evaluate.py tour``).
 
     U flies :func:`tour_track` (every GD in :func:`axis_order`, loitering at each; :func:`cruise_track`
@@ -267,6 +309,10 @@ def tour_plan(scenario: Scenario, climb: bool = False) -> Plan:
     :func:`climb_altitudes` instead of the straight line from start to end: it climbs where it is far from
     the scheduled GD, for the LoS probability of a steeper elevation, and flies low above it; the
     horizontal track, the schedule and the powers are the same.
+
+    With ``fair`` as well (``evaluate.py tour-fair``, issue #24) the schedule then moves slots to the GDs short of
+    R_min (:func:`rmin_schedule`), the powers following it: where the nearest-GD schedule meets every R_min it is
+    the climbing tour's plan.
     """
     s = scenario
     u = tour_track(s)
@@ -278,6 +324,10 @@ def tour_plan(scenario: Scenario, climb: bool = False) -> Plan:
     decisions = _schedule_and_powers(s, u, j)  # the schedule is U's nearest GD horizontally: the same after the climb
     u = u.copy()
     u[:, 2] = climb_altitudes(s, u, j, decisions["schedule"], decisions["p_gd"])
+    if fair:
+        schedule = rmin_schedule(s, u, j, decisions["schedule"])
+        p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
+        decisions = {"p_gd": p_gd, "p_j": p_j, "schedule": schedule}
     return Plan(u=u, j=j, **decisions)
 
 
