@@ -11,7 +11,8 @@ paper's Fig. 2 sweeps Gamma, U's budgets and T for BCD alone:
 * each of the four propulsion budgets from 0.85 to 1.15 times Table III's (never below 2 % over the least any flight
   needs, as the wide distribution draws them: J's horizontal budget starts at its floor, 128.5 W);
 * T from 30 to 50 s, with N = 40 slots of T / 40 (the wide distribution's convention; the paper's Fig. 2a keeps the
-  slot and changes N).
+  slot and changes N), each budget raised to its floor for that T where Table III's is below it (J's horizontal
+  budget below T = 32 s).
 
 BCD solves every point (``solvers.sweep.solve_many``, ``--jobs`` workers, the solver's cache); every policy plays one
 deterministic episode per point, re-scored by ``score_plan``. ``DIR`` gets ``sweeps.csv`` (one row per sweep, point
@@ -65,7 +66,9 @@ SWEEPS = {
                      lambda s: s.j_hor_budget_w),
     "j_ver_budget": ("J's vertical budget (W)", WIDE["budget_scale_range"], _budget("j_ver_budget_w"),
                      lambda s: s.j_ver_budget_w),
-    "duration": ("T (s)", WIDE["duration_s_range"], with_duration, lambda s: s.duration_s),
+    "duration": ("T (s)", WIDE["duration_s_range"],
+                 lambda base, t: with_duration(base, t, ScenarioRandomizer.wide().budget_floor_margin),
+                 lambda s: s.duration_s),
 }
 
 

@@ -87,3 +87,30 @@ def test_wide_training_draws_miss_the_held_out_suites(wide_draws):
     assert {fingerprint(e.scenario) for e in load_suite("test-wide").entries} <= held_out
     assert not {fingerprint(s) for s in wide_draws} & held_out
     assert set(WIDE) <= {f for f in vars(ScenarioRandomizer.wide())}
+
+
+def test_the_paper_sweeps_points_span_the_wide_ranges_on_the_paper_layout():
+    """scripts/paper_sweeps.py: each sweep moves one number of the paper's scenario over the wide range (a budget
+    never below the wide distribution's floor, so J's horizontal budget starts at it), the rest Table III's."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("paper_sweeps", Path(__file__).resolve().parents[1] / "scripts" /
+                                                  "paper_sweeps.py")
+    sweeps = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sweeps)
+    base = Scenario.paper_default()
+    pts = sweeps.points(3)
+    assert [round(v, 6) for v, _ in pts["gamma"]] == [-120.0, -105.0, -90.0]
+    assert [v for v, _ in pts["duration"]] == [30.0, 40.0, 50.0]
+    assert all(s.n_slots == 40 and s.slot_s == pytest.approx(v / 40, rel=1e-12) for v, s in pts["duration"])
+    least = base.minimum_budgets("j")[0]
+    j_hor = [v for v, _ in pts["j_hor_budget"]]
+    assert j_hor[0] == pytest.approx(1.02 * least, rel=1e-9) and j_hor[-1] == pytest.approx(130 * 1.15, rel=1e-9)
+    assert [v for v, _ in pts["u_hor_budget"]] == pytest.approx([175 * 0.85, 175.0, 175 * 1.15], rel=1e-9)
+    short = dict(pts["duration"])[30.0]  # J's 130 W is short of what 400 m in 29.25 s need: raised to its floor
+    assert short.j_hor_budget_w == pytest.approx(1.02 * short.minimum_budgets("j")[0], rel=1e-12)
+    assert short.j_hor_budget_w > 130.0 and short.u_hor_budget_w == 175.0
+    for name, points in pts.items():
+        for _, s in points:  # one number moved, the layout and the rest as Table III
+            assert s.gd_xy_m == base.gd_xy_m and s.r_min_bps_hz == base.r_min_bps_hz

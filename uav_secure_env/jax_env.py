@@ -30,7 +30,8 @@ options change the computation's shape, not only its numbers) are part of the en
 **Floats.** JAX computes in float32 unless ``jax.config.update("jax_enable_x64", True)`` is set before the first
 array is made; then the episodes equal the numpy environment's to about 1e-12 (``benchmarks/jax_env.py`` measures
 it; ``tests/test_jax_env.py`` checks 1e-9). Observations are float32 either way, as the observation space says;
-``DualUAVSecureJaxEnv(observation_dtype=None)`` keeps the computation's type.
+``DualUAVSecureJaxEnv(observation_dtype=None)`` keeps the computation's type. Grade a float32 episode's plan in the
+numpy environment or in x64 (:meth:`Trajectory.plan` says why).
 
 ``info`` holds the numpy environment's keys (``slot``, ``scheduled``, the reward's parts and the physics values), and
 gymnax's ``step`` adds ``terminated``, ``truncated`` and ``final_observation``. An episode ends ``terminated`` (never
@@ -268,7 +269,13 @@ class Trajectory:
 
     def plan(self, i: int):
         """Environment i's played episode as a :class:`~uav_secure_env.plan.Plan` (the first N steps), for
-        :func:`~uav_secure_env.plan.score_plan`."""
+        :func:`~uav_secure_env.plan.score_plan`.
+
+        Grade an x64 episode (``jax.enable_x64``), or play the policy in the numpy environment: in float32 a plan
+        that meets a limit exactly (an average power budget spent in full, as the tour heuristics spend it, or
+        V_z) breaks it by rounding when :func:`~uav_secure_env.plan.score_plan` checks it in float64 (measured on
+        the 35 ``val-wide`` scenarios with the fair tour's own actions: 6 feasible in float32 against 30 in x64 and
+        in the numpy environment), although the environment's own penalties are the same in both."""
         from .plan import Plan
 
         n = self.u.shape[0]

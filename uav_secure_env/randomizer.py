@@ -30,6 +30,8 @@ def fingerprint(scenario: Scenario) -> str:
 _BUDGETS = ("u_hor_budget_w", "u_ver_budget_w", "j_hor_budget_w", "j_ver_budget_w")
 #: A budget above any flight's need, which lets a draw validate before its own budgets are drawn for its T.
 _PLACEHOLDER_BUDGET_W = 1e6
+
+
 def budget_floor(scenario: Scenario, name: str, margin: float) -> float:
     """The least a scaled propulsion budget ``name`` (``u_hor_budget_w``, ...) may be: ``1 + margin`` times the least
     any trajectory of its UAV needs in ``scenario`` (:meth:`Scenario.minimum_budgets`), or 0.1 W where that is 0."""
@@ -38,9 +40,15 @@ def budget_floor(scenario: Scenario, name: str, margin: float) -> float:
     return least * (1.0 + margin) if least > 0 else 0.1
 
 
-def with_duration(scenario: Scenario, duration_s: float) -> Scenario:
-    """``scenario`` with mission time ``duration_s`` and its N kept (delta_t = T / N), as the wide distribution draws T."""
-    return scenario.replace(duration_s=duration_s, slot_s=duration_s / scenario.n_slots)
+def with_duration(scenario: Scenario, duration_s: float, margin: float | None = None) -> Scenario:
+    """``scenario`` with mission time ``duration_s`` and its N kept (delta_t = T / N), as the wide distribution draws T;
+    with ``margin``, each propulsion budget raised to :func:`budget_floor` for that T where it is below (a shorter
+    mission needs faster, costlier flight: J's 130 W of Table III is short of the 132.6 W its 400 m in 29.25 s need)."""
+    changes = {"duration_s": duration_s, "slot_s": duration_s / scenario.n_slots}
+    if margin is None:
+        return scenario.replace(**changes)
+    drawn = scenario.replace(**changes, **{name: _PLACEHOLDER_BUDGET_W for name in _BUDGETS})
+    return drawn.replace(**{name: max(getattr(scenario, name), budget_floor(drawn, name, margin)) for name in _BUDGETS})
 
 
 #: (field, lowest low, highest high, the allowed range in words) of each wide range.
