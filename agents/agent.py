@@ -327,6 +327,7 @@ class TrainedAgent:
                  folder: Path | None = None):
         self.model, self.scenario, self.settings, self.folder = model, scenario, settings, folder
         self._fast, self._fast_for, self.fast_path_error = None, None, None
+        self._pads: dict[int, tuple | None] = {}  # observation size -> its padding (k_max agents)
         self._norm = None
         if normalization is not None:
             self._norm = (np.asarray(normalization["mean"]), np.sqrt(np.asarray(normalization["var"]) +
@@ -387,15 +388,25 @@ class TrainedAgent:
         """Whether the agent plays scenarios of ``n_gds`` GDs: its own K, or any up to ``k_max``."""
         return n_gds == self.scenario.n_gds if self.k_max is None else 1 <= n_gds <= self.k_max
 
-    def _padding(self, size: int) -> tuple[int, dict] | None:
-        """For an observation of ``size`` entries, its K and layout flags where it must be padded to ``k_max``."""
+    def _padding(self, size: int) -> tuple[int, np.ndarray, np.ndarray] | None:
+        """For an observation of ``size`` entries that must be padded to ``k_max`` GDs: the padded size, where its
+        entries go in
+        the padded observation and which padded action entries are its own (:func:`uav_secure_env.transition.
+        pad_observation` and ``unpad_action`` as index arrays, made once per K)."""
         if self.k_max is None:
             return None
-        flags = {"residual": _residual(self.settings), "scenario": _scenario_block(self.settings)}
-        for k in range(1, self.k_max + 1):
-            if observation_size(k, **flags) == size:
-                return (k, flags) if k != self.k_max else None
-        raise ValueError(f"observation: {size} entries is no environment's of 1 to k_max = {self.k_max} GDs")
+        if size not in self._pads:
+            from uav_secure_env.transition import pad_observation, unpad_action
+
+            flags = {"residual": _residual(self.settings), "scenario": _scenario_block(self.settings)}
+            k = next((k for k in range(1, self.k_max + 1) if observation_size(k, **flags) == size), None)
+            if k is None:
+                raise ValueError(f"observation: {size} entries is no environment's of 1 to k_max = {self.k_max} GDs")
+            where = pad_observation(np.arange(1, size + 1, dtype=float), k, self.k_max, **flags)
+            into = np.flatnonzero(where)[np.argsort(where[where > 0])]  # padded position of own entry i
+            own = unpad_action(np.arange(action_size(self.k_max)), k, self.k_max)
+            self._pads[size] = None if k == self.k_max else (observation_size(self.k_max, **flags), into, own)
+        return self._pads[size]
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         if self._norm is None:
@@ -406,12 +417,12 @@ class TrainedAgent:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         padding = self._padding(np.shape(observation)[-1])
         if padding is not None:  # a smaller K's observation, as the padded environment shows it (padded_env)
-            from uav_secure_env.transition import pad_observation, unpad_action
-
-            k, flags = padding
-            action, state = self._predict(pad_observation(observation, k, self.k_max, **flags), state,
-                                          episode_start, deterministic)
-            return unpad_action(action, k, self.k_max), state
+            padded_size, into, own = padding
+            obs = np.asarray(observation, dtype=np.float32)
+            padded = np.zeros((*obs.shape[:-1], padded_size), dtype=np.float32)
+            padded[..., into] = obs
+            action, state = self._predict(padded, state, episode_start, deterministic)
+            return action[..., own], state
         return self._predict(observation, state, episode_start, deterministic)
 
     def _predict(self, observation, state, episode_start, deterministic: bool):

@@ -190,11 +190,40 @@ class GDSetPolicy(ActorCriticPolicy):
 
     def mean_action(self, observation) -> np.ndarray:
         """The deterministic action of normalised observations ``[D]`` or ``[B, D]`` (the Gaussian's mean clipped to
-        [-1, 1], as SB3's ``predict(deterministic=True)``) without SB3's ``predict`` machinery."""
-        obs = torch.as_tensor(np.asarray(observation, dtype=np.float32))
-        with torch.no_grad():
-            mean = self.action_net(self.mlp_extractor.forward_actor(obs.reshape(-1, obs.shape[-1])))
-        return np.clip(mean.numpy(), -1.0, 1.0).reshape(*obs.shape[:-1], -1)
+        [-1, 1], as SB3's ``predict(deterministic=True)``) without SB3's ``predict`` machinery: the actor's layers in
+        float32 numpy on views of the parameters (which an optimiser's in-place updates keep current), equal to the
+        torch modules' to float32 rounding, about 30 µs a call against torch's 300-600."""
+        tokens, trunk, ((wf, bf), (wq, bq), (wk, bk)) = self._numpy_layers()
+        lay = self.set_layout
+        obs = np.asarray(observation, dtype=np.float32)
+        x = obs.reshape(-1, obs.shape[-1])
+        e = x[:, lay.tokens]  # [B, K, 3]
+        for w, b in tokens:
+            e = np.tanh(e @ w + b)
+        present = (x[:, lay.mask] > 0.5).astype(np.float32)
+        pooled = (e * present[..., None]).sum(axis=1) / np.maximum(present.sum(axis=1, keepdims=True), 1.0)
+        h = np.concatenate((x[:, lay.globals], pooled), axis=-1)
+        for w, b in trunk:
+            h = np.tanh(h @ w + b)
+        fixed, query = h @ wf + bf, h @ wq + bq
+        scores = (e @ query[..., None])[..., 0] + (e @ wk + bk)[..., 0]
+        mean = np.concatenate((fixed[:, :IDX_SCHEDULE], scores, fixed[:, IDX_SCHEDULE:]), axis=-1)
+        return np.minimum(np.maximum(mean, -1.0), 1.0).reshape(*obs.shape[:-1], -1)  # (np.clip's wrapper costs more)
+
+    def _numpy_layers(self):
+        """The actor's ``(weight [in, out], bias)`` pairs as numpy views of the parameters, made again only where a
+        parameter's storage moved (an in-place update, as an optimiser's or ``load_state_dict``'s, keeps them)."""
+        bound = self.__dict__.get("_bound")
+        if bound is not None and [p.data_ptr() for p in bound[0]] == bound[1]:
+            return bound[2]
+        enc, head = self.mlp_extractor.actor, self.action_net.head
+        layers = (*enc.token, *enc.trunk, head.fixed, head.query, head.key)
+        params = [p for layer in layers for p in (layer.weight, layer.bias)]
+        views = [(layer.weight.detach().numpy().T, layer.bias.detach().numpy()) for layer in layers]
+        n_tok, n_trunk = len(enc.token), len(enc.trunk)
+        grouped = (views[:n_tok], views[n_tok:n_tok + n_trunk], views[n_tok + n_trunk:])
+        self.__dict__["_bound"] = (params, [p.data_ptr() for p in params], grouped)
+        return grouped
 
     def _get_constructor_parameters(self) -> dict:
         return {**super()._get_constructor_parameters(), "net_arch": list(self.trunk_arch), "k_max": self.k_max,

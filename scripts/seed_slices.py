@@ -2,7 +2,8 @@
 
 Run: ``python scripts/seed_slices.py REPORT [--suite test-wide] [--policies NAME ...] [--by k gamma]``
 
-``REPORT`` is an ``evaluate.py`` report folder of the seeds on one suite (``python evaluate.py RUN/ppo-general-seed0/best
+``REPORT`` is an ``evaluate.py`` report folder of the seeds on one suite (``python evaluate.py
+RUN/ppo-general-seed0/best
 RUN/ppo-general-seed1/best ... --suite test-wide --out REPORT``: its ``metrics.json``); ``--policies`` names the seeds'
 policies in it (default: every policy but ``bcd``). Scenarios BCD has no plan for are left out. For each slice (and
 for the whole suite): per seed the grade table's row (feasible, mean and worst % of BCD over its feasible plans), and
@@ -38,8 +39,8 @@ def seed_table(metrics: dict, scenarios: dict, names: list[str], slicing: str | 
         for tag in solved:
             groups.setdefault(label_of(scenarios[tag]), []).append(tag)
         groups = {label: groups[label] for label in sorted(groups, key=key)}
-    head = [column, "scenarios", *(f"{n}: feasible, mean %, worst %" for n in names), "score over seeds: mean (min-max)",
-            "IQM of (seed, scenario) scores [95 % CI]"]
+    head = [column, "scenarios", *(f"{n}: feasible, mean %, worst %" for n in names),
+            "score over seeds: mean (min-max)", "IQM of (seed, scenario) scores [95 % CI]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, tags in groups.items():
         cells, scores = [], []
@@ -51,8 +52,8 @@ def seed_table(metrics: dict, scenarios: dict, names: list[str], slicing: str | 
             scores.append({t: (float(solved[t]["policies"][n]["ratio_to_bcd"] or 0.0)
                                if solved[t]["policies"][n]["feasible"] else 0.0) for t in tags})
         s = over_seeds(scores)
-        lines.append(f"| {label} | {len(tags)} | " + " | ".join(cells) + f" | {pct(s.mean)} ({pct(s.min)}-{pct(s.max)}) | "
-                     f"{pct(s.iqm)} [{pct(s.iqm_ci_low)}, {pct(s.iqm_ci_high)}] |")
+        lines.append(f"| {label} | {len(tags)} | " + " | ".join(cells) + f" | {pct(s.mean)} ({pct(s.min)}-"
+                     f"{pct(s.max)}) | {pct(s.iqm)} [{pct(s.iqm_ci_low)}, {pct(s.iqm_ci_high)}] |")
     return lines
 
 

@@ -358,7 +358,10 @@ def test_the_help_names_the_generalists_recipe():
     args, given = train.parse(command)
     shipped = json.loads((Path(train.__file__).parent / "models/ppo-general/seed0/settings.json").read_text())
     ours = json.loads(json.dumps(train.run_settings(args)))  # (tuples as the file's lists)
-    assert ours["config"] == shipped["config"] and ours["env_config"] == shipped["env_config"]
+    defaults = json.loads(json.dumps(train.run_settings(train.parse_args([]))))
+    for section in ("config", "env_config"):  # fields added since seed0 was trained are at their defaults
+        assert {k: ours[section][k] for k in shipped[section]} == shipped[section], section
+        assert all(ours[section][k] == defaults[section][k] for k in set(ours[section]) - set(shipped[section]))
     assert args.total_timesteps == shipped["total_timesteps"] and args.randomize == shipped["randomize"]
     defaults = train.run_settings(train.parse_args([]))
     differs = {f"env.{k}" for k, v in shipped["env_config"].items() if defaults["env_config"][k] != v}

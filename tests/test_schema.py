@@ -22,8 +22,12 @@ from uav_secure_env import scenario as scenario_module
 from uav_secure_env.scenario import SCHEMA_VERSION, V1_KEYS, Rotor
 from uav_secure_env.suites import SUITES_DIR
 
-SCENARIO_FILES = sorted(SUITES_DIR.glob("*/scenarios/*.json"))
-RESULT_FILES = sorted(p for p in SUITES_DIR.glob("*/bcd/*.json") if p.name != "index.json")
+#: the suites shipped before the schema existed, whose files stay version 1 (the wide suites came later, in version 2)
+V1_SUITES = ("paper", "test", "val")
+SCENARIO_FILES = sorted(p for s in V1_SUITES for p in (SUITES_DIR / s / "scenarios").glob("*.json"))
+RESULT_FILES = sorted(p for s in V1_SUITES for p in (SUITES_DIR / s / "bcd").glob("*.json") if p.name != "index.json")
+#: every shipped BCD result (or failure record) of every suite
+ALL_RESULT_FILES = sorted(p for p in SUITES_DIR.glob("*/bcd/*.json") if p.name != "index.json")
 V1_DEFAULT = json.loads((SUITES_DIR / "paper" / "scenarios" / "default.json").read_text())
 
 
@@ -51,6 +55,10 @@ def test_shipped_files_are_version_1():
     assert len(SCENARIO_FILES) == len(RESULT_FILES) == 85
     for path in SCENARIO_FILES:
         assert set(json.loads(path.read_text())) == V1_KEYS, path
+    newer = sorted(p for p in SUITES_DIR.glob("*/scenarios/*.json") if p not in set(SCENARIO_FILES))
+    assert len(newer) == 35 + 161  # val-wide and test-wide, written with the schema: version 2
+    for path in newer:
+        assert json.loads(path.read_text())["schema_version"] == SCHEMA_VERSION == 2, path
 
 
 def test_keys_of_old_files_are_unchanged():
@@ -62,10 +70,10 @@ def test_keys_of_old_files_are_unchanged():
         scenario = Scenario.load(path)
         assert cache_key(scenario, settings) == _old_key(raw, settings), path
         assert scenario.canonical_dict() == {k: np.asarray(v, dtype=float).tolist() for k, v in raw.items()}
-    for path in RESULT_FILES:
+    for path in ALL_RESULT_FILES:  # every shipped result (or recorded failure), of either version, has its key
         data = json.loads(path.read_text())
         assert cache_key(Scenario.from_dict(data["scenario"]), _settings(data)) == data["cache_key"], path
-    assert len(shipped_index()) == 85
+    assert len(shipped_index()) == len(ALL_RESULT_FILES) == 85 + 196
 
 
 def test_a_new_parameter_with_a_default_keeps_every_file_and_key(fresh_notes, caplog):

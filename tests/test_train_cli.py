@@ -64,7 +64,7 @@ def test_the_other_algorithms_flags_are_refused(argv, message):
     (["--ppo.gamma", "1.5"], ["--ppo.gamma: must be in (0, 1], got 1.5"]),
     (["--ppo.net-arch"], ["--ppo.net-arch: must be a non-empty list"]),
     (["--env.it-penalty", "-2"], ["--env.it-penalty: must be >= 0"]),
-    (["--env.residual-to", "plan"], ["'plan'", "--env.residual-to: must be one of", "['none', 'tour', 'tour-climb']"]),
+    (["--env.residual-to", "plan"], ["'plan'", "--env.residual-to: must be one of", "['none', 'tour', 'tour-climb', 'tour-fair']"]),
     (["--algo", "dqn"], ["invalid choice 'dqn' for argument '--algo'; expected one of ppo, sac"]),
     (["--env.gd-order", "y"], ["'--env.gd-order'; expected one of scenario, x"]),
     (["--n-envs", "zero"], ["error parsing --n-envs:", "(--n-envs takes an integer or None)"]),
@@ -102,8 +102,12 @@ def test_a_runs_settings_json_as_config_reproduces_its_settings():
     shipped = json.loads((ROOT / "models" / "ppo-general" / "seed0" / "settings.json").read_text())
     args = train.parse_args(["--config", str(ROOT / "models" / "ppo-general" / "seed0" / "settings.json")])
     again = json.loads(json.dumps(train.run_settings(args)))
+    defaults = json.loads(json.dumps(train.run_settings(train.parse_args([]))))
     for key, value in shipped.items():
-        if key not in training._RECORDED_ONLY:
+        if key not in training._RECORDED_ONLY and isinstance(value, dict):  # a section: the fields added since the
+            assert {k: again[key][k] for k in value} == value, key  # file was written are at their defaults
+            assert all(again[key][k] == defaults[key][k] for k in set(again[key]) - set(value)), key
+        elif key not in training._RECORDED_ONLY:
             assert again[key] == value, key
     assert again["env_config"]["residual_to"] == "tour-climb" and args.randomize and args.total_timesteps == 4_000_000
     assert args.ppo.anneal_lr and again["env_config"]["distance_penalty"] == 100.0

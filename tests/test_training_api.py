@@ -110,7 +110,7 @@ def test_an_internal_error_keeps_its_traceback_and_a_mistake_stays_one_line(monk
         run_cli(lambda: train.main(["--quick", "--out", str(tmp_path / "b")]))
     monkeypatch.undo()
     err = _cli_error(["--quick", "--randomize", "--val-suite", "nowhere", "--out", str(tmp_path / "c")], capsys)
-    assert err.startswith("error: --val-suite: 'nowhere' is neither a shipped suite (paper, test, val) nor a folder")
+    assert err.startswith("error: --val-suite: 'nowhere' is neither a shipped suite (paper, test, test-wide, val, val-wide) nor a folder")
     assert not (tmp_path / "c").exists()
 
 
@@ -124,7 +124,7 @@ def test_bad_randomize_flags_are_one_line_naming_the_flag(small, tmp_path, capsy
     scen = tmp_path / "small.json"
     small.save(scen)
     err = _cli_error(["--randomize", "--base-scenario", str(scen), "--out", str(tmp_path / "r")], capsys)
-    assert err.startswith("error: --val-suite val: 16 of its 16 scenarios") and "the base scenario K = 2" in err
+    assert err.startswith("error: --val-suite val: 16 of its 16 scenarios") and "but the run trains for K = 2" in err
     err = _cli_error(["--randomize", "--val-suite", "test", "--out", str(tmp_path / "r")], capsys)
     assert "error: --val-suite test: 64 of its scenarios" in err and "held-out --test-suite test" in err
     err = _cli_error(["--randomize", "--scenario", str(scen), "--out", str(tmp_path / "r")], capsys)
