@@ -25,7 +25,7 @@ from .fast_policy import FastPolicy, UnsupportedPolicyError
 
 __all__ = ["TrainedAgent", "save_agent", "AgentError", "MODEL_FILE", "NORMALIZATION_FILE", "VECNORMALIZE_FILE",
            "SCENARIO_FILE", "SETTINGS_FILE", "POLICY_WEIGHTS_FILE", "POLICY_SPEC_FILE", "has_weights",
-           "is_partial_folder", "agent_source", "read_agent_folder", "load_model",
+           "is_partial_folder", "agent_source", "read_agent_folder", "load_model", "plays_k",
            "load_vec_normalize"]
 
 MODEL_FILE = "model.zip"
@@ -230,6 +230,14 @@ def _check_env_config(value, path: Path) -> dict:
         raise AgentError(f"agent settings file {path}: env_config: {exc}") from None
 
 
+def plays_k(n_gds: int, trained_k: int | None, k_max: int | None = None) -> bool:
+    """Whether a policy trained for ``trained_k`` GDs (None: any) and padded to ``k_max`` (None: not padded) plays a
+    scenario of ``n_gds`` GDs: a padded one any K from 1 to ``k_max``, another only its own K."""
+    if k_max is not None:
+        return 1 <= n_gds <= k_max
+    return trained_k is None or n_gds == trained_k
+
+
 def observation_size(n_gds: int, residual: bool = False, scenario: bool = False) -> int:
     """The observation size for K GDs (with the heuristic's entries of ``EnvConfig.residual_to``; with those of
     ``EnvConfig.observe_scenario``)."""
@@ -385,27 +393,25 @@ class TrainedAgent:
         return self.settings.get(K_MAX_KEY)
 
     def plays(self, n_gds: int) -> bool:
-        """Whether the agent plays scenarios of ``n_gds`` GDs: its own K, or any up to ``k_max``."""
-        return n_gds == self.scenario.n_gds if self.k_max is None else 1 <= n_gds <= self.k_max
+        """Whether the agent plays scenarios of ``n_gds`` GDs: its own K, or any up to ``k_max`` (:func:`plays_k`)."""
+        return plays_k(n_gds, self.scenario.n_gds, self.k_max)
 
     def _padding(self, size: int) -> tuple[int, np.ndarray, np.ndarray] | None:
         """For an observation of ``size`` entries that must be padded to ``k_max`` GDs: the padded size, where its
-        entries go in
-        the padded observation and which padded action entries are its own (:func:`uav_secure_env.transition.
-        pad_observation` and ``unpad_action`` as index arrays, made once per K)."""
+        entries go in the padded observation (:func:`uav_secure_env.transition.pad_index`) and which padded action
+        entries are its own (``unpad_action``'s), made once per K."""
         if self.k_max is None:
             return None
         if size not in self._pads:
-            from uav_secure_env.transition import pad_observation, unpad_action
+            from uav_secure_env.transition import pad_index, unpad_action
 
             flags = {"residual": _residual(self.settings), "scenario": _scenario_block(self.settings)}
             k = next((k for k in range(1, self.k_max + 1) if observation_size(k, **flags) == size), None)
             if k is None:
                 raise ValueError(f"observation: {size} entries is no environment's of 1 to k_max = {self.k_max} GDs")
-            where = pad_observation(np.arange(1, size + 1, dtype=float), k, self.k_max, **flags)
-            into = np.flatnonzero(where)[np.argsort(where[where > 0])]  # padded position of own entry i
             own = unpad_action(np.arange(action_size(self.k_max)), k, self.k_max)
-            self._pads[size] = None if k == self.k_max else (observation_size(self.k_max, **flags), into, own)
+            self._pads[size] = None if k == self.k_max else (observation_size(self.k_max, **flags),
+                                                             pad_index(k, self.k_max, **flags), own)
         return self._pads[size]
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:

@@ -36,11 +36,9 @@ from torch import nn
 from uav_secure_env.actions import IDX_SCHEDULE
 from uav_secure_env.env import observation_layout
 
-__all__ = ["SetLayout", "GDSetEncoder", "GDSetActionHead", "GDSetExtractor", "GDSetPolicy", "TOKEN_KEYS",
+__all__ = ["SetLayout", "GDSetEncoder", "GDSetActionHead", "GDSetExtractor", "GDSetPolicy",
            "MASK_KEY", "DEFAULT_TOKEN_WIDTH"]
 
-#: a token's entries: the observation's per-GD blocks, in this order (``u_to_gd`` is two per GD)
-TOKEN_KEYS = ("u_to_gd", "rmin_progress")
 #: the block that says which GDs are present
 MASK_KEY = "gd_present"
 #: the token encoder's width

@@ -43,7 +43,7 @@ from .stats import SeedSummary, iqm, summarize, summarize_tasks
 
 __all__ = ["ROW_KEYS", "CSV_COLUMNS", "TABLE_NOTE", "grade_row", "row_of_grade", "rows_of_metrics", "ranked",
            "markdown_table", "csv_table", "row_line", "over_seeds", "over_seeds_line", "pct", "SLICINGS", "gamma_bin",
-           "slice_rows", "sliced_table"]
+           "slice_groups", "slice_rows", "sliced_table"]
 
 #: a row's keys (see the module docstring), in the order summary.json writes them
 ROW_KEYS = ("scenarios", "failed", "feasible", "feasible_fraction", "graded", "mean_ratio", "median_ratio", "iqm_ratio",
@@ -123,11 +123,17 @@ def slice_rows(metrics: Mapping[str, Any], scenarios: Mapping[str, Any], slicing
     """``{slice: {policy: row}}`` of a report's ``metrics`` over ``scenarios`` (tag -> Scenario) by ``slicing`` (a key
     of :data:`SLICINGS`), the slices in their order; each row is :func:`rows_of_metrics`' over the slice's
     scenarios."""
+    return {label: rows_of_metrics(part) for label, part in slice_groups(metrics, scenarios, slicing).items()}
+
+
+def slice_groups(metrics: Mapping[str, Any], scenarios: Mapping[str, Any], slicing: str) -> dict[str, dict[str, Any]]:
+    """``{slice: {tag: metrics[tag]}}``: a report's ``metrics`` split by ``slicing`` (a key of :data:`SLICINGS`), the
+    slices in their order."""
     _, label_of, key = SLICINGS[slicing]
     groups: dict[str, dict[str, Any]] = {}
     for tag, data in metrics.items():
         groups.setdefault(label_of(scenarios[tag]), {})[tag] = data
-    return {label: rows_of_metrics(groups[label]) for label in sorted(groups, key=key)}
+    return {label: groups[label] for label in sorted(groups, key=key)}
 
 
 def sliced_table(sliced: Mapping[str, Mapping[str, Mapping[str, Any]]], column: str, digits: int = 1) -> str:

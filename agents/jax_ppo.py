@@ -370,10 +370,10 @@ def make_trainer(config: PPOConfig, env, env_params, n_envs: int, total_timestep
             return_moments = update_moments(s.return_moments, returns)
             scaled = jnp.clip(reward / jnp.sqrt(return_moments.var + EPSILON), -CLIP_REWARD, CLIP_REWARD)
             s = replace(s, obs_moments=moments_of(update_moments(s.obs_moments, next_obs)),
-                        return_moments=return_moments, returns=jnp.where(done, 0.0, returns), env_state=env_state, obs=next_obs)
+                        return_moments=return_moments, returns=jnp.where(done, 0.0, returns), env_state=env_state,
+                        obs=next_obs)
             step = Rollout(obs=obs_n, action=action, log_prob=_log_prob(mean, log_std, action, weights_of(obs_n)),
-                           value=value,
-                           reward=scaled, done=done.astype(jnp.float32), raw_reward=reward)
+                           value=value, reward=scaled, done=done.astype(jnp.float32), raw_reward=reward)
             return (s, key), step
 
         (state, key), traj = jax.lax.scan(one, (state, state.key), None, length=n_steps)

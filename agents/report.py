@@ -31,7 +31,7 @@ from uav_secure_env.provenance import provenance
 from uav_secure_env.outputs import written_whole
 from uav_secure_env.scenario import atomic_write_text
 
-from .agent import TrainedAgent, is_partial_folder
+from .agent import TrainedAgent, is_partial_folder, plays_k
 from .ensemble import EnsembleAgent, load_agent
 from .callbacks import LEARNING_CURVE_FILE
 from .evaluation import Episode, play
@@ -53,6 +53,10 @@ class PolicySpec:
     folder: Path | None = None
     n_gds: int | None = None  # the K an agent was trained for (None: any scenario)
     k_max: int | None = None  # an agent padded to k_max GDs plays any K up to it (agents.gd_set)
+
+    def plays(self, n_gds: int) -> bool:
+        """Whether the policy plays scenarios of ``n_gds`` GDs (:func:`agents.agent.plays_k`)."""
+        return plays_k(n_gds, self.n_gds, self.k_max)
     description: str = ""  # what the policy is (and for an agent, what it was trained on)
     settings: dict[str, Any] | None = None  # an agent's settings (its settings.json; an ensemble's, summed steps)
 
@@ -94,17 +98,13 @@ def _agent_spec(text: str, trust_pickle: bool = False) -> PolicySpec:
     name = f"{agent.settings.get('algo', 'agent')}:{folder.name}" if generic else folder.name
 
     def build(scenario: Scenario, a=agent):
-        if not _plays(a, scenario.n_gds):
-            raise ValueError(f"policy {text}: {_plays_text(a.scenario.n_gds, getattr(a, 'k_max', None))}, the "
-                             f"scenario has K = {scenario.n_gds}")
+        if not a.plays(scenario.n_gds):
+            raise ValueError(f"policy {text}: {_plays_text(a.scenario.n_gds, a.k_max)}, the scenario has K = "
+                             f"{scenario.n_gds}")
         return a, 0.0
 
-    return PolicySpec(name, build, folder, agent.scenario.n_gds, getattr(agent, "k_max", None),
+    return PolicySpec(name, build, folder, agent.scenario.n_gds, agent.k_max,
                       _training(agent, folder), agent.settings)
-
-
-def _plays(agent, n_gds: int) -> bool:
-    return agent.plays(n_gds) if hasattr(agent, "plays") else n_gds == agent.scenario.n_gds
 
 
 def _plays_text(n_gds: int, k_max: int | None) -> str:
@@ -415,8 +415,7 @@ def write_report(out: str | os.PathLike, scenarios: dict[str, Scenario], specs: 
     """
     for spec in specs:  # before any work: an agent plays only scenarios with the K it was trained for
         for tag, scenario in scenarios.items():
-            plays = scenario.n_gds <= spec.k_max if spec.k_max is not None else spec.n_gds in (None, scenario.n_gds)
-            if not plays:
+            if not spec.plays(scenario.n_gds):
                 raise ValueError(f"policy {spec.folder or spec.name}: {_plays_text(spec.n_gds, spec.k_max)}, scenario "
                                  f"{tag} has K = {scenario.n_gds}")
     inputs = {**{f"POLICY {s.folder}": s.folder for s in specs if s.folder is not None}, **(inputs or {})}

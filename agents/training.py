@@ -319,9 +319,9 @@ def run_settings(args: Args) -> dict:
             "env_config": dataclasses.asdict(args.env), **({K_MAX_KEY: wide_k_max()} if args.wide else {})}
 
 
-def wide_k_max(base: Scenario | None = None) -> int:
+def wide_k_max() -> int:
     """The GDs a policy over the wide distribution is padded to: its largest K."""
-    return max(ScenarioRandomizer.wide().n_gds_of(base or Scenario.paper_default()))
+    return ScenarioRandomizer.wide().n_gds_range[1]
 
 
 # --------------------------------------------------------------------------- the scenarios
@@ -331,7 +331,8 @@ def scenarios_of(args: Args) -> tuple[Scenario, Distribution | None]:
     """The scenario a run trains on and, with ``randomize``, the distribution (the scenario is then its base).
 
     The base is ``base_scenario`` (default: the paper's Table III); ``scenario``, if set, must be that base. Both
-    suites must hold scenarios of the base's K (a policy plays only the K it was trained for), and share none:
+    suites must hold scenarios of the base's K, or with ``wide`` of the wide distribution's K (a policy plays only
+    the K it was trained for), and share none:
     ``val`` selects ``best/``, ``test`` is held out. Each mistake is one ValueError naming the flag."""
     if not args.randomize:
         return load_scenario(args.scenario), None
@@ -736,7 +737,7 @@ def _train_jax(args: Args, scenario: Scenario, runs: dict, randomizer) -> tuple[
     from uav_secure_env.jax_env import DualUAVSecureJaxEnv  # (the jax extra: its ImportError names it)
 
     env = DualUAVSecureJaxEnv(scenario, config=args.env, randomizer=randomizer,
-                              k_max=wide_k_max(scenario) if args.wide else None)
+                              k_max=wide_k_max() if args.wide else None)
     params = env.params_of(scenario) if randomizer is None else env.bank(randomizer, args.jax_bank, seed=args.seed)
     resume_from = None
     if args.resume:

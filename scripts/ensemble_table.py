@@ -25,9 +25,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agents import EnsembleAgent, TrainedAgent  # noqa: E402
-from agents.evaluation import grade_on_suite  # noqa: E402
+from agents.evaluation import bcd_references, grade_on_suite, left_out_line  # noqa: E402
 from agents.grade_table import markdown_table, over_seeds, over_seeds_line, row_of_grade  # noqa: E402
-from solvers import solve  # noqa: E402
 from uav_secure_env.suites import load_suite  # noqa: E402
 
 
@@ -47,10 +46,13 @@ def main() -> int:
         policies[f"ensemble without seed {s}"] = EnsembleAgent(members[:i] + members[i + 1:])
     for name in args.suites:
         suite = load_suite(name)
-        bcd = {k: solve(s).asse for k, s in suite.scenarios.items()}  # the suite's shipped results
-        grades = {label: grade_on_suite(p, suite.scenarios, bcd) for label, p in policies.items()}
+        bcd, failed = bcd_references(suite.scenarios)  # the suite's shipped results
+        graded = {sid: suite.scenarios[sid] for sid in bcd}
+        grades = {label: grade_on_suite(p, graded, bcd) for label, p in policies.items()}
         rows = {label: row_of_grade(g) for label, g in grades.items()}
         print(f"\n## suite {name} ({len(bcd)} scenarios)\n")
+        if failed:
+            print(left_out_line(failed, name) + "\n")
         print(markdown_table(rows, order=list(rows), digits=2))
         for group, prefix in (("single seeds", "seed "), ("leave-one-out ensembles", "ensemble without")):
             t = over_seeds([g.scores for label, g in grades.items() if label.startswith(prefix)])

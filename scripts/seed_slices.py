@@ -23,34 +23,28 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agents.grade_table import SLICINGS, grade_row, over_seeds, pct  # noqa: E402
+from agents.evaluation import SuiteGrade  # noqa: E402
+from agents.grade_table import SLICINGS, over_seeds, pct, row_of_grade, slice_groups  # noqa: E402
 from uav_secure_env.suites import load_suite  # noqa: E402
 
 
 def seed_table(metrics: dict, scenarios: dict, names: list[str], slicing: str | None) -> list[str]:
     """The Markdown lines of one slicing's table (``None``: the whole suite as one slice)."""
     solved = {t: d for t, d in metrics.items() if d.get("bcd_asse") is not None and "bcd_failed" not in d}
-    if slicing is None:
-        groups = {"all": list(solved)}
-        column = "suite"
-    else:
-        column, label_of, key = SLICINGS[slicing]
-        groups = {}
-        for tag in solved:
-            groups.setdefault(label_of(scenarios[tag]), []).append(tag)
-        groups = {label: groups[label] for label in sorted(groups, key=key)}
+    column = "suite" if slicing is None else SLICINGS[slicing][0]
+    groups = {"all": solved} if slicing is None else slice_groups(solved, scenarios, slicing)
     head = [column, "scenarios", *(f"{n}: feasible, mean %, worst %" for n in names),
             "score over seeds: mean (min-max)", "IQM of (seed, scenario) scores [95 % CI]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, tags in groups.items():
         cells, scores = [], []
         for n in names:
-            row = grade_row({t: solved[t]["policies"][n]["ratio_to_bcd"] for t in tags},
-                            {t: bool(solved[t]["policies"][n]["feasible"]) for t in tags})
+            grade = SuiteGrade({t: solved[t]["policies"][n]["ratio_to_bcd"] for t in tags},
+                               {t: bool(solved[t]["policies"][n]["feasible"]) for t in tags})
+            row = row_of_grade(grade)
             worst = row["worst"]["ratio"] if row["worst"] else None
             cells.append(f"{row['feasible']}/{row['scenarios']}, {pct(row['mean_ratio'])}, {pct(worst)}")
-            scores.append({t: (float(solved[t]["policies"][n]["ratio_to_bcd"] or 0.0)
-                               if solved[t]["policies"][n]["feasible"] else 0.0) for t in tags})
+            scores.append(grade.scores)
         s = over_seeds(scores)
         lines.append(f"| {label} | {len(tags)} | " + " | ".join(cells) + f" | {pct(s.mean)} ({pct(s.min)}-"
                      f"{pct(s.max)}) | {pct(s.iqm)} [{pct(s.iqm_ci_low)}, {pct(s.iqm_ci_high)}] |")

@@ -185,7 +185,7 @@ def test_the_ensemble_table_rows_are_the_grade_table(monkeypatch, capsys):
         settings={"seed": int(m)})))
     monkeypatch.setattr(script, "EnsembleAgent", lambda members: SimpleNamespace(members=members))
     monkeypatch.setattr(script, "load_suite", lambda name: SimpleNamespace(scenarios=dict.fromkeys(ids)))
-    monkeypatch.setattr(script, "solve", lambda s: SimpleNamespace(asse=1.0))
+    monkeypatch.setattr(script, "bcd_references", lambda scenarios: (dict.fromkeys(scenarios, 1.0), {}))
     monkeypatch.setattr(script, "grade_on_suite", grade)
     monkeypatch.setattr(sys, "argv", ["ensemble_table.py", "0", "1", "2", "--suites", "val"])
     assert script.main() == 0

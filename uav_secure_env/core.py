@@ -10,6 +10,7 @@ the kinematic projections, the budget caps and the penalties of the reward.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -47,10 +48,16 @@ SCENARIO_FEATURES = {
 SCENARIO_FEATURE_BOUND = 10.0
 
 
+@lru_cache(maxsize=1)
+def _table_iii() -> Scenario:
+    """Table III's scenario (:class:`Scenario`'s defaults), validated once: the features' reference values."""
+    return Scenario()
+
+
 def scenario_features(scenario: Scenario) -> np.ndarray:
     """``[len(SCENARIO_FEATURES)]`` the observation's ``scenario`` entries of ``scenario`` (:data:`SCENARIO_FEATURES`,
     relative to :class:`Scenario`'s defaults, Table III's)."""
-    table = Scenario()
+    table = _table_iii()
     values = [f(float(getattr(scenario, name)), float(getattr(table, name))) for name, f in SCENARIO_FEATURES.values()]
     return np.clip(np.asarray(values, dtype=float), -SCENARIO_FEATURE_BOUND, SCENARIO_FEATURE_BOUND)
 

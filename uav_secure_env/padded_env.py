@@ -41,11 +41,16 @@ class PadGDs(gym.Wrapper):
         if isinstance(k_max, bool) or not isinstance(k_max, (int, np.integer)) or k_max < k:
             raise ValueError(f"k_max: must be an integer >= the scenario's K = {k}, got {k_max!r}")
         self.k, self.k_max = k, int(k_max)
-        self._lay = {"residual": inner.config.residual_to != "none", "scenario": inner.config.observe_scenario}
         self.observation_space, self.action_space = padded_spaces(inner, self.k_max)
+        self._index = transition.pad_index(k, self.k_max, inner.config.residual_to != "none",
+                                           inner.config.observe_scenario)  # made once: pad() runs every step
 
     def pad(self, observation: np.ndarray) -> np.ndarray:
-        return transition.pad_observation(observation, self.k, self.k_max, **self._lay)
+        """:func:`~uav_secure_env.transition.pad_observation` of ``observation``."""
+        obs = np.asarray(observation)
+        out = np.zeros((*obs.shape[:-1], self.observation_space.shape[0]), dtype=obs.dtype)
+        out[..., self._index] = obs
+        return out
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)

@@ -40,11 +40,16 @@ def budget_floor(scenario: Scenario, name: str, margin: float) -> float:
     return least * (1.0 + margin) if least > 0 else 0.1
 
 
+def _duration_changes(scenario: Scenario, duration_s: float) -> dict[str, float]:
+    """The ``Scenario.replace`` changes of mission time ``duration_s`` with N kept: delta_t = T / N."""
+    return {"duration_s": duration_s, "slot_s": duration_s / scenario.n_slots}
+
+
 def with_duration(scenario: Scenario, duration_s: float, margin: float | None = None) -> Scenario:
     """``scenario`` with mission time ``duration_s`` and its N kept (delta_t = T / N), as the wide distribution draws T;
     with ``margin``, each propulsion budget raised to :func:`budget_floor` for that T where it is below (a shorter
     mission needs faster, costlier flight: J's 130 W of Table III is short of the 132.6 W its 400 m in 29.25 s need)."""
-    changes = {"duration_s": duration_s, "slot_s": duration_s / scenario.n_slots}
+    changes = _duration_changes(scenario, duration_s)
     if margin is None:
         return scenario.replace(**changes)
     drawn = scenario.replace(**changes, **{name: _PLACEHOLDER_BUDGET_W for name in _BUDGETS})
@@ -84,9 +89,9 @@ class ScenarioRandomizer:
     Everything else is the base's: U's and J's start and end points, Table III's budgets, powers,
     channel and Gamma (unless one of the ranges below is set). Why these ranges: U flies from
     (-200, 0) to (200, 0) m in 39 s; its 175 W average horizontal budget buys a path of about 770 m
-    at the budget's constant speed (J's 130 W about 500 m, so J can barely leave its line). GDs spread over the whole 400 m x 400 m square (the
-    randomiser's earlier default) put many layouts out of reach (4 of 6 draws had no feasible
-    start). Within this rectangle BCD found a feasible plan for 200 of 200 draws
+    at the budget's constant speed (J's 130 W about 500 m, so J can barely leave its line). GDs
+    spread over the whole 400 m x 400 m square (the randomiser's earlier default) put many layouts
+    out of reach (4 of 6 draws had no feasible start). Within this rectangle BCD found a feasible plan for 200 of 200 draws
     (``benchmarks/distribution_bench.py``), while the layouts still differ in every GD's side of U's
     path, their order along it, P's GD and E's crossing.
 
@@ -131,8 +136,8 @@ class ScenarioRandomizer:
             r_min_range, r_e_range: ``(low, high)`` ranges of the wide distribution (table above), or
             None to keep the base's value.
         budget_floor_margin: a scaled budget is at least ``1 + budget_floor_margin`` times the least
-            any trajectory needs (:meth:`Scenario.minimum_budgets`), plus 0.1 W for a vertical budget
-            whose least is zero.
+            any trajectory needs (:meth:`Scenario.minimum_budgets`), and at least 0.1 W where that
+            least is zero (:func:`budget_floor`).
     """
 
     gd_x_half_m: float = 170.0
@@ -261,9 +266,8 @@ class ScenarioRandomizer:
         changes: dict = {}
         if self.gamma_db_range is not None:
             changes["gamma_db"] = float(rng.uniform(*self.gamma_db_range))
-        if self.duration_s_range is not None:  # (with_duration's change, with the others below)
-            duration = float(rng.uniform(*self.duration_s_range))
-            changes.update(duration_s=duration, slot_s=duration / base.n_slots)
+        if self.duration_s_range is not None:
+            changes.update(_duration_changes(base, float(rng.uniform(*self.duration_s_range))))
         if self.power_scale_range is not None:
             low, high = (math.log(v) for v in self.power_scale_range)
             for avg, peak in (("p_gd_avg_w", "p_gd_max_w"), ("p_j_avg_w", "p_j_max_w")):

@@ -27,7 +27,7 @@ from .env import observation_layout
 from .scenario import Scenario
 from .xp import any_true, namespace, row_sum, traced
 
-__all__ = ["EnvParams", "EnvState", "StepValues", "initial_state", "observe", "pad_action", "pad_observation",
+__all__ = ["EnvParams", "EnvState", "StepValues", "initial_state", "observe", "pad_action", "pad_index", "pad_observation",
            "reset_rows", "scenario_params", "step", "unpad_action", "unpad_observation"]
 
 
@@ -146,15 +146,21 @@ def pad_action(action, k: int, k_max: int):
     return np.concatenate((a[..., :-1], filler, a[..., -1:]), axis=-1)
 
 
+def pad_index(k: int, k_max: int, residual: bool = False, scenario: bool = False) -> np.ndarray:
+    """``[D(K)]`` where each entry of an environment of K GDs' observation sits in the observation of the environment
+    padded to ``k_max`` (:func:`pad_observation` and :func:`unpad_observation` move entries by it)."""
+    padded, own = observation_layout(k_max, residual, scenario), observation_layout(k, residual, scenario)
+    return np.concatenate([np.arange(padded[name].start, padded[name].start + (where.stop - where.start))
+                           for name, where in own.items()])
+
+
 def pad_observation(observation, k: int, k_max: int, residual: bool = False, scenario: bool = False):
     """An environment of K GDs' observation (``[..., D(K)]``) as the padded environment's (``[..., D(k_max)]``) shows
     the same state: the padded GDs' entries zeros (:func:`observe`), the inverse of :func:`unpad_observation`."""
-    padded, own = observation_layout(k_max, residual, scenario), observation_layout(k, residual, scenario)
     obs = np.asarray(observation)
-    out = np.zeros((*obs.shape[:-1], max(s.stop for s in padded.values())), dtype=obs.dtype)
-    for name, where in own.items():
-        wide = padded[name]
-        out[..., wide.start:wide.start + (where.stop - where.start)] = obs[..., where]
+    size = max(s.stop for s in observation_layout(k_max, residual, scenario).values())
+    out = np.zeros((*obs.shape[:-1], size), dtype=obs.dtype)
+    out[..., pad_index(k, k_max, residual, scenario)] = obs
     return out
 
 
@@ -167,13 +173,7 @@ def unpad_action(action, k: int, k_max: int):
 
 def unpad_observation(observation, k: int, k_max: int, residual: bool = False, scenario: bool = False):
     """The entries of a padded environment's observation (``[..., D(k_max)]``) that an environment of K GDs has."""
-    padded, own = observation_layout(k_max, residual, scenario), observation_layout(k, residual, scenario)
-    obs = np.asarray(observation)
-    parts = []
-    for name, where in own.items():
-        wide = padded[name]
-        parts.append(obs[..., wide.start:wide.start + (where.stop - where.start)])
-    return np.concatenate(parts, axis=-1)
+    return np.asarray(observation)[..., pad_index(k, k_max, residual, scenario)]
 
 
 @dataclass(frozen=True)
