@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
-from uav_secure_env import Plan, physics
+from uav_secure_env import Plan
 from uav_secure_env.policies import axis_order, cruise_track, plan_on_tracks, tour_track
 from uav_secure_env.scenario import Scenario
+from uav_secure_env.tour_search import hover_value, shortest_order
 
 __all__ = ["initial_plan", "tour_track", "tour_order", "cruise_track", "check_start", "hover_value", "SCHEMES",
            "STARTS"]
@@ -20,8 +19,6 @@ SCHEMES = ("proposed", "fuoj", "ujnp", "uj2d")
 #: shortest tour of every GD but the weakest one or two (:func:`hover_value`), which U serves in passing.
 #: ``"tour:2-0-1"`` names any other order, of all GDs or some (indices from 0).
 STARTS = ("straight", "tour", "tour-shortest", "tour-skip-weakest", "tour-skip-2-weakest")
-#: Beyond this many GDs the shortest route is the nearest-neighbour one instead of the exact one.
-EXACT_ROUTE_MAX_GDS = 7
 
 
 def check_start(start: str, n_gds: int | None = None) -> None:
@@ -37,40 +34,6 @@ def check_start(start: str, n_gds: int | None = None) -> None:
         raise ValueError(f"start {start!r}: GD indices must be in 0..{n_gds - 1}")
 
 
-def _route_length(scenario: Scenario, order) -> float:
-    start, end = scenario.endpoints("u")
-    points = np.vstack([start[:2], scenario.gd_xy[list(order)], end[:2]])
-    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
-
-
-def hover_value(scenario: Scenario) -> np.ndarray:
-    """Each GD's ``[K]`` secrecy SE (bps/Hz) averaged over the mission with U hovering above it at
-    H_min, J silent and the GD at P_K^ave or less where the IT constraint needs it: how much time
-    spent at the GD is worth. A GD next to P (its power capped by IT) or under E's track is weak."""
-    s = scenario
-    n, k = s.n_slots, s.n_gds
-    u = np.zeros((k, n, 3))
-    u[..., :2], u[..., 2] = s.gd_xy[:, None, :], s.h_min_m
-    p_gd = np.minimum(s.p_gd_avg_w, s.gamma_w * (1 - 1e-6) / s.gd_pu_mean_gain)[:, None] * np.ones((k, n))
-    schedule = np.repeat(np.arange(k)[:, None], n, axis=1)
-    out = physics.slot_outcome(s, u, u, np.broadcast_to(s.e_track, (k, n, 3)), p_gd, np.zeros((k, n)), schedule)
-    return out.sse.mean(axis=1)
-
-
-def _shortest_order(scenario: Scenario, gds) -> tuple[int, ...]:
-    """The order of ``gds`` on the shortest route start -> those GDs -> end (exact up to
-    :data:`EXACT_ROUTE_MAX_GDS` GDs, nearest neighbour beyond)."""
-    gds = list(gds)
-    if len(gds) <= EXACT_ROUTE_MAX_GDS:
-        return tuple(min(itertools.permutations(gds), key=lambda o: _route_length(scenario, o)))
-    order, here, left = [], scenario.endpoints("u")[0][:2], set(gds)
-    while left:
-        order.append(min(left, key=lambda i: np.linalg.norm(scenario.gd_xy[i] - here)))
-        here = scenario.gd_xy[order[-1]]
-        left.remove(order[-1])
-    return tuple(order)
-
-
 def tour_order(scenario: Scenario, start: str = "tour") -> tuple[int, ...]:
     """The GD visiting order of a tour start: ``"tour"`` sorts the GDs along the start-end axis,
     ``"tour-shortest"`` takes the shortest route start -> every GD -> end, ``"tour-skip-weakest"``
@@ -82,11 +45,11 @@ def tour_order(scenario: Scenario, start: str = "tour") -> tuple[int, ...]:
     if start == "tour":
         return axis_order(s)
     if start == "tour-shortest":
-        return _shortest_order(s, range(s.n_gds))
+        return shortest_order(s, range(s.n_gds))
     if start in ("tour-skip-weakest", "tour-skip-2-weakest"):
         skip = min(1 if start == "tour-skip-weakest" else 2, s.n_gds - 1)
         kept = np.sort(np.argsort(hover_value(s))[skip:])
-        return _shortest_order(s, [int(i) for i in kept])
+        return shortest_order(s, [int(i) for i in kept])
     return tuple(int(i) for i in start.removeprefix("tour:").split("-"))
 
 

@@ -10,6 +10,7 @@ from agents.evaluation import play
 from agents.report import resolve_policy
 from uav_secure_env import EnvConfig, Scenario, baselines, score_plan
 from uav_secure_env.policies import tour_plan
+from uav_secure_env.tour_search import searched_tour_plan
 
 
 @pytest.fixture
@@ -53,7 +54,7 @@ def test_a_registered_toy_is_known_everywhere(toy, small, capsys):
 
 
 def test_unknown_and_bad_registrations_are_errors(toy):
-    with pytest.raises(ValueError, match="residual_to: must be one of \\['none', 'tour', 'tour-climb', 'tour-fair', 'toy-tour'\\]"):
+    with pytest.raises(ValueError, match="residual_to: must be one of \\['none', 'tour', 'tour-climb', 'tour-fair', 'tour-search', 'toy-tour'\\]"):
         EnvConfig(residual_to="nothing")
     with pytest.raises(ValueError, match="already registered"):
         baselines.register("tour", "again", plan=toy)
@@ -68,11 +69,13 @@ def test_unknown_and_bad_registrations_are_errors(toy):
 
 def test_the_built_in_registry():
     assert baselines.names() == ("bcd", "fuoj", "ujnp", "uj2d", "heuristic", "tour", "tour-climb", "tour-fair",
-                                 "random")
+                                 "tour-search", "random")
     assert baselines.solver_names() == ("bcd", "fuoj", "ujnp", "uj2d")
-    assert baselines.residual_bases() == ("tour", "tour-climb", "tour-fair")
+    assert baselines.residual_bases() == ("tour", "tour-climb", "tour-fair", "tour-search")
     scenario = Scenario.paper_default()
-    for name in ("tour", "tour-climb", "tour-fair"):  # the residual bases are the plans the tour policies play
+    plans = {name: tour_plan(scenario, climb=name != "tour", fair=name == "tour-fair")
+             for name in ("tour", "tour-climb", "tour-fair")}
+    plans["tour-search"] = searched_tour_plan(scenario)
+    for name, plan in plans.items():  # the residual bases are the plans the tour policies play
         policy, _ = baselines.get(name).build(scenario)
-        assert play(policy, scenario).score.asse == pytest.approx(
-            score_plan(scenario, tour_plan(scenario, climb=name != "tour", fair=name == "tour-fair")).asse, rel=1e-9)
+        assert play(policy, scenario).score.asse == pytest.approx(score_plan(scenario, plan).asse, rel=1e-9)

@@ -64,7 +64,7 @@ def test_the_other_algorithms_flags_are_refused(argv, message):
     (["--ppo.gamma", "1.5"], ["--ppo.gamma: must be in (0, 1], got 1.5"]),
     (["--ppo.net-arch"], ["--ppo.net-arch: must be a non-empty list"]),
     (["--env.it-penalty", "-2"], ["--env.it-penalty: must be >= 0"]),
-    (["--env.residual-to", "plan"], ["'plan'", "--env.residual-to: must be one of", "['none', 'tour', 'tour-climb', 'tour-fair']"]),
+    (["--env.residual-to", "plan"], ["'plan'", "--env.residual-to: must be one of", "['none', 'tour', 'tour-climb', 'tour-fair', 'tour-search']"]),
     (["--algo", "dqn"], ["invalid choice 'dqn' for argument '--algo'; expected one of ppo, sac"]),
     (["--env.gd-order", "y"], ["'--env.gd-order'; expected one of scenario, x"]),
     (["--n-envs", "zero"], ["error parsing --n-envs:", "(--n-envs takes an integer or None)"]),

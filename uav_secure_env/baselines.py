@@ -135,6 +135,12 @@ def _tour(climb: bool, fair: bool = False):
     return plan
 
 
+def _searched_tour(scenario: Scenario):
+    from .tour_search import searched_tour_plan
+
+    return searched_tour_plan(scenario)
+
+
 register("bcd", "the paper's proposed scheme: BCD with SCA (Algorithm 1) over U's and J's 3D trajectories, the GDs' "
          "and J's powers and the schedule; the reference of every % of BCD", build=_solver("proposed"), solver=True)
 register("fuoj", "the paper's Benchmark I: U's trajectory fixed (at the initial one), J's trajectory, all powers and "
@@ -152,6 +158,11 @@ register("tour-climb", "the loitering GD tour with U's altitude of best rate to 
          "(tour_plan(climb=True): high where U is far from it, low above it, within V_z, the vertical budget and "
          "D_min; no solver), the base of the climbing residual agents", plan=_tour(True), residual_base=True)
 register("tour-fair", "the climbing tour with slots moved to the GDs short of R_min (tour_plan(climb=True, fair=True): "
-         "rmin_schedule; where the nearest GD schedule meets R_min, the climbing tour), the base of the wide agents",
+         "rmin_schedule; where the nearest GD schedule meets R_min, the climbing tour)",
          plan=_tour(True, True), residual_base=True)
+register("tour-search", "the best fair climbing tour over its visiting orders (the axis order, the shortest route "
+         "through the m GDs of most hover value for m = K..1; waypoints pulled in where a tour breaks U's budget), J "
+         "chasing E's estimate, ranked by score_plan, then its powers water-filled (tour_search.searched_tour_plan, "
+         "power_fill.fill_powers; no solver), the base of the wide agents",
+         plan=_searched_tour, residual_base=True)
 register("random", "uniform random actions (a floor)", build=lambda s: (RandomPolicy(s), 0.0))

@@ -14,7 +14,8 @@ from .plan import Plan
 from .scenario import Rotor, Scenario, constant_speed_track
 
 __all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "climb_altitudes", "tour_track", "cruise_track",
-           "axis_order", "plan_on_tracks", "nearest_gd_schedule", "it_safe_powers", "rmin_schedule", "RMIN_MARGIN"]
+           "axis_order", "plan_on_tracks", "climbing_plan", "nearest_gd_schedule", "it_safe_powers", "rmin_schedule",
+           "RMIN_MARGIN"]
 
 
 class PlanPolicy:
@@ -137,10 +138,12 @@ def _grid_minimum(rotor: Rotor, air_density: float, v_max: float) -> float:
     return float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor.power_kwargs(air_density)))])
 
 
-def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.ndarray | None:
+def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None, pull: float = 1.0) -> np.ndarray | None:
     """U's ``[N, 3]`` GD tour with loitering: start -> every GD -> end, at a budget-feasible speed.
 
-    GDs are visited in ``order`` (default: their order along the start-end direction). At each GD, U loiters by
+    GDs are visited in ``order`` (default: their order along the start-end direction). With ``pull`` below 1 each
+    waypoint is the GD's foot on the start-end segment moved the share ``pull`` of the way to the GD (a shorter
+    tour that passes near the GDs, :mod:`uav_secure_env.tour_search`). At each waypoint, U loiters by
     shuttling across it at the minimum-power speed (about 10.2 m/s for the default rotor, 126 W,
     against 168.5 W to hover), and flies the legs between GDs at constant speed. The number of
     loitering intervals is the largest that keeps the tour within V_xy and U's horizontal budget
@@ -150,11 +153,19 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None) -> np.n
     start, end = s.endpoints("u")
     n_int = s.n_slots - 1
     gds = s.gd_xy[list(axis_order(s) if order is None else order)]
+    if pull != 1.0:
+        chord = end[:2] - start[:2]
+        along = np.clip((gds - start[:2]) @ chord / max(float(chord @ chord), 1e-12), 0.0, 1.0)
+        foot = start[:2] + along[:, None] * chord
+        gds = foot + pull * (gds - foot)
     rotor = s.rotor("u")
     v_loiter = _grid_least_power_speed(s, "u")
     half = 0.5 * v_loiter * s.slot_s
     p_loiter = float(physics.propulsion_power_horizontal(v_loiter, **rotor))
     speed_limit, power_limit = s.v_xy_max_mps * (1 - 1e-9), s.u_hor_budget_w * (1 - 1e-6)
+    route = np.vstack([start[:2], gds, end[:2]])
+    if np.sqrt((np.diff(route, axis=0) ** 2).sum(axis=1)).sum() > n_int * s.slot_s * speed_limit * (1 + 1e-6):
+        return None  # every tour flies at least start -> GDs -> end: its mean speed would break V_xy (below)
     z = constant_speed_track(start, end, s.n_slots)[:, 2]
     geometry: dict[tuple[int, ...], tuple] = {}  # the legs depend on the loiter counts only through their parities
     for loiter_total in range(n_int - len(gds) - 1, -1, -1):
@@ -321,6 +332,14 @@ def tour_plan(scenario: Scenario, climb: bool = False, fair: bool = False) -> Pl
     j = cruise_track(s, "j")
     if not climb:
         return plan_on_tracks(s, u, j)
+    return climbing_plan(s, u, j, fair)
+
+
+def climbing_plan(scenario: Scenario, u: np.ndarray, j: np.ndarray, fair: bool = False) -> Plan:
+    """The climbing tour's plan on U's horizontal track ``u`` and J's track ``j`` (:func:`tour_plan` with ``climb``,
+    and ``fair``): the nearest-GD schedule, U's altitudes from :func:`climb_altitudes`, the IT-safe average powers,
+    and with ``fair`` the slots moved to the GDs short of R_min (:func:`rmin_schedule`)."""
+    s = scenario
     decisions = _schedule_and_powers(s, u, j)  # the schedule is U's nearest GD horizontally: the same after the climb
     u = u.copy()
     u[:, 2] = climb_altitudes(s, u, j, decisions["schedule"], decisions["p_gd"])

@@ -1,0 +1,81 @@
+"""What each step of the searched tour gives (issue #24): ``python benchmarks/session16/search_ablation.py [SUITE]``.
+
+On each scenario of SUITE (default ``val-wide``) with a shipped BCD result, the plan after each step of
+``uav_secure_env.tour_search.searched_tour_plan``, scored by ``score_plan`` against BCD's ASSE:
+
+1. ``tour-fair``: the fair climbing tour (axis order, J cruising);
+2. ``+ orders``: the best over the searched orders and pulls, J cruising;
+3. ``+ J chase``: the same with J chasing E's estimate (``jammer_chase_track``) where it fits;
+4. ``+ filled powers``: the winner's powers water-filled (``power_fill.fill_powers``): ``tour-search`` itself.
+
+Prints feasible / n, the mean % of BCD over the feasible plans and the score (0 for an infeasible plan) per step,
+overall and by K, and the median planning time of the whole search per K.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from uav_secure_env import score_plan  # noqa: E402
+from uav_secure_env.policies import climbing_plan, cruise_track, tour_plan, tour_track  # noqa: E402
+from uav_secure_env.power_fill import fill_powers, rank  # noqa: E402
+from uav_secure_env.suites import load_suite  # noqa: E402
+from uav_secure_env.tour_search import ROUTE_PULLS, jammer_chase_track, searched_tour_plan, tour_orders  # noqa: E402
+
+STEPS = ("tour-fair", "+ orders", "+ J chase", "+ filled powers")
+
+
+def best(s, j):
+    tracks = [cruise_track(s, "u")]
+    for order in tour_orders(s).values():
+        u = next((t for t in (tour_track(s, order, pull) for pull in ROUTE_PULLS) if t is not None), None)
+        if u is not None:
+            tracks.append(u)
+    plans = [tour_plan(s, climb=True, fair=True)] + [climbing_plan(s, u, j, fair=True) for u in tracks]
+    return min(plans, key=lambda p: rank(score_plan(s, p)))
+
+
+def main() -> None:
+    suite = load_suite(sys.argv[1] if len(sys.argv) > 1 else "val-wide")
+    rows, times = [], {}
+    for e in suite.entries:
+        s = suite.scenarios[e.id]
+        result = json.loads(suite.bcd_result_path(e.id).read_text())
+        if not result.get("feasible"):
+            continue
+        chase = jammer_chase_track(s)
+        cruise = best(s, cruise_track(s, "j"))
+        chased = cruise if chase is None else best(s, chase)
+        plans = [tour_plan(s, climb=True, fair=True), cruise, chased, fill_powers(s, chased)]
+        start = time.perf_counter()
+        searched = searched_tour_plan(s)
+        times.setdefault(s.n_gds, []).append(time.perf_counter() - start)
+        assert np.array_equal(searched.p_gd, plans[-1].p_gd) and np.array_equal(searched.u, plans[-1].u)
+        scores = [score_plan(s, p) for p in plans]
+        rows.append((s.n_gds, [sc.asse / result["asse"] if sc.feasible else 0.0 for sc in scores]))
+
+    def line(name, subset):
+        r = np.array([x for _, x in subset])
+        cells = [f"{(c > 0).sum()}/{len(c)}, {100 * c[c > 0].mean():.1f}, {100 * c.mean():.1f}" for c in r.T]
+        print(f"| {name} | " + " | ".join(cells) + " |")
+
+    print(f"suite {sys.argv[1] if len(sys.argv) > 1 else 'val-wide'}: feasible, mean % of BCD (feasible), score %")
+    print("| K | " + " | ".join(STEPS) + " |")
+    print("|---" * (len(STEPS) + 1) + "|")
+    line("all", rows)
+    for k in sorted({k for k, _ in rows}):
+        line(str(k), [x for x in rows if x[0] == k])
+    print("planning time of tour-search, median per K: "
+          + ", ".join(f"K={k} {1e3 * np.median(t):.1f} ms" for k, t in sorted(times.items())))
+
+
+if __name__ == "__main__":
+    main()

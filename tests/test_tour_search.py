@@ -1,0 +1,167 @@
+"""The searched tour (``tour_search.searched_tour_plan``, ``evaluate.py tour-search``): routes, pulls and ranking.
+
+The shortest route against brute force, the pulled waypoints by hand, the ranking key, and the search never ranked
+below the fair tour it extends, over the wide distribution.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer, baselines, score_plan
+from uav_secure_env.policies import cruise_track, tour_plan, tour_track
+from uav_secure_env.power_fill import rank as _rank
+from uav_secure_env.plan import propulsion_profile
+from uav_secure_env.tour_search import hover_value, jammer_chase_track, searched_tour_plan, shortest_order, tour_orders
+
+PAPER = Scenario.paper_default()
+WIDE = ScenarioRandomizer.wide()
+
+
+class _Layout:
+    """What the route needs of a scenario: U's endpoints (the paper's) and the GDs (any points)."""
+
+    def __init__(self, points):
+        self.gd_xy = np.asarray(points, dtype=float)
+        self.n_gds = len(self.gd_xy)
+        self.endpoints = PAPER.endpoints
+
+
+def _route(s, order) -> float:
+    start, end = s.endpoints("u")
+    points = [start[:2], *s.gd_xy[list(order)], end[:2]]
+    return sum(math.dist(a, b) for a, b in zip(points, points[1:]))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 400), st.floats(0, 400)), min_size=1, max_size=5, unique=True))
+def test_the_shortest_order_is_the_shortest_of_all_orders(points):
+    s = _Layout(points)
+    order = shortest_order(s, range(s.n_gds))
+    assert sorted(order) == list(range(s.n_gds))
+    assert _route(s, order) <= min(_route(s, o) for o in itertools.permutations(range(s.n_gds))) + 1e-9
+
+
+def test_beyond_the_exact_limit_the_route_is_the_nearest_neighbours():
+    """Eight GDs on a line, numbered out of order: nearest neighbour from U's start visits them along the line."""
+    start = PAPER.endpoints("u")[0][:2]
+    xs = np.array([5, 1, 7, 3, 0, 6, 2, 4])
+    s = _Layout(np.column_stack([start[0] + 20.0 * (xs + 1), np.full(8, start[1])]))
+    assert shortest_order(s, range(8)) == tuple(int(i) for i in np.argsort(xs))
+
+
+def test_tour_orders_cover_every_count_of_the_strongest_gds_once():
+    s = PAPER
+    named = tour_orders(s)
+    assert named["axis"] == tour_plan.__globals__["axis_order"](s)
+    assert len(set(named.values())) == len(named)
+    rank = np.argsort(-hover_value(s), kind="stable")
+    for name, order in named.items():
+        if name != "axis":
+            m = int(name.removeprefix("shortest-"))
+            assert sorted(order) == sorted(int(i) for i in rank[:m])
+
+
+def test_a_pulled_tour_passes_between_the_chord_and_the_gds():
+    """With pull 0.5 the shuttle of each loiter is centred halfway from the GD's foot on the start-end segment to
+    the GD: the track passes within a loiter's half-shuttle of that point, and never nearer the GD itself."""
+    s = PAPER
+    order = tuple(range(s.n_gds))
+    full, half = tour_track(s, order, 1.0), tour_track(s, order, 0.5)
+    assert full is not None and half is not None
+    start, end = (p[:2] for p in s.endpoints("u"))
+    chord = end - start
+    for k in order:
+        foot = start + np.clip((s.gd_xy[k] - start) @ chord / (chord @ chord), 0, 1) * chord
+        mid = foot + 0.5 * (s.gd_xy[k] - foot)
+        reach = 0.5 * 10.3 * s.slot_s + 1e-6  # half the shuttle at the least-power speed (10.2 m/s)
+        assert np.hypot(*(half[:, :2] - mid).T).min() <= reach
+    assert np.linalg.norm(np.diff(half[:, :2], axis=0), axis=1).sum() < \
+        np.linalg.norm(np.diff(full[:, :2], axis=0), axis=1).sum()
+    np.testing.assert_array_equal(half[[0, -1]], full[[0, -1]])
+
+
+def test_a_route_longer_than_the_mission_can_fly_has_no_tour():
+    """T = 20 s: 19 intervals at V_xy = 25 m/s cover 475 m, the 400 m from start to end but not the 601 m tour."""
+    s = PAPER.replace(duration_s=20.0, u_hor_budget_w=400.0, j_hor_budget_w=400.0)
+    assert tour_track(s) is None and tour_track(s, pull=0.0) is not None
+
+
+class _Score:
+    def __init__(self, feasible, asse, violations=None):
+        self.feasible, self.asse, self.violations = feasible, asse, violations or {}
+
+
+def test_the_ranking_puts_feasible_first_then_asse_then_the_least_excess():
+    keys = [_rank(_Score(True, 5.0)), _rank(_Score(True, 6.0)), _rank(_Score(False, 9.0, {"r_min": 0.1})),
+            _rank(_Score(False, 9.0, {"r_min": 0.05, "it": 0.01}))]
+    assert sorted(range(4), key=keys.__getitem__) == [1, 0, 3, 2]
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 10_000))
+def test_the_search_never_ranks_below_the_fair_tour(seed):
+    s = WIDE.sample(PAPER, np.random.default_rng(seed))
+    searched, fair = searched_tour_plan(s), tour_plan(s, climb=True, fair=True)
+    assert _rank(score_plan(s, searched)) <= _rank(score_plan(s, fair))
+
+
+def test_where_the_fair_tour_breaks_r_min_the_search_finds_a_feasible_tour():
+    """Eight GDs in 30 s (``val_wide_006``): the axis tour breaks U's budget, the fair tour falls back to the
+    straight cruise and leaves GDs short of R_min; a pulled tour through the strongest GDs meets it."""
+    from uav_secure_env.suites import load_suite
+
+    s = load_suite("val-wide").scenarios["val_wide_006"]
+    assert tour_track(s) is None
+    assert not score_plan(s, tour_plan(s, climb=True, fair=True)).feasible
+    plan = searched_tour_plan(s)
+    assert score_plan(s, plan).feasible
+    assert not np.array_equal(plan.u[:, :2], cruise_track(s, "u")[:, :2])
+
+
+def test_the_searched_tour_is_a_registered_residual_base():
+    assert "tour-search" in baselines.residual_bases()
+    assert EnvConfig(residual_to="tour-search").residual_to == "tour-search"
+    s = PAPER
+    np.testing.assert_array_equal(baselines.get("tour-search").plan(s).u, searched_tour_plan(s).u)
+
+
+@pytest.mark.parametrize("k", [2, 8])
+def test_the_searched_tour_keeps_every_limit_but_r_min_by_construction(k):
+    """Whatever the search picks, its tracks and powers come from the tour's own construction: kinematics, the
+    four budgets, the average powers, IT and D_min hold on a draw of each extreme K (R_min is what it ranks)."""
+    rng = np.random.default_rng(k)
+    s = ScenarioRandomizer.wide(n_gds_range=(k, k)).sample(PAPER, rng)
+    score = score_plan(s, searched_tour_plan(s))
+    assert set(score.violations) <= {"r_min"}
+
+
+def test_the_jammer_chases_e_within_its_limits():
+    """With 30 W of J's horizontal budget to spare (the paper's 130 W leave 4) J reaches E's estimated track and
+    stays below it beyond D_min; its track keeps V_xy, V_z, the band, its endpoints and both of its budgets."""
+    s = PAPER.replace(j_hor_budget_w=160.0)
+    j = jammer_chase_track(s)
+    assert j is not None
+    start, end = s.endpoints("j")
+    np.testing.assert_allclose(j[[0, -1]], [start, end], atol=1e-9)
+    step = np.diff(j, axis=0)
+    assert np.hypot(step[:, 0], step[:, 1]).max() <= s.v_xy_max_mps * s.slot_s * (1 + 1e-12)
+    assert np.abs(step[:, 2]).max() <= s.v_z_max_mps * s.slot_s * (1 + 1e-12)
+    assert s.h_min_m <= j[:, 2].min() and j[:, 2].max() <= s.h_max_m
+    e = s.e_track
+    assert np.hypot(*(j[:, :2] - e[:, :2]).T).min() < 1.0
+    assert np.linalg.norm(j - e, axis=1).min() >= s.d_min_m
+    hor, ver = propulsion_profile(s, j, "j")
+    assert hor.mean() <= s.j_hor_budget_w and ver.mean() <= s.j_ver_budget_w
+
+
+def test_a_jammer_with_no_budget_to_spare_does_not_chase():
+    """J's horizontal budget just above the least its straight flight needs: no pursuit fits."""
+    s = PAPER.replace(j_hor_budget_w=PAPER.minimum_budgets("j")[0] * 1.0001)
+    assert jammer_chase_track(s) is None
