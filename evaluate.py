@@ -8,8 +8,9 @@ A POLICY is a saved agent folder (from ``train.py``, an ensemble folder with ``e
 ``models/ppo-general``, or one written by ``agents.weights``) or one of ``bcd``, ``fuoj``, ``ujnp``, ``uj2d``
 (the solver's schemes), ``heuristic`` (the straight-line baseline), ``tour``, ``tour-climb``, ``tour-fair`` and
 ``tour-search`` (the loitering GD tours, no solver; ``tour-search`` the best of several, J chasing E, water-filled
-powers), ``random``, or any baseline registered since (``uav_secure_env.baselines``). ``--policy MODULE:NAME`` (or ``FILE.py:NAME``) grades your own policy: NAME is a
-callable from an observation to an action, an object with SB3's ``predict``, or a function with no arguments that
+powers), ``random``, or any baseline registered since (``uav_secure_env.baselines``). ``--policy MODULE:NAME`` (or
+``FILE.py:NAME``) grades your own policy: NAME is a callable from an observation to an action, an object with SB3's
+``predict``, or a function with no arguments that
 returns one (see ``uav_secure_env.benchmark``; importing the module runs it). An agent folder is read from its
 weights-only files (``policy.safetensors`` + JSON), never unpickled; a folder with only SB3's ``model.zip`` needs
 ``--trust-pickle`` (loading it runs any code it holds) or a one-off ``python -m agents.weights FOLDER

@@ -15,12 +15,14 @@ __all__ = ["bcd_references", "left_out_line", "Episode", "SuiteGrade", "grade_on
 
 @dataclass(frozen=True)
 class Episode:
-    """One played episode: its plan and score, the environment return, and the decision time."""
+    """One played episode: its plan and score, the environment return, and the decision time (``base_plan_s`` of it
+    building a residual base's plan, the rest in ``predict``)."""
 
     plan: Plan
     score: PlanScore
     episode_return: float
     decision_s: float
+    base_plan_s: float = 0.0
 
 
 def play(policy, scenario: Scenario, seed: int = 0) -> Episode:
@@ -30,13 +32,17 @@ def play(policy, scenario: Scenario, seed: int = 0) -> Episode:
     has the policy's ``env_config`` where the policy has one (a trained agent plays in the
     configuration it was trained in, e.g. with ``enforce_budgets``), else the default.
     ``decision_s`` is the total time spent in ``predict``, after an untimed ``warm_up(obs)`` call where the
-    policy has one (a trained agent's one-off set-up is not a decision).
+    policy has one (a trained agent's one-off set-up is not a decision), plus, for a policy whose environment
+    corrects a residual base (``env_config.residual_to``), the time to build that base's plan, which the environment
+    does at its reset on the policy's behalf (timed here on its own, the same call).
     """
-    env = gym.make("DualUAVSecure-v0", scenario=scenario, config=getattr(policy, "env_config", None))
+    config = getattr(policy, "env_config", None)
+    env = gym.make("DualUAVSecure-v0", scenario=scenario, config=config)
     obs, _ = env.reset(seed=seed)
     if hasattr(policy, "warm_up"):
         policy.warm_up(obs)
-    total, decide, done = 0.0, 0.0, False
+    base_s = _base_plan_s(scenario, config)
+    total, decide, done = 0.0, base_s, False
     while not done:
         start = time.perf_counter()
         action, _ = policy.predict(obs, deterministic=True)
@@ -46,7 +52,19 @@ def play(policy, scenario: Scenario, seed: int = 0) -> Episode:
         done = terminated or truncated
     plan = env.unwrapped.episode_plan()
     env.close()
-    return Episode(plan=plan, score=score_plan(scenario, plan), episode_return=total, decision_s=decide)
+    return Episode(plan=plan, score=score_plan(scenario, plan), episode_return=total, decision_s=decide,
+                   base_plan_s=base_s)
+
+
+def _base_plan_s(scenario: Scenario, config) -> float:
+    """Seconds to build the plan of ``config.residual_to``'s base on ``scenario`` (0 without a residual base)."""
+    if config is None or config.residual_to == "none":
+        return 0.0
+    from uav_secure_env import baselines
+
+    start = time.perf_counter()
+    baselines.get(config.residual_to).plan(scenario)
+    return time.perf_counter() - start
 
 
 @dataclass(frozen=True)

@@ -218,7 +218,7 @@ def _metrics(scenario: Scenario, ep: Episode, planning_s: float, bcd: Episode | 
             "gd_sse": s.gd_sse.tolist(), "r_min": scenario.r_min_bps_hz, "violations": found,
             "worst_violation": found[0] if found else None, "energy": _energy(scenario, s),
             "decision_s": planning_s + ep.decision_s, "planning_s": planning_s, "planning_source": planning_source,
-            "predict_s": ep.decision_s}
+            "base_plan_s": ep.base_plan_s, "predict_s": ep.decision_s - ep.base_plan_s}
 
 
 def ranked(rows: dict[str, dict[str, Any]]) -> list[str]:
@@ -370,7 +370,7 @@ SLICES_FILE = "slices.json"
 #: metrics.csv's columns, one row per scenario and policy (summary.csv's are agents.grade_table.CSV_COLUMNS)
 METRICS_COLUMNS = ("scenario", "policy", "status", "feasible", "asse", "asse_exact", "ratio_to_bcd",
                    "ratio_to_bcd_exact", "bcd_asse", "return", "worst_violation", "violations", "decision_s",
-                   "planning_s", "planning_source", "predict_s", "message")
+                   "planning_s", "planning_source", "base_plan_s", "predict_s", "message")
 
 
 def _csv_text(columns: tuple[str, ...], rows: list[dict[str, Any]]) -> str:

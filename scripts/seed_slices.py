@@ -9,9 +9,10 @@ policies in it (default: every policy but ``bcd``). Scenarios BCD has no plan fo
 for the whole suite): per seed the grade table's row (feasible, mean and worst % of BCD over its feasible plans), and
 over the seeds the mean, min and max of the seeds' scores (0 for an infeasible plan) and the IQM of the (seed,
 scenario) scores with its stratified bootstrap 95 % interval (:func:`agents.grade_table.over_seeds`). Then, by K, each
-seed's median decision time per episode (``play``'s ``decision_s``: its ``predict`` calls, from the report) against
-BCD's median solve time (``timings.total_s`` of the suite's shipped results, solved on the machine that solved them,
-``benchmarks/session15/solve_wide_suites.txt`` for the wide suites) and their ratio.
+seed's median decision time per episode (``play``'s ``decision_s``: its ``predict`` calls and a residual base's
+plan, from the report) against BCD's median solve time (``timings.total_s`` of the suite's shipped results, solved
+on the machine that solved them, ``benchmarks/session15/solve_wide_suites.txt`` for the wide suites) and their
+ratio.
 """
 
 from __future__ import annotations

@@ -58,7 +58,7 @@ def test_a_callable_grades_as_the_agent_and_the_ratio_is_score_plan_over_bcd(gen
 
 def _untimed(metrics: dict) -> dict:
     """metrics.json without the times, which differ between runs."""
-    timed = ("decision_s", "planning_s", "predict_s")
+    timed = ("decision_s", "planning_s", "predict_s", "base_plan_s")
     return {tag: {**d, "policies": {n: {k: v for k, v in m.items() if k not in timed} for n, m in d["policies"].items()}}
             for tag, d in metrics.items()}
 

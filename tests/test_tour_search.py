@@ -165,3 +165,39 @@ def test_a_jammer_with_no_budget_to_spare_does_not_chase():
     """J's horizontal budget just above the least its straight flight needs: no pursuit fits."""
     s = PAPER.replace(j_hor_budget_w=PAPER.minimum_budgets("j")[0] * 1.0001)
     assert jammer_chase_track(s) is None
+
+
+class _Zeros:
+    """A residual policy that replays its base: all-zero corrections."""
+
+    def __init__(self, config):
+        self.env_config = config
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.zeros(9 + PAPER.n_gds, dtype=np.float32), state
+
+
+def test_a_residual_policys_decision_time_counts_building_its_base():
+    """``play`` adds the time to build the base's plan (the environment does it at reset for the policy) to the
+    decision time, and reports it apart; zero corrections replay the searched tour's plan."""
+    from agents.evaluation import play
+
+    residual = play(_Zeros(EnvConfig(residual_to="tour-search")), PAPER)
+    assert 0.0 < residual.base_plan_s <= residual.decision_s
+    assert residual.score.asse == pytest.approx(score_plan(PAPER, searched_tour_plan(PAPER)).asse, rel=1e-9)
+    assert play(_Zeros(EnvConfig()), PAPER).base_plan_s == 0.0
+
+
+def test_at_the_lowest_gamma_a_smaller_jammer_share_lets_the_gd_next_to_p_meet_r_min():
+    """The paper's layout at Gamma = -120 dB: D1, 10 m from P, may transmit almost nothing. With J's interference
+    within half of Gamma (the fair tour's share) no searched candidate meets R_min; with SEARCH_JAMMER_SHARE's 0.2
+    the searched tour does."""
+    from uav_secure_env.policies import climbing_plan
+    from uav_secure_env.tour_search import SEARCH_JAMMER_SHARE
+
+    s = PAPER.replace(gamma_db=-120.0)
+    assert SEARCH_JAMMER_SHARE < 0.5
+    assert score_plan(s, searched_tour_plan(s)).feasible
+    u, j = tour_track(s), jammer_chase_track(s)
+    assert u is not None and j is not None
+    assert not score_plan(s, climbing_plan(s, u, j, fair=True, jammer_share=0.5)).feasible

@@ -84,11 +84,19 @@ def plan_on_tracks(scenario: Scenario, u: np.ndarray, j: np.ndarray) -> Plan:
     return Plan(u=u, j=j, **_schedule_and_powers(scenario, u, j))
 
 
-def _schedule_and_powers(s: Scenario, u: np.ndarray, j: np.ndarray) -> dict[str, np.ndarray]:
+def _schedule_and_powers(s: Scenario, u: np.ndarray, j: np.ndarray, jammer_share: float = 0.5
+                         ) -> dict[str, np.ndarray]:
     """:func:`plan_on_tracks`' ``schedule``, ``p_gd`` and ``p_j`` (a Plan's keyword arguments)."""
     schedule = nearest_gd_schedule(s, u)
-    p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
-    return {"p_gd": p_gd, "p_j": p_j, "schedule": schedule}
+    return {**_average_powers(s, j, schedule, jammer_share), "schedule": schedule}
+
+
+def _average_powers(s: Scenario, j: np.ndarray, schedule: np.ndarray, jammer_share: float = 0.5
+                    ) -> dict[str, np.ndarray]:
+    """:func:`it_safe_powers` at the average powers P_K^ave and P_J^ave (capped by their peaks): ``p_gd``, ``p_j``."""
+    p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w),
+                               jammer_share)
+    return {"p_gd": p_gd, "p_j": p_j}
 
 
 def nearest_gd_schedule(scenario: Scenario, u: np.ndarray) -> np.ndarray:
@@ -269,9 +277,10 @@ def cruise_track(scenario: Scenario, uav: str) -> np.ndarray:
 RMIN_MARGIN = 0.02
 
 
-def rmin_schedule(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: np.ndarray) -> np.ndarray:
+def rmin_schedule(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: np.ndarray,
+                  jammer_share: float = 0.5) -> np.ndarray:
     """``schedule`` (``[N]``, -1 idle) with slots moved to the GDs short of R_min (p01r), on the tracks ``u``, ``j``
-    and the heuristics' IT-safe average powers (:func:`it_safe_powers`).
+    and the heuristics' IT-safe average powers (:func:`it_safe_powers` with ``jammer_share``).
 
     Each GD's secrecy SE in each slot is tabulated (``[N, K]``, keda1 with the r_E bounds, the objective's). While a
     GD's total falls short of ``(1 + RMIN_MARGIN) N R_min``, the one furthest short takes the slot where it costs
@@ -283,12 +292,11 @@ def rmin_schedule(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: np
     s = scenario
     n, k = s.n_slots, s.n_gds
     target = n * s.r_min_bps_hz * (1.0 + RMIN_MARGIN)
-    p_gd_avg, p_j_avg = min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w)
     table = np.zeros((n, k))
     for g in range(k):
         every = np.full(n, g)
-        p_gd, p_j = it_safe_powers(s, j, every, p_gd_avg, p_j_avg)
-        table[:, g] = physics.slot_outcome(s, u, j, s.e_track, p_gd, p_j, every).sse
+        powers = _average_powers(s, j, every, jammer_share)
+        table[:, g] = physics.slot_outcome(s, u, j, s.e_track, powers["p_gd"], powers["p_j"], every).sse
     sched = np.array(schedule, dtype=int)
     rows = np.arange(n)
     for _ in range(n * k):
@@ -335,18 +343,20 @@ def tour_plan(scenario: Scenario, climb: bool = False, fair: bool = False) -> Pl
     return climbing_plan(s, u, j, fair)
 
 
-def climbing_plan(scenario: Scenario, u: np.ndarray, j: np.ndarray, fair: bool = False) -> Plan:
+def climbing_plan(scenario: Scenario, u: np.ndarray, j: np.ndarray, fair: bool = False,
+                  jammer_share: float = 0.5) -> Plan:
     """The climbing tour's plan on U's horizontal track ``u`` and J's track ``j`` (:func:`tour_plan` with ``climb``,
-    and ``fair``): the nearest-GD schedule, U's altitudes from :func:`climb_altitudes`, the IT-safe average powers,
-    and with ``fair`` the slots moved to the GDs short of R_min (:func:`rmin_schedule`)."""
+    and ``fair``): the nearest-GD schedule, U's altitudes from :func:`climb_altitudes`, the IT-safe average powers
+    (J's interference at P within ``jammer_share`` Gamma, :func:`it_safe_powers`), and with ``fair`` the slots moved
+    to the GDs short of R_min (:func:`rmin_schedule`)."""
     s = scenario
-    decisions = _schedule_and_powers(s, u, j)  # the schedule is U's nearest GD horizontally: the same after the climb
+    # the schedule is U's nearest GD horizontally: the same after the climb
+    decisions = _schedule_and_powers(s, u, j, jammer_share)
     u = u.copy()
     u[:, 2] = climb_altitudes(s, u, j, decisions["schedule"], decisions["p_gd"])
     if fair:
-        schedule = rmin_schedule(s, u, j, decisions["schedule"])
-        p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
-        decisions = {"p_gd": p_gd, "p_j": p_j, "schedule": schedule}
+        schedule = rmin_schedule(s, u, j, decisions["schedule"], jammer_share)
+        decisions = {**_average_powers(s, j, schedule, jammer_share), "schedule": schedule}
     return Plan(u=u, j=j, **decisions)
 
 

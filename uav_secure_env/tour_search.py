@@ -17,16 +17,16 @@ searches over U's, flies J after E, and then spends the powers where they buy mo
 * **J** pursues E's estimate (:func:`jammer_chase_track`, as BCD's jammer does) where its budgets allow, else
   cruises;
 * each of U's tracks gets the climbing tour's altitudes, nearest-GD schedule, R_min repair and IT-safe average powers
-  (:func:`~uav_secure_env.policies.climbing_plan`, ``fair=True``), and the plans are ranked by the paper's metric
-  (:func:`~uav_secure_env.plan.score_plan`): feasible before infeasible, then by ASSE; among infeasible ones, the
-  least summed relative excess (the first candidate wins a tie). The fair tour's own plan is the first candidate,
-  so the search never ranks below it;
+  (:func:`~uav_secure_env.policies.climbing_plan`, ``fair=True``, J's share of Gamma :data:`SEARCH_JAMMER_SHARE`),
+  and the plans are ranked by the paper's metric (:func:`~uav_secure_env.plan.score_plan`): feasible before
+  infeasible, then by ASSE; among infeasible ones, the least summed relative excess (the first candidate wins a
+  tie). The fair tour's own plan is the first candidate, so the search never ranks below it;
 * the best plan's powers are then water-filled on its tracks and schedule
   (:func:`~uav_secure_env.power_fill.fill_powers`), each step kept only where the plan ranks better.
 
 ``evaluate.py tour-search`` plays it; ``EnvConfig(residual_to="tour-search")`` corrects it. On ``test-wide`` it is
-feasible on 159 of the 160 scenarios BCD solved, at 94.5 % of BCD (93.6-95.0 % in each K slice), and on the K = 4
-``test`` suite 64/64 at 94.5 % (``benchmarks/RESULTS.md``, "The searched tour").
+feasible on all 160 scenarios BCD solved, at 94.6 % of BCD (93.9-95.0 % in each K slice), and on the K = 4 ``test``
+suite 64/64 at 94.5 % (``benchmarks/RESULTS.md``, "The searched tour").
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ from .policies import axis_order, climbing_plan, cruise_track, tour_plan, tour_t
 from .scenario import Scenario
 
 __all__ = ["hover_value", "shortest_order", "tour_orders", "jammer_chase_track", "searched_tour_plan", "ROUTE_PULLS",
-           "CHASE_SPEEDS", "CHASE_CLEARANCE_M", "EXACT_ROUTE_MAX_GDS"]
+           "CHASE_SPEEDS", "CHASE_CLEARANCE_M", "SEARCH_JAMMER_SHARE", "EXACT_ROUTE_MAX_GDS"]
 
 #: Waypoint pulls tried in turn when a tour does not fit U's budget or V_xy (1 = over the GDs).
 ROUTE_PULLS = (1.0, 0.75, 0.5, 0.25)
@@ -53,6 +53,10 @@ ROUTE_PULLS = (1.0, 0.75, 0.5, 0.25)
 CHASE_SPEEDS = (1.0, 0.85, 0.7, 0.55, 0.4)
 #: J shadows E's estimate this far beyond D_min below it (m).
 CHASE_CLEARANCE_M = 1.0
+#: The share of Gamma J's interference at P may take in the candidates' IT-safe average powers (the fair tour's
+#: 0.5 leaves a GD next to P too little at low Gamma; J's water-filling then takes what the GDs leave). Chosen on
+#: ``val-wide`` among 0.5, 0.2 and 0.05 (94.20, 94.26, 94.21 % of BCD, all feasible).
+SEARCH_JAMMER_SHARE = 0.2
 #: Beyond this many GDs the shortest route is the nearest-neighbour one instead of the exact one.
 EXACT_ROUTE_MAX_GDS = 7
 
@@ -165,5 +169,5 @@ def searched_tour_plan(scenario: Scenario) -> Plan:
         if u is not None:
             tracks.append(u)
     plans = [tour_plan(s, climb=True, fair=True)]  # the fair tour itself: the search never ranks below it
-    plans += [climbing_plan(s, u, j, fair=True) for u in tracks]
+    plans += [climbing_plan(s, u, j, fair=True, jammer_share=SEARCH_JAMMER_SHARE) for u in tracks]
     return fill_powers(s, min(plans, key=lambda plan: rank(score_plan(s, plan))))

@@ -4,7 +4,7 @@ On each scenario of SUITE (default ``val-wide``) with a shipped BCD result, the 
 ``uav_secure_env.tour_search.searched_tour_plan``, scored by ``score_plan`` against BCD's ASSE:
 
 1. ``tour-fair``: the fair climbing tour (axis order, J cruising);
-2. ``+ orders``: the best over the searched orders and pulls, J cruising;
+2. ``+ orders``: the best over the searched orders and pulls, J cruising (J's share of Gamma ``SEARCH_JAMMER_SHARE``);
 3. ``+ J chase``: the same with J chasing E's estimate (``jammer_chase_track``) where it fits;
 4. ``+ filled powers``: the winner's powers water-filled (``power_fill.fill_powers``): ``tour-search`` itself.
 
@@ -28,7 +28,8 @@ from uav_secure_env import score_plan  # noqa: E402
 from uav_secure_env.policies import climbing_plan, cruise_track, tour_plan, tour_track  # noqa: E402
 from uav_secure_env.power_fill import fill_powers, rank  # noqa: E402
 from uav_secure_env.suites import load_suite  # noqa: E402
-from uav_secure_env.tour_search import ROUTE_PULLS, jammer_chase_track, searched_tour_plan, tour_orders  # noqa: E402
+from uav_secure_env.tour_search import (ROUTE_PULLS, SEARCH_JAMMER_SHARE, jammer_chase_track,  # noqa: E402
+                                        searched_tour_plan, tour_orders)
 
 STEPS = ("tour-fair", "+ orders", "+ J chase", "+ filled powers")
 
@@ -39,7 +40,8 @@ def best(s, j):
         u = next((t for t in (tour_track(s, order, pull) for pull in ROUTE_PULLS) if t is not None), None)
         if u is not None:
             tracks.append(u)
-    plans = [tour_plan(s, climb=True, fair=True)] + [climbing_plan(s, u, j, fair=True) for u in tracks]
+    plans = [tour_plan(s, climb=True, fair=True)] + [climbing_plan(s, u, j, fair=True, jammer_share=SEARCH_JAMMER_SHARE)
+                                                     for u in tracks]
     return min(plans, key=lambda p: rank(score_plan(s, p)))
 
 
