@@ -201,3 +201,26 @@ def test_at_the_lowest_gamma_a_smaller_jammer_share_lets_the_gd_next_to_p_meet_r
     u, j = tour_track(s), jammer_chase_track(s)
     assert u is not None and j is not None
     assert not score_plan(s, climbing_plan(s, u, j, fair=True, jammer_share=0.5)).feasible
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(0, 10_000))
+def test_every_tour_is_at_least_its_waypoint_route_less_a_half_shuttle_per_gd(seed):
+    """The premise of tour_track's early reject: a tour passes within half a shuttle (v* dt / 2) of each waypoint,
+    so its length is at least start -> waypoints -> end less twice that per GD."""
+    from uav_secure_env.policies import _grid_least_power_speed
+
+    s = WIDE.sample(PAPER, np.random.default_rng(seed))
+    half = 0.5 * _grid_least_power_speed(s, "u") * s.slot_s
+    start, end = (p[:2] for p in s.endpoints("u"))
+    for order in tour_orders(s).values():
+        for pull in (1.0, 0.5):
+            track = tour_track(s, order, pull)
+            if track is None:
+                continue
+            chord = end - start
+            gds = s.gd_xy[list(order)]
+            foot = start + np.clip((gds - start) @ chord / (chord @ chord), 0, 1)[:, None] * chord
+            route = np.vstack([start, foot + pull * (gds - foot), end])
+            bound = np.linalg.norm(np.diff(route, axis=0), axis=1).sum() - 2 * half * len(order)
+            assert np.linalg.norm(np.diff(track[:, :2], axis=0), axis=1).sum() >= bound - 1e-9

@@ -15,7 +15,7 @@ from .scenario import Rotor, Scenario, constant_speed_track
 
 __all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "climb_altitudes", "tour_track", "cruise_track",
            "axis_order", "plan_on_tracks", "climbing_plan", "nearest_gd_schedule", "it_safe_powers", "rmin_schedule",
-           "RMIN_MARGIN"]
+           "RMIN_MARGIN", "IT_MARGIN"]
 
 
 class PlanPolicy:
@@ -105,8 +105,12 @@ def nearest_gd_schedule(scenario: Scenario, u: np.ndarray) -> np.ndarray:
     return np.argmin(np.hypot(u[:, None, 0] - gd[None, :, 0], u[:, None, 1] - gd[None, :, 1]), axis=1)
 
 
+#: The heuristics keep the interference at P within (1 - this) Gamma: strictly feasible plans (:func:`it_safe_powers`).
+IT_MARGIN = 1e-6
+
+
 def it_safe_powers(scenario: Scenario, j: np.ndarray, schedule: np.ndarray, p_gd: float, p_j: float,
-                   jammer_share: float = 0.5, margin: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+                   jammer_share: float = 0.5, margin: float = IT_MARGIN) -> tuple[np.ndarray, np.ndarray]:
     """Powers ``p_gd``, ``p_j`` per slot, each reduced only where needed to keep the IT constraint.
 
     J's own interference at P is kept within ``jammer_share * Gamma``; the scheduled GD then gets
@@ -171,9 +175,12 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None, pull: f
     half = 0.5 * v_loiter * s.slot_s
     p_loiter = float(physics.propulsion_power_horizontal(v_loiter, **rotor))
     speed_limit, power_limit = s.v_xy_max_mps * (1 - 1e-9), s.u_hor_budget_w * (1 - 1e-6)
+    # every tour passes within `half` of each waypoint in turn, so it is at most 2 half K shorter than start ->
+    # waypoints -> end: where even that shorter length breaks V_xy on average, no loiter count fits (the check below)
     route = np.vstack([start[:2], gds, end[:2]])
-    if np.sqrt((np.diff(route, axis=0) ** 2).sum(axis=1)).sum() > n_int * s.slot_s * speed_limit * (1 + 1e-6):
-        return None  # every tour flies at least start -> GDs -> end: its mean speed would break V_xy (below)
+    shortest = np.sqrt((np.diff(route, axis=0) ** 2).sum(axis=1)).sum() - 2.0 * half * len(gds)
+    if shortest > n_int * s.slot_s * speed_limit * (1 + 1e-6):
+        return None
     z = constant_speed_track(start, end, s.n_slots)[:, 2]
     geometry: dict[tuple[int, ...], tuple] = {}  # the legs depend on the loiter counts only through their parities
     for loiter_total in range(n_int - len(gds) - 1, -1, -1):

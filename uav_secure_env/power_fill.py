@@ -26,6 +26,7 @@ import numpy as np
 
 from . import physics
 from .plan import Plan, score_plan
+from .policies import IT_MARGIN
 from .scenario import Scenario
 
 __all__ = ["fill_powers", "fill_one_power", "rank", "FILL_GRID", "FILL_ROUNDS"]
@@ -36,8 +37,6 @@ FILL_GRID = 64
 FILL_ROUNDS = ("gd", "j", "gd", "j")
 #: Bisection steps on the price (a relative precision of 2^-40 on its bracket).
 _BISECTION = 40
-#: IT is kept within (1 - this) Gamma, the heuristics' margin (:func:`~uav_secure_env.policies.it_safe_powers`).
-_IT_MARGIN = 1e-6
 
 
 def rank(score) -> tuple:
@@ -56,7 +55,7 @@ def fill_one_power(scenario: Scenario, plan: Plan, which: str) -> Plan:
     jam_gain = physics.jammer_interference_at_pu(1.0, np.hypot(plan.j[:, 0] - s.pu_xy[0], plan.j[:, 1] - s.pu_xy[1]),
                                                  plan.j[:, 2], **physics.channel_constants(s))
     gd_gain = s.gd_pu_mean_gain[np.maximum(plan.schedule, 0)]
-    room = s.gamma_w * (1.0 - _IT_MARGIN)
+    room = s.gamma_w * (1.0 - IT_MARGIN)
     steps = np.linspace(0.0, 1.0, FILL_GRID)[:, None]
     if which == "gd":
         cap = np.where(active, np.clip((room - plan.p_j * jam_gain) / gd_gain, 0.0, s.p_gd_max_w), 0.0)

@@ -41,7 +41,7 @@ from . import physics
 from .actions import project_horizontal_xy, project_vertical
 from .plan import Plan, score_plan
 from .power_fill import fill_powers, rank
-from .policies import axis_order, climbing_plan, cruise_track, tour_plan, tour_track
+from .policies import IT_MARGIN, axis_order, climbing_plan, cruise_track, tour_plan, tour_track
 from .scenario import Scenario
 
 __all__ = ["hover_value", "shortest_order", "tour_orders", "jammer_chase_track", "searched_tour_plan", "ROUTE_PULLS",
@@ -69,7 +69,7 @@ def hover_value(scenario: Scenario) -> np.ndarray:
     n, k = s.n_slots, s.n_gds
     u = np.zeros((k, n, 3))
     u[..., :2], u[..., 2] = s.gd_xy[:, None, :], s.h_min_m
-    p_gd = np.minimum(s.p_gd_avg_w, s.gamma_w * (1 - 1e-6) / s.gd_pu_mean_gain)[:, None] * np.ones((k, n))
+    p_gd = np.minimum(s.p_gd_avg_w, s.gamma_w * (1 - IT_MARGIN) / s.gd_pu_mean_gain)[:, None] * np.ones((k, n))
     schedule = np.repeat(np.arange(k)[:, None], n, axis=1)
     out = physics.slot_outcome(s, u, u, np.broadcast_to(s.e_track, (k, n, 3)), p_gd, np.zeros((k, n)), schedule)
     return out.sse.mean(axis=1)
