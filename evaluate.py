@@ -10,8 +10,8 @@ A POLICY is a saved agent folder (from ``train.py``, an ensemble folder with ``e
 ``tour-search`` (the loitering GD tours, no solver; ``tour-search`` the best of several, J chasing E, water-filled
 powers), ``random``, or any baseline registered since (``uav_secure_env.baselines``). ``--policy MODULE:NAME`` (or
 ``FILE.py:NAME``) grades your own policy: NAME is a callable from an observation to an action, an object with SB3's
-``predict``, or a function with no arguments that
-returns one (see ``uav_secure_env.benchmark``; importing the module runs it). An agent folder is read from its
+``predict``, or a function with no arguments that returns one (see ``uav_secure_env.benchmark``; importing the module
+runs it). An agent folder is read from its
 weights-only files (``policy.safetensors`` + JSON), never unpickled; a folder with only SB3's ``model.zip`` needs
 ``--trust-pickle`` (loading it runs any code it holds) or a one-off ``python -m agents.weights FOLDER
 --trust-pickle``. With no POLICY it evaluates every shipped agent folder under ``models/`` (ensembles included)

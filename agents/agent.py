@@ -423,10 +423,10 @@ class TrainedAgent:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         padding = self._padding(np.shape(observation)[-1])
         if padding is not None:  # a smaller K's observation, as the padded environment shows it (padded_env)
+            from uav_secure_env.transition import pad_placed
+
             padded_size, into, own = padding
-            obs = np.asarray(observation, dtype=np.float32)
-            padded = np.zeros((*obs.shape[:-1], padded_size), dtype=np.float32)
-            padded[..., into] = obs
+            padded = pad_placed(np.asarray(observation, dtype=np.float32), into, padded_size)
             action, state = self._predict(padded, state, episode_start, deterministic)
             return action[..., own], state
         return self._predict(observation, state, episode_start, deterministic)

@@ -53,12 +53,12 @@ class PolicySpec:
     folder: Path | None = None
     n_gds: int | None = None  # the K an agent was trained for (None: any scenario)
     k_max: int | None = None  # an agent padded to k_max GDs plays any K up to it (agents.gd_set)
+    description: str = ""  # what the policy is (and for an agent, what it was trained on)
+    settings: dict[str, Any] | None = None  # an agent's settings (its settings.json; an ensemble's, summed steps)
 
     def plays(self, n_gds: int) -> bool:
         """Whether the policy plays scenarios of ``n_gds`` GDs (:func:`agents.agent.plays_k`)."""
         return plays_k(n_gds, self.n_gds, self.k_max)
-    description: str = ""  # what the policy is (and for an agent, what it was trained on)
-    settings: dict[str, Any] | None = None  # an agent's settings (its settings.json; an ensemble's, summed steps)
 
 
 #: the prefix that names a policy where a folder of the same name exists (``named:bcd`` beside ``./bcd``)

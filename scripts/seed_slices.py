@@ -3,9 +3,8 @@
 Run: ``python scripts/seed_slices.py REPORT [--suite test-wide] [--policies NAME ...] [--by k gamma]``
 
 ``REPORT`` is an ``evaluate.py`` report folder of the seeds on one suite (``python evaluate.py
-RUN/ppo-general-seed0/best
-RUN/ppo-general-seed1/best ... --suite test-wide --out REPORT``: its ``metrics.json``); ``--policies`` names the seeds'
-policies in it (default: every policy but ``bcd``). Scenarios BCD has no plan for are left out. For each slice (and
+RUN/ppo-general-seed0/best RUN/ppo-general-seed1/best ... --suite test-wide --out REPORT``: its ``metrics.json``);
+``--policies`` names the seeds' policies in it (default: every policy but ``bcd``). Scenarios BCD has no plan for are left out. For each slice (and
 for the whole suite): per seed the grade table's row (feasible, mean and worst % of BCD over its feasible plans), and
 over the seeds the mean, min and max of the seeds' scores (0 for an infeasible plan) and the IQM of the (seed,
 scenario) scores with its stratified bootstrap 95 % interval (:func:`agents.grade_table.over_seeds`). Then, by K, each

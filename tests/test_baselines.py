@@ -54,7 +54,8 @@ def test_a_registered_toy_is_known_everywhere(toy, small, capsys):
 
 
 def test_unknown_and_bad_registrations_are_errors(toy):
-    with pytest.raises(ValueError, match="residual_to: must be one of \\['none', 'tour', 'tour-climb', 'tour-fair', 'tour-search', 'toy-tour'\\]"):
+    bases = "\\['none', 'tour', 'tour-climb', 'tour-fair', 'tour-search', 'toy-tour'\\]"
+    with pytest.raises(ValueError, match="residual_to: must be one of " + bases):
         EnvConfig(residual_to="nothing")
     with pytest.raises(ValueError, match="already registered"):
         baselines.register("tour", "again", plan=toy)

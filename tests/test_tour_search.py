@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer, baselines, score_plan
-from uav_secure_env.policies import cruise_track, tour_plan, tour_track
+from uav_secure_env.policies import axis_order, cruise_track, tour_plan, tour_track
 from uav_secure_env.power_fill import rank as _rank
 from uav_secure_env.plan import propulsion_profile
 from uav_secure_env.tour_search import hover_value, jammer_chase_track, searched_tour_plan, shortest_order, tour_orders
@@ -59,7 +59,7 @@ def test_beyond_the_exact_limit_the_route_is_the_nearest_neighbours():
 def test_tour_orders_cover_every_count_of_the_strongest_gds_once():
     s = PAPER
     named = tour_orders(s)
-    assert named["axis"] == tour_plan.__globals__["axis_order"](s)
+    assert named["axis"] == axis_order(s)
     assert len(set(named.values())) == len(named)
     rank = np.argsort(-hover_value(s), kind="stable")
     for name, order in named.items():

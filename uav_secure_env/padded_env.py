@@ -47,10 +47,7 @@ class PadGDs(gym.Wrapper):
 
     def pad(self, observation: np.ndarray) -> np.ndarray:
         """:func:`~uav_secure_env.transition.pad_observation` of ``observation``."""
-        obs = np.asarray(observation)
-        out = np.zeros((*obs.shape[:-1], self.observation_space.shape[0]), dtype=obs.dtype)
-        out[..., self._index] = obs
-        return out
+        return transition.pad_placed(observation, self._index, self.observation_space.shape[0])
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)

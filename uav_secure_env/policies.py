@@ -14,8 +14,8 @@ from .plan import Plan
 from .scenario import Rotor, Scenario, constant_speed_track
 
 __all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "climb_altitudes", "tour_track", "cruise_track",
-           "axis_order", "plan_on_tracks", "climbing_plan", "nearest_gd_schedule", "it_safe_powers", "rmin_schedule",
-           "RMIN_MARGIN", "IT_MARGIN"]
+           "axis_order", "toward_chord", "plan_on_tracks", "climbing_plan", "nearest_gd_schedule", "it_safe_powers",
+           "rmin_schedule", "RMIN_MARGIN", "IT_MARGIN"]
 
 
 class PlanPolicy:
@@ -166,10 +166,7 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None, pull: f
     n_int = s.n_slots - 1
     gds = s.gd_xy[list(axis_order(s) if order is None else order)]
     if pull != 1.0:
-        chord = end[:2] - start[:2]
-        along = np.clip((gds - start[:2]) @ chord / max(float(chord @ chord), 1e-12), 0.0, 1.0)
-        foot = start[:2] + along[:, None] * chord
-        gds = foot + pull * (gds - foot)
+        gds = toward_chord(gds, start[:2], end[:2], pull)
     rotor = s.rotor("u")
     v_loiter = _grid_least_power_speed(s, "u")
     half = 0.5 * v_loiter * s.slot_s
@@ -225,6 +222,15 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None, pull: f
         if speed.max() <= speed_limit and power <= power_limit:
             return np.column_stack([xy, z])
     return None
+
+
+def toward_chord(points: np.ndarray, start: np.ndarray, end: np.ndarray, pull: float) -> np.ndarray:
+    """``[M, 2]`` ``points`` each moved to the share ``pull`` of the way from its foot on the segment ``start``-``end``
+    (its nearest point there) to itself: a tour's pulled waypoints (:func:`tour_track`), a pulled chase's goals."""
+    chord = end - start
+    along = np.clip((points - start) @ chord / max(float(chord @ chord), 1e-12), 0.0, 1.0)
+    foot = start + along[:, None] * chord
+    return foot + pull * (points - foot)
 
 
 def _tour_legs(start: np.ndarray, end: np.ndarray, gds: np.ndarray, half: float, parity: tuple[int, ...]):

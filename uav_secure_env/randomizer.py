@@ -91,9 +91,9 @@ class ScenarioRandomizer:
     (-200, 0) to (200, 0) m in 39 s; its 175 W average horizontal budget buys a path of about 770 m
     at the budget's constant speed (J's 130 W about 500 m, so J can barely leave its line). GDs
     spread over the whole 400 m x 400 m square (the randomiser's earlier default) put many layouts
-    out of reach (4 of 6 draws had no feasible start). Within this rectangle BCD found a feasible plan for 200 of 200 draws
-    (``benchmarks/distribution_bench.py``), while the layouts still differ in every GD's side of U's
-    path, their order along it, P's GD and E's crossing.
+    out of reach (4 of 6 draws had no feasible start). Within this rectangle BCD found a feasible
+    plan for 200 of 200 draws (``benchmarks/distribution_bench.py``), while the layouts still
+    differ in every GD's side of U's path, their order along it, P's GD and E's crossing.
 
     **The wide distribution** (:meth:`wide`, issue #24) also draws what the paper sweeps, each range a field
     below (``None``, the default, keeps the base's value and draws nothing, so the default distribution's

@@ -41,11 +41,11 @@ from . import physics
 from .actions import project_horizontal_xy, project_vertical
 from .plan import Plan, score_plan
 from .power_fill import fill_powers, rank
-from .policies import IT_MARGIN, axis_order, climbing_plan, cruise_track, tour_plan, tour_track
+from .policies import IT_MARGIN, axis_order, climbing_plan, cruise_track, toward_chord, tour_plan, tour_track
 from .scenario import Scenario
 
-__all__ = ["hover_value", "shortest_order", "tour_orders", "jammer_chase_track", "searched_tour_plan", "ROUTE_PULLS",
-           "CHASE_SPEEDS", "CHASE_CLEARANCE_M", "SEARCH_JAMMER_SHARE", "EXACT_ROUTE_MAX_GDS"]
+__all__ = ["hover_value", "shortest_order", "tour_orders", "jammer_chase_track", "searched_tour_plan", "best_tour",
+           "ROUTE_PULLS", "CHASE_SPEEDS", "CHASE_CLEARANCE_M", "SEARCH_JAMMER_SHARE", "EXACT_ROUTE_MAX_GDS"]
 
 #: Waypoint pulls tried in turn when a tour does not fit U's budget or V_xy (1 = over the GDs).
 ROUTE_PULLS = (1.0, 0.75, 0.5, 0.25)
@@ -122,9 +122,8 @@ def jammer_chase_track(scenario: Scenario) -> np.ndarray | None:
     D_min and :data:`CHASE_CLEARANCE_M` (within the altitude band and V_z, the end altitude kept reachable,
     :func:`~uav_secure_env.actions.project_vertical`), with ``v`` the fastest of :data:`CHASE_SPEEDS` times V_xy
     whose horizontal and vertical budgets (p01d, p01e) hold, for the first pull of :data:`ROUTE_PULLS` that has one;
-    None where none does. BCD's jammer does the same
-    (it shadows E's estimate from just outside D_min, then leaves for its end point), which jams E hardest at
-    the least interference at P."""
+    None where none does. BCD's jammer does the same (it shadows E's estimate from just outside D_min, then leaves
+    for its end point), which jams E hardest at the least interference at P."""
     s = scenario
     n, dt = s.n_slots, s.slot_s
     e = s.e_track
@@ -140,11 +139,8 @@ def jammer_chase_track(scenario: Scenario) -> np.ndarray | None:
     ver = physics.propulsion_power_vertical(np.diff(z) / dt, weight=s.weight("j")).mean()
     if ver > ver_budget * (1 - 1e-6):
         return None
-    chord = end[:2] - start[:2]
-    foot = start[:2] + np.clip((e[:, :2] - start[:2]) @ chord / max(float(chord @ chord), 1e-12), 0.0, 1.0)[:, None] \
-        * chord
     for pull, share in itertools.product(ROUTE_PULLS, CHASE_SPEEDS):
-        goal = foot + pull * (e[:, :2] - foot)
+        goal = toward_chord(e[:, :2], start[:2], end[:2], pull)
         step = share * s.v_xy_max_mps * dt
         xy = np.empty((n, 2))
         xy[0] = start[:2]
@@ -159,10 +155,17 @@ def jammer_chase_track(scenario: Scenario) -> np.ndarray | None:
 
 
 def searched_tour_plan(scenario: Scenario) -> Plan:
-    """The best climbing, fair tour over :func:`tour_orders` and :data:`ROUTE_PULLS` (see the module docstring)."""
+    """The best climbing, fair tour over :func:`tour_orders` and :data:`ROUTE_PULLS`, J chasing E where it can, its
+    powers water-filled (see the module docstring)."""
+    chase = jammer_chase_track(scenario)
+    return fill_powers(scenario, best_tour(scenario, cruise_track(scenario, "j") if chase is None else chase))
+
+
+def best_tour(scenario: Scenario, j: np.ndarray) -> Plan:
+    """The best-ranked of the fair tour's own plan and the climbing, fair plans of U's candidate tracks (the cruise
+    and :func:`tour_orders`' tours, each at the first of :data:`ROUTE_PULLS` that fits) with J on ``j``: the search
+    before its powers are filled."""
     s = scenario
-    chase = jammer_chase_track(s)
-    j = cruise_track(s, "j") if chase is None else chase
     tracks = [cruise_track(s, "u")]
     for order in tour_orders(s).values():
         u = next((t for t in (tour_track(s, order, pull) for pull in ROUTE_PULLS) if t is not None), None)
@@ -170,4 +173,4 @@ def searched_tour_plan(scenario: Scenario) -> Plan:
             tracks.append(u)
     plans = [tour_plan(s, climb=True, fair=True)]  # the fair tour itself: the search never ranks below it
     plans += [climbing_plan(s, u, j, fair=True, jammer_share=SEARCH_JAMMER_SHARE) for u in tracks]
-    return fill_powers(s, min(plans, key=lambda plan: rank(score_plan(s, plan))))
+    return min(plans, key=lambda plan: rank(score_plan(s, plan)))

@@ -27,8 +27,8 @@ from .env import observation_layout
 from .scenario import Scenario
 from .xp import any_true, namespace, row_sum, traced
 
-__all__ = ["EnvParams", "EnvState", "StepValues", "initial_state", "observe", "pad_action", "pad_index", "pad_observation",
-           "reset_rows", "scenario_params", "step", "unpad_action", "unpad_observation"]
+__all__ = ["EnvParams", "EnvState", "StepValues", "initial_state", "observe", "pad_action", "pad_index", "pad_placed",
+           "pad_observation", "reset_rows", "scenario_params", "step", "unpad_action", "unpad_observation"]
 
 
 @dataclass(frozen=True)
@@ -154,14 +154,20 @@ def pad_index(k: int, k_max: int, residual: bool = False, scenario: bool = False
                            for name, where in own.items()])
 
 
+def pad_placed(observation, index: np.ndarray, size: int) -> np.ndarray:
+    """``observation``'s entries (``[..., D(K)]``) at ``index`` (:func:`pad_index`) of zeros ``[..., size]``, in its
+    dtype: :func:`pad_observation` with the index made beforehand (a wrapper or an agent pads at every step)."""
+    obs = np.asarray(observation)
+    out = np.zeros((*obs.shape[:-1], size), dtype=obs.dtype)
+    out[..., index] = obs
+    return out
+
+
 def pad_observation(observation, k: int, k_max: int, residual: bool = False, scenario: bool = False):
     """An environment of K GDs' observation (``[..., D(K)]``) as the padded environment's (``[..., D(k_max)]``) shows
     the same state: the padded GDs' entries zeros (:func:`observe`), the inverse of :func:`unpad_observation`."""
-    obs = np.asarray(observation)
     size = max(s.stop for s in observation_layout(k_max, residual, scenario).values())
-    out = np.zeros((*obs.shape[:-1], size), dtype=obs.dtype)
-    out[..., pad_index(k, k_max, residual, scenario)] = obs
-    return out
+    return pad_placed(observation, pad_index(k, k_max, residual, scenario), size)
 
 
 def unpad_action(action, k: int, k_max: int):

@@ -2,7 +2,8 @@
 
 For each scenario: the fair tour's plan; the same tracks with BCD's power and schedule blocks (P2.2b, P2.1)
 iterated from it (only where the tour is feasible); BCD's tracks with the heuristic's schedule and powers
-(nearest GD, IT-safe P_ave, then rmin_schedule); BCD. Prints % of BCD per scenario and the means.
+(nearest GD, IT-safe P_ave, then rmin_schedule); BCD. Prints per scenario its id, K, Gamma (dB) and the three % of
+BCD (None: infeasible), then the means.
 """
 import dataclasses
 import json
@@ -22,7 +23,7 @@ for e in suite.entries:
     bcd = json.loads(suite.bcd_result_path(e.id).read_text())
     if "plan" not in bcd:
         continue
-    bplan = Plan.from_dict(bcd["plan"]) if hasattr(Plan, "from_dict") else None
+    bplan = Plan.from_dict(bcd["plan"])
     ref = bcd["asse"]
     tour = tour_plan(s, climb=True, fair=True)
     st = score_plan(s, tour)
@@ -35,7 +36,7 @@ for e in suite.entries:
                 sub.set_point(plan)
                 try:
                     solve_problem("sub", sub.problem)
-                except Exception as exc:
+                except Exception:  # a subproblem no solver answered: that block is skipped this round
                     continue
                 if sub is ps:
                     p_gd, p_j = sub.powers()
@@ -47,16 +48,13 @@ for e in suite.entries:
                 if sc.feasible and sc.asse >= best:
                     plan, best = cand, sc.asse
         opt = best
-    heur = None
-    if bplan is not None:
-        sched = nearest_gd_schedule(s, bplan.u)
-        pg, pj = it_safe_powers(s, bplan.j, sched, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
-        sched = rmin_schedule(s, bplan.u, bplan.j, sched)
-        pg, pj = it_safe_powers(s, bplan.j, sched, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
-        sh = score_plan(s, Plan(u=bplan.u, j=bplan.j, p_gd=pg, p_j=pj, schedule=sched))
-        heur = sh.asse if sh.feasible else None
+    sched = rmin_schedule(s, bplan.u, bplan.j, nearest_gd_schedule(s, bplan.u))
+    pg, pj = it_safe_powers(s, bplan.j, sched, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w))
+    sh = score_plan(s, Plan(u=bplan.u, j=bplan.j, p_gd=pg, p_j=pj, schedule=sched))
+    heur = sh.asse if sh.feasible else None
     r = lambda x: None if x is None else 100 * x / ref
-    rows.append((e.id, s.n_gds, round(10 * np.log10(s.gamma_w) + 30, 1), r(st.asse) if st.feasible else None, r(opt), r(heur)))
+    gamma_db = round(10 * np.log10(s.gamma_w), 1)
+    rows.append((e.id, s.n_gds, gamma_db, r(st.asse) if st.feasible else None, r(opt), r(heur)))
     print(*rows[-1], flush=True)
 for i, name in ((3, "tour-fair"), (4, "tour-fair + P2.2b/P2.1"), (5, "BCD tracks + heuristic powers")):
     v = [x[i] for x in rows if x[i] is not None]

@@ -25,24 +25,12 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from uav_secure_env import score_plan  # noqa: E402
-from uav_secure_env.policies import climbing_plan, cruise_track, tour_plan, tour_track  # noqa: E402
-from uav_secure_env.power_fill import fill_powers, rank  # noqa: E402
+from uav_secure_env.policies import cruise_track, tour_plan  # noqa: E402
+from uav_secure_env.power_fill import fill_powers  # noqa: E402
 from uav_secure_env.suites import load_suite  # noqa: E402
-from uav_secure_env.tour_search import (ROUTE_PULLS, SEARCH_JAMMER_SHARE, jammer_chase_track,  # noqa: E402
-                                        searched_tour_plan, tour_orders)
+from uav_secure_env.tour_search import best_tour, jammer_chase_track, searched_tour_plan  # noqa: E402
 
 STEPS = ("tour-fair", "+ orders", "+ J chase", "+ filled powers")
-
-
-def best(s, j):
-    tracks = [cruise_track(s, "u")]
-    for order in tour_orders(s).values():
-        u = next((t for t in (tour_track(s, order, pull) for pull in ROUTE_PULLS) if t is not None), None)
-        if u is not None:
-            tracks.append(u)
-    plans = [tour_plan(s, climb=True, fair=True)] + [climbing_plan(s, u, j, fair=True, jammer_share=SEARCH_JAMMER_SHARE)
-                                                     for u in tracks]
-    return min(plans, key=lambda p: rank(score_plan(s, p)))
 
 
 def main() -> None:
@@ -54,8 +42,8 @@ def main() -> None:
         if not result.get("feasible"):
             continue
         chase = jammer_chase_track(s)
-        cruise = best(s, cruise_track(s, "j"))
-        chased = cruise if chase is None else best(s, chase)
+        cruise = best_tour(s, cruise_track(s, "j"))
+        chased = cruise if chase is None else best_tour(s, chase)
         plans = [tour_plan(s, climb=True, fair=True), cruise, chased, fill_powers(s, chased)]
         start = time.perf_counter()
         searched = searched_tour_plan(s)
