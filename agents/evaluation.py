@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 
 import uav_secure_env  # noqa: F401
-from uav_secure_env import Plan, PlanScore, Scenario, score_plan
+from uav_secure_env import Plan, PlanScore, Scenario, core, score_plan
 
 __all__ = ["bcd_references", "left_out_line", "Episode", "SuiteGrade", "grade_on_suite", "play"]
 
@@ -34,7 +34,7 @@ def play(policy, scenario: Scenario, seed: int = 0) -> Episode:
     ``decision_s`` is the total time spent in ``predict``, after an untimed ``warm_up(obs)`` call where the
     policy has one (a trained agent's one-off set-up is not a decision), plus, for a policy whose environment
     corrects a residual base (``env_config.residual_to``), the time to build that base's plan, which the environment
-    does at its reset on the policy's behalf (timed here on its own, the same call).
+    does at its reset on the policy's behalf (the time its first build took in this process).
     """
     config = getattr(policy, "env_config", None)
     env = gym.make("DualUAVSecure-v0", scenario=scenario, config=config)
@@ -57,14 +57,9 @@ def play(policy, scenario: Scenario, seed: int = 0) -> Episode:
 
 
 def _base_plan_s(scenario: Scenario, config) -> float:
-    """Seconds to build the plan of ``config.residual_to``'s base on ``scenario`` (0 without a residual base)."""
-    if config is None or config.residual_to == "none":
-        return 0.0
-    from uav_secure_env import baselines
-
-    start = time.perf_counter()
-    baselines.get(config.residual_to).plan(scenario)
-    return time.perf_counter() - start
+    """Seconds to build the plan of ``config.residual_to``'s base on ``scenario`` (0 without a residual base), as the
+    environment's reset first built it in this process (:func:`uav_secure_env.core.residual_base_seconds`)."""
+    return 0.0 if config is None else core.residual_base_seconds(scenario, config)
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,11 @@ def _devices_for(n_seeds: int, devices: list) -> list:
     return devices[:max(d for d in range(1, min(n_seeds, len(devices)) + 1) if n_seeds % d == 0)]
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity where the OS tells it, else the machine's count)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def spread_over_cores(n_seeds: int) -> None:
     """Before JAX's first computation: as many CPU devices as cores that share ``n_seeds`` evenly, so that
     :func:`train` runs a ``vmap`` of seeds on every core (XLA runs one CPU device's program on one thread; measured
@@ -54,8 +59,7 @@ def spread_over_cores(n_seeds: int) -> None:
     already computed something in this process), it leaves one device; an accelerator's devices are not affected."""
     import jax
 
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    devices = len(_devices_for(n_seeds, list(range(cores))))
+    devices = len(_devices_for(n_seeds, list(range(usable_cores()))))
     if devices > 1:
         with contextlib.suppress(RuntimeError):  # the backend has started: one CPU device
             jax.config.update("jax_num_cpu_devices", devices)

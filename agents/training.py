@@ -70,6 +70,9 @@ class Args:
     jax_bank: int = 4096
     """with --backend jax --randomize: scenarios drawn once from the randomizer (seeded by --seed), which resets draw
     from inside the compiled training"""
+    jax_bank_jobs: int | None = None
+    """processes that build the bank's rows (a residual base's plan each; the same rows whatever the count); None:
+    one per usable core"""
     total_timesteps: int | None = None
     """environment steps to train for, all environments together (None: 2,000,000 for PPO, 300,000 for SAC)"""
     seed: int = 0
@@ -275,6 +278,10 @@ def resolve(args: Args, given: Iterable[str] | None = None) -> Args:
         args.n_envs = config_for(args.algo).default_n_envs
     if args.backend == "jax" and args.algo != "ppo":
         raise ValueError(f"--backend jax: trains PPO only (--algo ppo), got --algo {args.algo}")
+    if args.jax_bank_jobs is not None and (isinstance(args.jax_bank_jobs, bool) or not isinstance(
+            args.jax_bank_jobs, int) or args.jax_bank_jobs < 1):
+        raise ValueError(f"--jax-bank-jobs: must be an integer >= 1 (or left out: one per core), got "
+                         f"{args.jax_bank_jobs!r}")
     for name in ("total_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads", "seed", "jax_bank"):
         value, low = getattr(args, name), 0 if name == "seed" else 1
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
@@ -731,14 +738,15 @@ def _report_of(run_dir: Path, scenario: Scenario, args: Args, train_s: float, di
 def _train_jax(args: Args, scenario: Scenario, runs: dict, randomizer) -> tuple[int, int, float, bool]:
     """Train ``runs`` (seed: (run folder, grading callback, settings)) with the JAX backend (agents/jax_run.py) in
     one process; ``(steps, first step, training seconds, interrupted)``. Signals end it after the chunk running."""
-    from .jax_run import STATE_FILE, JaxRun, spread_over_cores, train as train_jax
+    from .jax_run import STATE_FILE, JaxRun, spread_over_cores, train as train_jax, usable_cores
 
     spread_over_cores(len(runs))  # before the first JAX computation (importing jax_env makes its constants)
     from uav_secure_env.jax_env import DualUAVSecureJaxEnv  # (the jax extra: its ImportError names it)
 
     env = DualUAVSecureJaxEnv(scenario, config=args.env, randomizer=randomizer,
                               k_max=wide_k_max() if args.wide else None)
-    params = env.params_of(scenario) if randomizer is None else env.bank(randomizer, args.jax_bank, seed=args.seed)
+    params = env.params_of(scenario) if randomizer is None else env.bank(
+        randomizer, args.jax_bank, seed=args.seed, jobs=args.jax_bank_jobs or usable_cores())
     resume_from = None
     if args.resume:
         resume_from, _ = _resume_source(args.resume)

@@ -166,6 +166,22 @@ def test_bad_arguments_name_the_field():
         env.params_of(PAPER.replace(gd_xy_m=PAPER.gd_xy_m + ((0.0, 120.0),)))
     with pytest.raises(ValueError, match="size: must be an integer >= 1"):
         env.bank(ScenarioRandomizer(), size=0, seed=0)
+    with pytest.raises(ValueError, match="jobs: must be an integer >= 1"):
+        env.bank(ScenarioRandomizer(), size=4, seed=0, jobs=0)
+
+
+def test_a_bank_built_by_two_processes_is_the_one_built_here():
+    """The wide bank's rows, each with its searched tour's plan (``residual_to="tour-search"``), built by two
+    spawned processes: every leaf equal to the rows built in this process (the same code on the same machine)."""
+    import jax
+
+    config = EnvConfig(residual_to="tour-search", gd_order="x", observe_scenario=True)
+    env = DualUAVSecureJaxEnv(config=config, randomizer=ScenarioRandomizer.wide(), k_max=8)
+    here, there = (env.bank(ScenarioRandomizer.wide(), size=6, seed=3, jobs=jobs) for jobs in (1, 2))
+    leaves_here, leaves_there = jax.tree.leaves(here), jax.tree.leaves(there)
+    assert len(leaves_here) == len(leaves_there)
+    for a, b in zip(leaves_here, leaves_there):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 @pytest.mark.parametrize("formula", ["power", "row_sum"])

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import uav_secure_env  # noqa: F401
-from uav_secure_env import Scenario, ScenarioError, ScenarioRandomizer, observation_layout, physics, policies, score_plan
+from uav_secure_env import (EnvConfig, Scenario, ScenarioError, ScenarioRandomizer, observation_layout, physics, policies,
+                            score_plan)
 from uav_secure_env.scenario import constant_speed_track
 from uav_secure_env.policies import tour_plan
 
@@ -153,3 +154,20 @@ def test_tour_track_is_the_straightforward_search_bit_for_bit():
         fast, reference = policies.tour_track(s), _reference_tour_track(s)
         assert (fast is None) == (reference is None)
         assert fast is None or np.array_equal(fast, reference)
+
+
+def test_a_residual_base_is_built_once_per_scenario_base_and_order():
+    """``core.residual_base`` keeps what it built: the same object again (its arrays read-only, so no caller can
+    change another's base), another for another GD order or scenario, and its build time kept with it."""
+    from uav_secure_env import core
+
+    s = Scenario.paper_default().replace(gamma_db=-101.5)  # a scenario no other test builds first
+    config = EnvConfig(residual_to="tour-climb")
+    first = core.residual_base(s, config)
+    assert core.residual_base(s, config) is first
+    assert core.residual_base_seconds(s, config) > 0.0
+    for a in (first.u, first.j, first.fixed):
+        assert not a.flags.writeable
+    assert core.residual_base(s, EnvConfig(residual_to="tour-climb", gd_order="x")) is not first
+    assert core.residual_base(s.replace(gamma_db=-101.0), config) is not first
+    assert core.residual_base(s, EnvConfig()) is None and core.residual_base_seconds(s, EnvConfig()) == 0.0

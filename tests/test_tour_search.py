@@ -1,7 +1,7 @@
 """The searched tour (``tour_search.searched_tour_plan``, ``evaluate.py tour-search``): routes, pulls and ranking.
 
-The shortest route against brute force, the pulled waypoints by hand, the ranking key, and the search never ranked
-below the fair tour it extends, over the wide distribution.
+The shortest route against brute force, the pulled waypoints and the GDs served in passing by hand, J's leads, the
+SE schedule, the ranking key, and the search never ranked below the fair tour it extends, over the wide distribution.
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer, baselines, s
 from uav_secure_env.policies import axis_order, cruise_track, tour_plan, tour_track
 from uav_secure_env.power_fill import rank as _rank
 from uav_secure_env.plan import propulsion_profile
-from uav_secure_env.tour_search import hover_value, jammer_chase_track, searched_tour_plan, shortest_order, tour_orders
+from uav_secure_env.tour_search import (CHASE_LEADS, chase_speeds, hover_value, jammer_chase_tracks, ranked_tours,
+                                       searched_tour_plan, shortest_order, tour_orders)
 
 PAPER = Scenario.paper_default()
 WIDE = ScenarioRandomizer.wide()
@@ -87,6 +88,58 @@ def test_a_pulled_tour_passes_between_the_chord_and_the_gds():
     np.testing.assert_array_equal(half[[0, -1]], full[[0, -1]])
 
 
+def test_gds_served_in_passing_get_no_loiter_and_a_waypoint_on_the_chord():
+    """The paper's layout, D1 and D4 served in passing with their waypoints on the start-end segment
+    (``passing_pull`` 0): U passes within half a shuttle of each GD's foot there, spends its loiters at D2 and D3
+    (more slots within 10 m of them than the plain tour), and the tour stays within U's budget."""
+    s = PAPER
+    order = axis_order(s)
+    plain, passing = tour_track(s, order), tour_track(s, order, passing=(0, 3), passing_pull=0.0)
+    assert plain is not None and passing is not None
+    start, end = (p[:2] for p in s.endpoints("u"))
+    chord = end - start
+    for k in (0, 3):
+        foot = start + np.clip((s.gd_xy[k] - start) @ chord / (chord @ chord), 0, 1) * chord
+        assert np.hypot(*(passing[:, :2] - foot).T).min() <= 0.5 * 10.3 * s.slot_s + 1e-6
+    for k in (1, 2):
+        near = [int((np.hypot(*(t[:, :2] - s.gd_xy[k]).T) < 10.0).sum()) for t in (plain, passing)]
+        assert near[1] > near[0]
+    assert propulsion_profile(s, passing, "u")[0].mean() <= s.u_hor_budget_w
+    with pytest.raises(ValueError, match="passing"):
+        tour_track(s, order, passing=order)
+
+
+def test_the_se_schedule_serves_the_gd_worth_most_not_the_nearest():
+    """U hovering halfway between D1, next to P (its power capped by IT at Gamma = -115 dB), and D2: the SE
+    schedule gives the slots to D2, the nearest-GD one to whichever is nearer; with R_min 0 nothing is repaired, and
+    each slot's GD has the row's largest SE (by hand from ``slot_outcome``)."""
+    from uav_secure_env import physics
+    from uav_secure_env.policies import it_safe_powers, nearest_gd_schedule, rate_schedule
+
+    s = PAPER.replace(gamma_db=-115.0, r_min_bps_hz=0.0)
+    mid = 0.5 * (s.gd_xy[0] + s.gd_xy[1]) + np.array([-1.0, 1.0])  # a metre nearer D1
+    u = np.tile([*mid, s.h_min_m], (s.n_slots, 1))
+    j = cruise_track(s, "j")
+    schedule = rate_schedule(s, u, j, 0.2)
+    assert np.all(nearest_gd_schedule(s, u) == 0) and np.all(schedule == 1)
+    for g in range(s.n_gds):
+        every = np.full(s.n_slots, g)
+        p_gd, p_j = it_safe_powers(s, j, every, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w), 0.2)
+        sse = physics.slot_outcome(s, u, j, s.e_track, p_gd, p_j, every).sse
+        assert np.all(sse <= physics.slot_outcome(s, u, j, s.e_track, *it_safe_powers(
+            s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w), 0.2), schedule).sse + 1e-12)
+
+
+def test_the_ranked_candidates_start_with_the_best():
+    """``ranked_tours`` is sorted by the ranking key and holds the fair tour's own plan."""
+    s = PAPER
+    plans = ranked_tours(s, jammer_chase_tracks(s) + [cruise_track(s, "j")])
+    keys = [_rank(score_plan(s, p)) for p in plans]
+    assert keys == sorted(keys)
+    fair = tour_plan(s, climb=True, fair=True)
+    assert any(np.array_equal(p.u, fair.u) and np.array_equal(p.j, fair.j) for p in plans)
+
+
 def test_a_route_longer_than_the_mission_can_fly_has_no_tour():
     """T = 20 s: 19 intervals at V_xy = 25 m/s cover 475 m, the 400 m from start to end but not the 601 m tour."""
     s = PAPER.replace(duration_s=20.0, u_hor_budget_w=400.0, j_hor_budget_w=400.0)
@@ -146,8 +199,9 @@ def test_the_jammer_chases_e_within_its_limits():
     """With 30 W of J's horizontal budget to spare (the paper's 130 W leave 4) J reaches E's estimated track and
     stays below it beyond D_min; its track keeps V_xy, V_z, the band, its endpoints and both of its budgets."""
     s = PAPER.replace(j_hor_budget_w=160.0)
-    j = jammer_chase_track(s)
-    assert j is not None
+    chases = jammer_chase_tracks(s)
+    assert len(chases) == len(CHASE_LEADS)
+    j = chases[CHASE_LEADS.index(0)]  # the pursuit of E's estimate where it is now
     start, end = s.endpoints("j")
     np.testing.assert_allclose(j[[0, -1]], [start, end], atol=1e-9)
     step = np.diff(j, axis=0)
@@ -164,7 +218,24 @@ def test_the_jammer_chases_e_within_its_limits():
 def test_a_jammer_with_no_budget_to_spare_does_not_chase():
     """J's horizontal budget just above the least its straight flight needs: no pursuit fits."""
     s = PAPER.replace(j_hor_budget_w=PAPER.minimum_budgets("j")[0] * 1.0001)
-    assert jammer_chase_track(s) is None
+    assert jammer_chase_tracks(s) == []
+
+
+def test_a_leading_jammer_stays_near_e_longer():
+    """Table III: J's least-power speed (10.2 m/s) is below E's 15 m/s, so J cannot shadow E. Heading for where E
+    will be four slots on, J is passed by E and stays within 25 m of it more slots than the plain pursuit does; every
+    lead's track keeps J's budgets and D_min, and the speeds are tried fastest first, from V_xy to below v*."""
+    s = PAPER
+    speeds = chase_speeds(s)
+    assert speeds == sorted(speeds, reverse=True) and speeds[0] == s.v_xy_max_mps and speeds[-1] < 10.2
+    chases = dict(zip(CHASE_LEADS, jammer_chase_tracks(s)))
+    assert set(chases) == set(CHASE_LEADS)
+    near = {lead: int((np.linalg.norm(j - s.e_track, axis=1) < 25.0).sum()) for lead, j in chases.items()}
+    assert near[4] > near[0]
+    for j in chases.values():
+        hor, ver = propulsion_profile(s, j, "j")
+        assert hor.mean() <= s.j_hor_budget_w and ver.mean() <= s.j_ver_budget_w
+        assert np.linalg.norm(j - s.e_track, axis=1).min() >= s.d_min_m
 
 
 class _Zeros:
@@ -182,8 +253,12 @@ def test_a_residual_policys_decision_time_counts_building_its_base():
     decision time, and reports it apart; zero corrections replay the searched tour's plan."""
     from agents.evaluation import play
 
-    residual = play(_Zeros(EnvConfig(residual_to="tour-search")), PAPER)
+    from uav_secure_env import core
+
+    config = EnvConfig(residual_to="tour-search")
+    residual = play(_Zeros(config), PAPER)
     assert 0.0 < residual.base_plan_s <= residual.decision_s
+    assert residual.base_plan_s == core.residual_base_seconds(PAPER, config)
     assert residual.score.asse == pytest.approx(score_plan(PAPER, searched_tour_plan(PAPER)).asse, rel=1e-9)
     assert play(_Zeros(EnvConfig()), PAPER).base_plan_s == 0.0
 
@@ -198,8 +273,8 @@ def test_at_the_lowest_gamma_a_smaller_jammer_share_lets_the_gd_next_to_p_meet_r
     s = PAPER.replace(gamma_db=-120.0)
     assert SEARCH_JAMMER_SHARE < 0.5
     assert score_plan(s, searched_tour_plan(s)).feasible
-    u, j = tour_track(s), jammer_chase_track(s)
-    assert u is not None and j is not None
+    u, j = tour_track(s), jammer_chase_tracks(s)[0]
+    assert u is not None
     assert not score_plan(s, climbing_plan(s, u, j, fair=True, jammer_share=0.5)).feasible
 
 

@@ -161,8 +161,9 @@ register("tour-fair", "the climbing tour with slots moved to the GDs short of R_
          "rmin_schedule; where the nearest GD schedule meets R_min, the climbing tour)",
          plan=_tour(True, True), residual_base=True)
 register("tour-search", "the best fair climbing tour over its visiting orders (the axis order, the shortest route "
-         "through the m GDs of most hover value for m = K..1; waypoints pulled in where a tour breaks U's budget), J "
-         "chasing E's estimate, ranked by score_plan, then its powers water-filled (tour_search.searched_tour_plan, "
+         "through the m GDs of most hover value for m = K..1, tours that loiter at those m only and pass the rest by; "
+         "waypoints pulled in where a tour breaks U's budget), J pursuing E's estimate a few slots ahead, ranked by "
+         "score_plan, then its powers water-filled on its own and on the SE schedule (tour_search.searched_tour_plan, "
          "power_fill.fill_powers; no solver), the base of the wide agents",
          plan=_searched_tour, residual_base=True)
 register("random", "uniform random actions (a floor)", build=lambda s: (RandomPolicy(s), 0.0))

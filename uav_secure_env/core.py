@@ -231,21 +231,44 @@ class ResidualBase:
 
 
 def residual_base(scenario: Scenario, config: EnvConfig) -> ResidualBase | None:
-    """The :class:`ResidualBase` of ``config.residual_to`` on ``scenario`` (None for ``"none"``)."""
-    if config.residual_to == "none":
-        return None
-    s = scenario
+    """The :class:`ResidualBase` of ``config.residual_to`` on ``scenario`` (None for ``"none"``): built once per
+    scenario, base and GD order in a process and then reused (:data:`RESIDUAL_BASES_KEPT`; its arrays are read-only).
+    A grading plays each of its scenarios again at every evaluation, and the searched tour takes a tenth of a second."""
+    return None if config.residual_to == "none" else _built_base(scenario, config.residual_to, config.gd_order)[0]
+
+
+def residual_base_seconds(scenario: Scenario, config: EnvConfig) -> float:
+    """Seconds the first build of :func:`residual_base` took here: its base's plan, which an environment builds at
+    reset on a residual policy's behalf, so part of that policy's decision time (0 without a base)."""
+    return 0.0 if config.residual_to == "none" else _built_base(scenario, config.residual_to, config.gd_order)[1]
+
+
+#: The residual bases :func:`residual_base` keeps, the least recently used dropped first (a few kB each).
+RESIDUAL_BASES_KEPT = 1024
+
+
+@lru_cache(maxsize=RESIDUAL_BASES_KEPT)
+def _built_base(scenario: Scenario, residual_to: str, order: str) -> tuple[ResidualBase, float]:
+    """:func:`residual_base` and the seconds its plan took (a registered base's plan is a function of the scenario)."""
+    import time
+
     from . import baselines
 
-    plan = baselines.get(config.residual_to).plan(s)
-    position = {k: i for i, k in enumerate(gd_order(s.gd_xy, config.gd_order))}
+    s = scenario
+    start = time.perf_counter()
+    plan = baselines.get(residual_to).plan(s)
+    seconds = time.perf_counter() - start
+    position = {k: i for i, k in enumerate(gd_order(s.gd_xy, order))}
     position[-1] = s.n_gds
     fixed = np.zeros((s.n_slots, actions.action_size(s.n_gds)))
     fixed[:, actions.IDX_P_GD] = 2.0 * plan.p_gd / s.p_gd_max_w - 1.0
     fixed[:, actions.IDX_P_J] = 2.0 * plan.p_j / s.p_j_max_w - 1.0
     fixed[:, actions.IDX_SCHEDULE:] = -0.5
     fixed[np.arange(s.n_slots), actions.IDX_SCHEDULE + np.array([position[int(k)] for k in plan.schedule])] = 0.5
-    return ResidualBase(u=plan.u, j=plan.j, fixed=fixed)
+    arrays = [np.array(a) for a in (plan.u, plan.j, fixed)]
+    for a in arrays:
+        a.setflags(write=False)
+    return ResidualBase(*arrays), seconds
 
 
 def residual_action(c: StepConstants, action: np.ndarray, fixed: np.ndarray, u, j, u_target, j_target) -> np.ndarray:

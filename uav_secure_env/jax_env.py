@@ -149,21 +149,25 @@ class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
         """The parameters of one scenario (a bank of one): its numbers, GD order and heuristic plan as arrays."""
         return self._params([scenario])
 
-    def bank(self, randomizer: ScenarioRandomizer, size: int, seed: int, base: Scenario | None = None) -> Params:
+    def bank(self, randomizer: ScenarioRandomizer, size: int, seed: int, base: Scenario | None = None,
+             jobs: int = 1) -> Params:
         """A bank of ``size`` scenarios drawn from ``randomizer`` around ``base`` (default: this environment's
-        scenario) with ``numpy.random.default_rng(seed)``: a reset samples one of them (inside ``jit``)."""
-        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
-            raise ValueError(f"size: must be an integer >= 1, got {size!r}")
+        scenario) with ``numpy.random.default_rng(seed)``: a reset samples one of them (inside ``jit``). Their rows
+        (under ``residual_to`` each with its base's plan, tens of milliseconds for the searched tour) are built by
+        ``jobs`` processes (spawned, not forked: the same rows as one)."""
+        for name, value in (("size", size), ("jobs", jobs)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name}: must be an integer >= 1, got {value!r}")
         rng = np.random.default_rng(seed)
         base = self.scenario if base is None else base
-        return self._params([randomizer.sample(base, rng) for _ in range(int(size))])
+        return self._params([randomizer.sample(base, rng) for _ in range(int(size))], int(jobs))
 
     def batch(self, scenarios: list[Scenario]) -> Params:
         """B scenarios' parameters stacked on a leading axis, for ``jax.vmap(env.reset)(keys, params)`` and
         ``jax.vmap(env.step)(keys, states, actions, params)``: environment i plays scenario i."""
         return jax.tree.map(lambda *leaves: jnp.stack(leaves), *[self.params_of(s) for s in scenarios])
 
-    def _params(self, scenarios: list[Scenario]) -> Params:
+    def _params(self, scenarios: list[Scenario], jobs: int = 1) -> Params:
         for s in scenarios:
             if s.n_slots != self.n_slots:
                 raise ValueError(f"scenario: has N = {s.n_slots} slots; this environment is built for "
@@ -173,7 +177,7 @@ class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
                                  f"{self.k_max}; make it with a larger k_max")
         # one tree structure: every row padded (with its GD mask) where any scenario has fewer than k_max GDs
         padded = any(s.n_gds < self.k_max for s in scenarios) or self.k_max != self.scenario.n_gds
-        rows = [transition.scenario_params(s, self.config, self.k_max if padded else None) for s in scenarios]
+        rows = _scenario_rows(scenarios, self.config, self.k_max if padded else None, jobs)
         tables = {name: np.concatenate([getattr(r, name) for r in rows], axis=1 if name == "e_channel" else 0)
                   for name in TABLES if getattr(rows[0], name) is not None}
         stacked = [dataclasses.replace(r, **{name: None for name in tables}) for r in rows]
@@ -236,6 +240,20 @@ class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
     def observation_space(self, params: Params | None = None) -> spaces.Box:
         low, high = observation_bounds(self.layout, self._position_bound)
         return spaces.Box(jnp.asarray(low), jnp.asarray(high), low.shape, jnp.float32)
+
+
+def _scenario_rows(scenarios: list[Scenario], config: EnvConfig, k_max: int | None, jobs: int) -> list:
+    """:func:`~uav_secure_env.transition.scenario_params` of each scenario, in order, by ``jobs`` spawned processes
+    (one: here). Spawned, since this process may already run JAX's threads, which a fork would copy mid-flight."""
+    if jobs == 1 or len(scenarios) < 2 * jobs:
+        return [transition.scenario_params(s, config, k_max) for s in scenarios]
+    import itertools
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return list(pool.map(transition.scenario_params, scenarios, itertools.repeat(config),
+                             itertools.repeat(k_max), chunksize=max(1, len(scenarios) // (8 * jobs))))
 
 
 def _stack_rows(*values) -> jax.Array:

@@ -14,8 +14,8 @@ from .plan import Plan
 from .scenario import Rotor, Scenario, constant_speed_track
 
 __all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "climb_altitudes", "tour_track", "cruise_track",
-           "axis_order", "toward_chord", "plan_on_tracks", "climbing_plan", "nearest_gd_schedule", "it_safe_powers",
-           "rmin_schedule", "RMIN_MARGIN", "IT_MARGIN"]
+           "axis_order", "toward_chord", "plan_on_tracks", "climbing_plan", "nearest_gd_schedule", "rate_schedule",
+           "plan_with_schedule", "it_safe_powers", "rmin_schedule", "RMIN_MARGIN", "IT_MARGIN"]
 
 
 class PlanPolicy:
@@ -99,6 +99,12 @@ def _average_powers(s: Scenario, j: np.ndarray, schedule: np.ndarray, jammer_sha
     return {"p_gd": p_gd, "p_j": p_j}
 
 
+def plan_with_schedule(scenario: Scenario, plan: Plan, schedule: np.ndarray, jammer_share: float = 0.5) -> Plan:
+    """``plan``'s tracks with ``schedule`` and the IT-safe average powers on it (:func:`it_safe_powers`, J's
+    interference at P within ``jammer_share`` Gamma)."""
+    return Plan(u=plan.u, j=plan.j, schedule=schedule, **_average_powers(scenario, plan.j, schedule, jammer_share))
+
+
 def nearest_gd_schedule(scenario: Scenario, u: np.ndarray) -> np.ndarray:
     """``[N]`` index of the GD nearest to U horizontally in each slot."""
     gd = scenario.gd_xy
@@ -150,12 +156,15 @@ def _grid_minimum(rotor: Rotor, air_density: float, v_max: float) -> float:
     return float(v[np.argmin(physics.propulsion_power_horizontal(v, **rotor.power_kwargs(air_density)))])
 
 
-def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None, pull: float = 1.0) -> np.ndarray | None:
+def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None, pull: float = 1.0,
+               passing: tuple[int, ...] = (), passing_pull: float = 0.0) -> np.ndarray | None:
     """U's ``[N, 3]`` GD tour with loitering: start -> every GD -> end, at a budget-feasible speed.
 
     GDs are visited in ``order`` (default: their order along the start-end direction). With ``pull`` below 1 each
     waypoint is the GD's foot on the start-end segment moved the share ``pull`` of the way to the GD (a shorter
-    tour that passes near the GDs, :mod:`uav_secure_env.tour_search`). At each waypoint, U loiters by
+    tour that passes near the GDs, :mod:`uav_secure_env.tour_search`). The GDs in ``passing`` are served in passing:
+    their waypoints are pulled by ``pull * passing_pull`` instead, and U does not loiter at them (the searched
+    tour's way of spending a short mission on the GDs worth most, as BCD does). At each other waypoint, U loiters by
     shuttling across it at the minimum-power speed (about 10.2 m/s for the default rotor, 126 W,
     against 168.5 W to hover), and flies the legs between GDs at constant speed. The number of
     loitering intervals is the largest that keeps the tour within V_xy and U's horizontal budget
@@ -164,9 +173,14 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None, pull: f
     s = scenario
     start, end = s.endpoints("u")
     n_int = s.n_slots - 1
-    gds = s.gd_xy[list(axis_order(s) if order is None else order)]
-    if pull != 1.0:
-        gds = toward_chord(gds, start[:2], end[:2], pull)
+    order = tuple(axis_order(s) if order is None else order)
+    loiters = np.array([g not in passing for g in order])
+    if not loiters.any():
+        raise ValueError(f"passing: at least one GD of the order must loiter, got passing={passing} for {order}")
+    gds = s.gd_xy[list(order)]
+    pulls = np.where(loiters, pull, pull * passing_pull)
+    if np.any(pulls != 1.0):
+        gds = toward_chord(gds, start[:2], end[:2], pulls)
     rotor = s.rotor("u")
     v_loiter = _grid_least_power_speed(s, "u")
     half = 0.5 * v_loiter * s.slot_s
@@ -181,8 +195,10 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None, pull: f
     z = constant_speed_track(start, end, s.n_slots)[:, 2]
     geometry: dict[tuple[int, ...], tuple] = {}  # the legs depend on the loiter counts only through their parities
     for loiter_total in range(n_int - len(gds) - 1, -1, -1):
-        base, extra = divmod(loiter_total, len(gds))
-        per_gd = [base + 1] * extra + [base] * (len(gds) - extra)
+        base, extra = divmod(loiter_total, int(loiters.sum()))  # an even split over the GDs U loiters at
+        per_gd = np.zeros(len(gds), dtype=int)
+        per_gd[loiters] = [base + 1] * extra + [base] * (int(loiters.sum()) - extra)
+        per_gd = per_gd.tolist()
         parity = tuple(c % 2 for c in per_gd)
         if parity not in geometry:
             geometry[parity] = _tour_legs(start[:2], end[:2], gds, half, parity)
@@ -224,13 +240,14 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None, pull: f
     return None
 
 
-def toward_chord(points: np.ndarray, start: np.ndarray, end: np.ndarray, pull: float) -> np.ndarray:
-    """``[M, 2]`` ``points`` each moved to the share ``pull`` of the way from its foot on the segment ``start``-``end``
-    (its nearest point there) to itself: a tour's pulled waypoints (:func:`tour_track`), a pulled chase's goals."""
+def toward_chord(points: np.ndarray, start: np.ndarray, end: np.ndarray, pull) -> np.ndarray:
+    """``[..., 2]`` ``points`` each moved to the share ``pull`` (a float, or one per point: ``[...]``) of the way from
+    its foot on the segment ``start``-``end`` (its nearest point there) to itself: a tour's pulled waypoints
+    (:func:`tour_track`), a pulled chase's goals."""
     chord = end - start
     along = np.clip((points - start) @ chord / max(float(chord @ chord), 1e-12), 0.0, 1.0)
-    foot = start + along[:, None] * chord
-    return foot + pull * (points - foot)
+    foot = start + along[..., None] * chord
+    return foot + np.asarray(pull, dtype=float)[..., None] * (points - foot)
 
 
 def _tour_legs(start: np.ndarray, end: np.ndarray, gds: np.ndarray, half: float, parity: tuple[int, ...]):
@@ -302,14 +319,29 @@ def rmin_schedule(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: np
     tracks do not pass close enough: a trajectory's problem, not a schedule's). A schedule that meets R_min is
     returned as it is.
     """
-    s = scenario
+    return _repair_r_min(scenario, _sse_table(scenario, u, j, jammer_share), schedule)
+
+
+def rate_schedule(scenario: Scenario, u: np.ndarray, j: np.ndarray, jammer_share: float = 0.5) -> np.ndarray:
+    """``[N]`` schedule on the tracks ``u``, ``j``: each slot the GD of most secrecy SE there at the heuristics'
+    IT-safe average powers (not the nearest: a GD next to P, its power capped by IT, is worth less than a farther
+    one; BCD's schedule block does the same), then slots moved to the GDs short of R_min as :func:`rmin_schedule`
+    does."""
+    table = _sse_table(scenario, u, j, jammer_share)
+    return _repair_r_min(scenario, table, np.argmax(table, axis=1))
+
+
+def _sse_table(s: Scenario, u: np.ndarray, j: np.ndarray, jammer_share: float) -> np.ndarray:
+    """``[N, K]``: each GD's secrecy SE in each slot were it scheduled there at the IT-safe average powers."""
+    every = np.repeat(np.arange(s.n_gds)[:, None], s.n_slots, axis=1)  # [K, N]: GD k in every slot
+    powers = _average_powers(s, j, every, jammer_share)
+    return physics.slot_outcome(s, u, j, s.e_track, powers["p_gd"], powers["p_j"], every).sse.T
+
+
+def _repair_r_min(s: Scenario, table: np.ndarray, schedule: np.ndarray) -> np.ndarray:
+    """:func:`rmin_schedule`'s repair of ``schedule`` on the SE table ``table`` (:func:`_sse_table`)."""
     n, k = s.n_slots, s.n_gds
     target = n * s.r_min_bps_hz * (1.0 + RMIN_MARGIN)
-    table = np.zeros((n, k))
-    for g in range(k):
-        every = np.full(n, g)
-        powers = _average_powers(s, j, every, jammer_share)
-        table[:, g] = physics.slot_outcome(s, u, j, s.e_track, powers["p_gd"], powers["p_j"], every).sse
     sched = np.array(schedule, dtype=int)
     rows = np.arange(n)
     for _ in range(n * k):

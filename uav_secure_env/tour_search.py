@@ -1,5 +1,5 @@
 """The searched tour (issue #24): the best of a few loitering GD tours, J chasing E, water-filled powers; a baseline
-and residual base built in tens of milliseconds without a solver.
+and residual base built in a tenth of a second without a solver.
 
 The climbing, fair tour (:func:`~uav_secure_env.policies.tour_plan`) visits every GD in their order along U's
 start-end axis. Over the wide distribution that order zigzags, and where many GDs share a short mission the tour
@@ -9,30 +9,37 @@ fair tour's 83.6 % (``benchmarks/session16/headroom.py``): the tracks are most o
 searches over U's, flies J after E, and then spends the powers where they buy most:
 
 * **orders** (:func:`tour_orders`): the axis order, and the shortest route (:func:`shortest_order`) through the m
-  GDs of most :func:`hover_value`, for m = K down to 1 (the others are served in passing: the fair schedule gives
-  them the slots they need where U passes nearest);
+  GDs of most :func:`hover_value`, for m = K down to 1 (the others are served where U passes nearest);
+* **passing** (:func:`u_tracks`): the axis order's tours that loiter at the m GDs of most hover value only, for m =
+  K - 1 down to 1, the others' waypoints pulled to (or a quarter of the way from) the start-end segment
+  (:data:`PASSING_PULLS`, ``tour_track(passing=...)``). In a short mission BCD spends its slots at the GDs worth
+  most and serves a GD next to P (its power capped by IT) from afar; an even split of the loiters cannot;
 * **pulls** (:data:`ROUTE_PULLS`): a tour that does not fit U's budget or V_xy is tried again with its waypoints
   pulled towards the start-end segment (:func:`~uav_secure_env.policies.tour_track`'s ``pull``); U's straight
   cruise (:func:`~uav_secure_env.policies.cruise_track`) is a candidate too;
-* **J** pursues E's estimate (:func:`jammer_chase_track`, as BCD's jammer does) where its budgets allow, else
+* **J** pursues E's estimate where its budgets allow (:func:`jammer_chase_tracks`, as BCD's jammer does): towards
+  where E will be a few slots on (:data:`CHASE_LEADS`), at the fastest of :func:`chase_speeds` that fits, else J
   cruises;
 * each of U's tracks gets the climbing tour's altitudes, nearest-GD schedule, R_min repair and IT-safe average powers
-  (:func:`~uav_secure_env.policies.climbing_plan`, ``fair=True``, J's share of Gamma :data:`SEARCH_JAMMER_SHARE`),
-  and the plans are ranked by the paper's metric (:func:`~uav_secure_env.plan.score_plan`): feasible before
-  infeasible, then by ASSE; among infeasible ones, the least summed relative excess (the first candidate wins a
-  tie). The fair tour's own plan is the first candidate, so the search never ranks below it;
-* the best plan's powers are then water-filled on its tracks and schedule
-  (:func:`~uav_secure_env.power_fill.fill_powers`), each step kept only where the plan ranks better.
+  (:func:`~uav_secure_env.policies.climbing_plan`, ``fair=True``, J's share of Gamma :data:`SEARCH_JAMMER_SHARE`)
+  with J on the first lead's pursuit, and the plans are ranked by the paper's metric
+  (:func:`~uav_secure_env.plan.score_plan`): feasible before infeasible, then by ASSE; among infeasible ones, the
+  least summed relative excess (the first candidate wins a tie). The fair tour's own plan is the first candidate, so
+  the search never ranks below it. The best of U's tracks is then tried with J on the other leads' pursuits and on
+  its cruise (:func:`ranked_tours`);
+* the best plan's powers are then water-filled on its tracks and schedule, and on the SE schedule
+  (:func:`~uav_secure_env.policies.rate_schedule`: each slot the GD of most secrecy SE, then the R_min repair)
+  (:func:`~uav_secure_env.power_fill.fill_powers`, each step kept only where the plan ranks better); the better of
+  the two is the plan.
 
-``evaluate.py tour-search`` plays it; ``EnvConfig(residual_to="tour-search")`` corrects it. On ``test-wide`` it is
-feasible on all 160 scenarios BCD solved, at 94.6 % of BCD (93.9-95.0 % in each K slice), and on the K = 4 ``test``
-suite 64/64 at 94.5 % (``benchmarks/RESULTS.md``, "The searched tour").
+``evaluate.py tour-search`` plays it; ``EnvConfig(residual_to="tour-search")`` corrects it. Its figures against BCD
+on ``test-wide``, ``test``, the paper's layout and the paper's sweeps are in ``benchmarks/RESULTS.md`` ("The
+searched tour"; ``benchmarks/session17/search_ablation.py`` gives each step's share).
 """
 
 from __future__ import annotations
 
 import itertools
-import math
 from functools import lru_cache
 
 import numpy as np
@@ -41,22 +48,38 @@ from . import physics
 from .actions import project_horizontal_xy, project_vertical
 from .plan import Plan, score_plan
 from .power_fill import fill_powers, rank
-from .policies import IT_MARGIN, axis_order, climbing_plan, cruise_track, toward_chord, tour_plan, tour_track
+from .policies import (IT_MARGIN, _grid_least_power_speed, axis_order, climbing_plan, cruise_track, plan_with_schedule,
+                       rate_schedule, toward_chord, tour_plan, tour_track)
 from .scenario import Scenario
 
-__all__ = ["hover_value", "shortest_order", "tour_orders", "jammer_chase_track", "searched_tour_plan", "best_tour",
-           "ROUTE_PULLS", "CHASE_SPEEDS", "CHASE_CLEARANCE_M", "SEARCH_JAMMER_SHARE", "EXACT_ROUTE_MAX_GDS"]
+__all__ = ["hover_value", "shortest_order", "tour_orders", "jammer_chase_tracks", "chase_speeds", "u_tracks",
+           "ranked_tours", "searched_tour_plan", "ROUTE_PULLS", "PASSING_PULLS", "CHASE_LEADS", "CHASE_SPEEDS",
+           "CHASE_SPANS", "CHASE_CLEARANCE_M", "SEARCH_JAMMER_SHARE", "FILL_CANDIDATES", "EXACT_ROUTE_MAX_GDS"]
 
 #: Waypoint pulls tried in turn when a tour does not fit U's budget or V_xy (1 = over the GDs).
 ROUTE_PULLS = (1.0, 0.75, 0.5, 0.25)
-#: J's pursuit speeds (:func:`jammer_chase_track`) as shares of V_xy, tried fastest first until J's budgets hold.
+#: Waypoint pulls of the GDs served in passing (:func:`u_tracks`), as shares of the tour's pull: 0 puts the waypoint
+#: on the start-end segment, at the GD's foot. Chosen on ``val-wide`` among (0,), (0.25,), (0.5,) and (0, 0.25) (95.26,
+#: 95.32, 95.27, 95.45 % of BCD).
+PASSING_PULLS = (0.0, 0.25)
+#: J's pursuit leads in slots (:func:`jammer_chase_tracks`): J heads for where E's estimate will be this many slots
+#: on. J's least-power speed is below E's on Table III (10.2 against 15 m/s), so J cannot shadow E for long; heading
+#: for E's path ahead of it, J lets E pass over it and stays in reach longer. The first lead's J is the one U's tracks
+#: are ranked with. Chosen on ``val-wide`` (lead 4 alone 94.52 %, 0: 94.42, 8: 93.78, the three 94.78 %).
+CHASE_LEADS = (4, 0, 8)
+#: J's pursuit speeds as shares of V_xy (:func:`chase_speeds`).
 CHASE_SPEEDS = (1.0, 0.85, 0.7, 0.55, 0.4)
+#: J's pursuit speeds as shares of the span from its least-power speed to V_xy (:func:`chase_speeds`).
+CHASE_SPANS = (0.8, 0.6, 0.45, 0.3, 0.2, 0.15, 0.1, 0.05, 0.0)
 #: J shadows E's estimate this far beyond D_min below it (m).
 CHASE_CLEARANCE_M = 1.0
 #: The share of Gamma J's interference at P may take in the candidates' IT-safe average powers (the fair tour's
 #: 0.5 leaves a GD next to P too little at low Gamma; J's water-filling then takes what the GDs leave). Chosen on
 #: ``val-wide`` among 0.5, 0.2 and 0.05 (94.20, 94.26, 94.21 % of BCD, all feasible).
 SEARCH_JAMMER_SHARE = 0.2
+#: The best-ranked candidates whose powers are filled (each also with :func:`~uav_secure_env.policies.rate_schedule`'s
+#: schedule). The ranking is on the average powers; filling the runner-up too (2) gave the same on ``val-wide`` (95.45 %).
+FILL_CANDIDATES = 1
 #: Beyond this many GDs the shortest route is the nearest-neighbour one instead of the exact one.
 EXACT_ROUTE_MAX_GDS = 7
 
@@ -115,15 +138,16 @@ def tour_orders(scenario: Scenario) -> dict[str, tuple[int, ...]]:
     return named
 
 
-def jammer_chase_track(scenario: Scenario) -> np.ndarray | None:
-    """J's ``[N, 3]`` pursuit of E's estimate: each slot J flies towards E's estimated position (or, with a pull
-    below 1, towards the point that share of the way from its foot on J's start-end segment) at the speed ``v``
-    (the end kept reachable at ``v``, :func:`~uav_secure_env.actions.project_horizontal_xy`), at E's altitude less
-    D_min and :data:`CHASE_CLEARANCE_M` (within the altitude band and V_z, the end altitude kept reachable,
-    :func:`~uav_secure_env.actions.project_vertical`), with ``v`` the fastest of :data:`CHASE_SPEEDS` times V_xy
-    whose horizontal and vertical budgets (p01d, p01e) hold, for the first pull of :data:`ROUTE_PULLS` that has one;
-    None where none does. BCD's jammer does the same (it shadows E's estimate from just outside D_min, then leaves
-    for its end point), which jams E hardest at the least interference at P."""
+def jammer_chase_tracks(scenario: Scenario) -> list[np.ndarray]:
+    """J's ``[N, 3]`` pursuits of E's estimate, one per lead of :data:`CHASE_LEADS` that has one (in that order;
+    empty where none does): each slot J flies towards where E's estimate will be ``lead`` slots on (or, with a pull
+    below 1, towards the point that share of the way from its foot on J's start-end segment) at the speed ``v`` (the
+    end kept reachable at ``v``, :func:`~uav_secure_env.actions.project_horizontal_xy`), at E's altitude less D_min
+    and :data:`CHASE_CLEARANCE_M` (within the altitude band and V_z, the end altitude kept reachable,
+    :func:`~uav_secure_env.actions.project_vertical`); for each lead the first pull of :data:`ROUTE_PULLS` and, for
+    it, the fastest speed of :func:`chase_speeds` whose horizontal and vertical budgets (p01d, p01e) hold. BCD's
+    jammer does the same: it shadows E's estimate from just outside D_min, then leaves for its end point, which jams
+    E hardest at the least interference at P. Every (lead, pull, speed) pursuit is flown at once, as arrays."""
     s = scenario
     n, dt = s.n_slots, s.slot_s
     e = s.e_track
@@ -138,39 +162,81 @@ def jammer_chase_track(scenario: Scenario) -> np.ndarray | None:
                                 n - 1 - i, s.h_min_m, s.h_max_m)
     ver = physics.propulsion_power_vertical(np.diff(z) / dt, weight=s.weight("j")).mean()
     if ver > ver_budget * (1 - 1e-6):
-        return None
-    for pull, share in itertools.product(ROUTE_PULLS, CHASE_SPEEDS):
-        goal = toward_chord(e[:, :2], start[:2], end[:2], pull)
-        step = share * s.v_xy_max_mps * dt
-        xy = np.empty((n, 2))
-        xy[0] = start[:2]
-        for i in range(1, n):
-            d = goal[i] - xy[i - 1]
-            p = xy[i - 1] + d * min(1.0, step / max(math.hypot(d[0], d[1]), 1e-12))
-            xy[i] = project_horizontal_xy(xy[i - 1, 0], xy[i - 1, 1], p[0], p[1], end[0], end[1], step, n - 1 - i)
-        speed = np.hypot(*np.diff(xy, axis=0).T) / dt
-        if physics.propulsion_power_horizontal(speed, **s.rotor("j")).mean() <= hor_budget * (1 - 1e-6):
-            return np.column_stack([xy, z])
-    return None
+        return []
+    lead, pull, speed = (np.array(c) for c in zip(*itertools.product(CHASE_LEADS, ROUTE_PULLS, chase_speeds(s))))
+    ahead = np.minimum(np.arange(n)[None, :] + lead[:, None], n - 1)  # [B, N]: the slot of E's estimate J heads for
+    goal = toward_chord(e[ahead, :2], start[:2], end[:2], np.broadcast_to(pull[:, None], ahead.shape))
+    step = speed * dt
+    xy = np.empty((len(lead), n, 2))
+    xy[:, 0] = start[:2]
+    for i in range(1, n):
+        d = goal[:, i] - xy[:, i - 1]
+        p = xy[:, i - 1] + d * np.minimum(1.0, step / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12))[:, None]
+        xy[:, i, 0], xy[:, i, 1] = project_horizontal_xy(xy[:, i - 1, 0], xy[:, i - 1, 1], p[:, 0], p[:, 1], end[0],
+                                                         end[1], step, np.full(len(lead), n - 1 - i))
+    speeds = np.hypot(*np.moveaxis(np.diff(xy, axis=1), 2, 0)) / dt
+    fits = physics.propulsion_power_horizontal(speeds, **s.rotor("j")).mean(axis=1) <= hor_budget * (1 - 1e-6)
+    return [np.column_stack([xy[hits[0]], z]) for a in CHASE_LEADS
+            if (hits := np.flatnonzero(fits & (lead == a))).size]
 
 
-def searched_tour_plan(scenario: Scenario) -> Plan:
-    """The best climbing, fair tour over :func:`tour_orders` and :data:`ROUTE_PULLS`, J chasing E where it can, its
-    powers water-filled (see the module docstring)."""
-    chase = jammer_chase_track(scenario)
-    return fill_powers(scenario, best_tour(scenario, cruise_track(scenario, "j") if chase is None else chase))
-
-
-def best_tour(scenario: Scenario, j: np.ndarray) -> Plan:
-    """The best-ranked of the fair tour's own plan and the climbing, fair plans of U's candidate tracks (the cruise
-    and :func:`tour_orders`' tours, each at the first of :data:`ROUTE_PULLS` that fits) with J on ``j``: the search
-    before its powers are filled."""
+def chase_speeds(scenario: Scenario) -> list[float]:
+    """J's pursuit speeds (m/s), fastest first: :data:`CHASE_SPEEDS` times V_xy and J's least-power speed v* plus
+    :data:`CHASE_SPANS` times ``V_xy - v*`` (a slow pursuit that J's budget allows where V_xy's shares do not)."""
     s = scenario
+    v_least = _grid_least_power_speed(s, "j")
+    shares = {share * s.v_xy_max_mps for share in CHASE_SPEEDS}
+    return sorted(shares | {v_least + span * (s.v_xy_max_mps - v_least) for span in CHASE_SPANS}, reverse=True)
+
+
+def u_tracks(scenario: Scenario, passing: bool = True) -> list[np.ndarray]:
+    """U's candidate tracks: the cruise; each of :func:`tour_orders`' tours at the first of :data:`ROUTE_PULLS` that
+    fits; with ``passing``, the axis order's tours that loiter at the m GDs of most :func:`hover_value` only, for m
+    = K - 1 down to 1, the others served in passing at each of :data:`PASSING_PULLS` (``tour_track(passing=...)``)."""
+    s = scenario
+    tours = [dict(order=order) for order in tour_orders(s).values()]
+    if passing:
+        strongest = np.argsort(-hover_value(s), kind="stable")
+        tours += [dict(order=axis_order(s), passing=tuple(int(g) for g in strongest[m:]), passing_pull=share)
+                  for share in PASSING_PULLS for m in range(s.n_gds - 1, 0, -1)]
     tracks = [cruise_track(s, "u")]
-    for order in tour_orders(s).values():
-        u = next((t for t in (tour_track(s, order, pull) for pull in ROUTE_PULLS) if t is not None), None)
+    for tour in tours:
+        u = next((t for t in (tour_track(s, pull=pull, **tour) for pull in ROUTE_PULLS) if t is not None), None)
         if u is not None:
             tracks.append(u)
-    plans = [tour_plan(s, climb=True, fair=True)]  # the fair tour itself: the search never ranks below it
-    plans += [climbing_plan(s, u, j, fair=True, jammer_share=SEARCH_JAMMER_SHARE) for u in tracks]
-    return min(plans, key=lambda plan: rank(score_plan(s, plan)))
+    return tracks
+
+
+def ranked_tours(scenario: Scenario, jammers: list[np.ndarray], passing: bool = True) -> list[Plan]:
+    """The search's candidate plans before their powers are filled, best first by :func:`~uav_secure_env.power_fill.
+    rank`: the fair tour's own plan (so the search never ranks below it) and the climbing, fair plans of
+    :func:`u_tracks` with J on ``jammers[0]``; then the best of U's tracks with J on each of the other ``jammers``."""
+    s = scenario
+
+    def plan(u: np.ndarray, j: np.ndarray) -> Plan:
+        return climbing_plan(s, u, j, fair=True, jammer_share=SEARCH_JAMMER_SHARE)
+
+    candidates = [(tour_plan(s, climb=True, fair=True), None)]
+    candidates += [(plan(u, jammers[0]), u) for u in u_tracks(s, passing)]
+    keyed = sorted(((rank(score_plan(s, p)), i, p, u) for i, (p, u) in enumerate(candidates)), key=lambda c: c[:2])
+    best_u = keyed[0][3]
+    if best_u is not None:
+        keyed += [(rank(score_plan(s, p)), len(keyed) + i, p, best_u)
+                  for i, p in enumerate(plan(best_u, j) for j in jammers[1:])]
+        keyed.sort(key=lambda c: c[:2])
+    return [p for _, _, p, _ in keyed]
+
+
+def searched_tour_plan(scenario: Scenario, chase: bool = True, passing: bool = True, fill: bool = True) -> Plan:
+    """The searched tour (see the module docstring). The steps can be switched off, for the ablation
+    (``benchmarks/session17/search_ablation.py``): ``chase`` (J cruises), ``passing`` (no tours that pass the weak
+    GDs by), ``fill`` (the best candidate's average powers, unfilled)."""
+    s = scenario
+    jammers = (jammer_chase_tracks(s) if chase else []) + [cruise_track(s, "j")]
+    ranked = ranked_tours(s, jammers, passing)
+    if not fill:
+        return ranked[0]
+    pool = ranked[:FILL_CANDIDATES]
+    pool += [plan_with_schedule(s, p, rate_schedule(s, p.u, p.j, SEARCH_JAMMER_SHARE), SEARCH_JAMMER_SHARE)
+             for p in pool]
+    return min((fill_powers(s, p) for p in pool), key=lambda p: rank(score_plan(s, p)))

@@ -1,12 +1,15 @@
-"""What each step of the searched tour gives (issue #24): ``python benchmarks/session16/search_ablation.py [SUITE]``.
+"""What each step of the searched tour gives (issue #24): ``python benchmarks/session17/search_ablation.py [SUITE]``.
 
 On each scenario of SUITE (default ``val-wide``) with a shipped BCD result, the plan after each step of
-``uav_secure_env.tour_search.searched_tour_plan``, scored by ``score_plan`` against BCD's ASSE:
+``uav_secure_env.tour_search.searched_tour_plan`` (its switches ``chase``, ``passing``, ``fill``), scored by
+``score_plan`` against BCD's ASSE:
 
 1. ``tour-fair``: the fair climbing tour (axis order, J cruising);
 2. ``+ orders``: the best over the searched orders and pulls, J cruising (J's share of Gamma ``SEARCH_JAMMER_SHARE``);
-3. ``+ J chase``: the same with J chasing E's estimate (``jammer_chase_track``) where it fits;
-4. ``+ filled powers``: the winner's powers water-filled (``power_fill.fill_powers``): ``tour-search`` itself.
+3. ``+ J chase``: the same with J pursuing E's estimate at each of ``CHASE_LEADS`` where it fits;
+4. ``+ passing``: with the tours that serve the weak GDs in passing (``PASSING_PULLS``);
+5. ``+ filled powers``: the winner's powers water-filled on its schedule and on the SE schedule
+   (``power_fill.fill_powers``, ``policies.rate_schedule``): ``tour-search`` itself.
 
 Prints feasible / n, the mean % of BCD over the feasible plans and the score (0 for an infeasible plan) per step,
 overall and by K, and the median planning time of the whole search per K.
@@ -25,12 +28,11 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from uav_secure_env import score_plan  # noqa: E402
-from uav_secure_env.policies import cruise_track, tour_plan  # noqa: E402
-from uav_secure_env.power_fill import fill_powers  # noqa: E402
+from uav_secure_env.policies import tour_plan  # noqa: E402
 from uav_secure_env.suites import load_suite  # noqa: E402
-from uav_secure_env.tour_search import best_tour, jammer_chase_track, searched_tour_plan  # noqa: E402
+from uav_secure_env.tour_search import searched_tour_plan  # noqa: E402
 
-STEPS = ("tour-fair", "+ orders", "+ J chase", "+ filled powers")
+STEPS = ("tour-fair", "+ orders", "+ J chase", "+ passing", "+ filled powers")
 
 
 def main() -> None:
@@ -41,14 +43,12 @@ def main() -> None:
         result = json.loads(suite.bcd_result_path(e.id).read_text())
         if not result.get("feasible"):
             continue
-        chase = jammer_chase_track(s)
-        cruise = best_tour(s, cruise_track(s, "j"))
-        chased = cruise if chase is None else best_tour(s, chase)
-        plans = [tour_plan(s, climb=True, fair=True), cruise, chased, fill_powers(s, chased)]
+        plans = [tour_plan(s, climb=True, fair=True), searched_tour_plan(s, chase=False, passing=False, fill=False),
+                 searched_tour_plan(s, passing=False, fill=False), searched_tour_plan(s, fill=False)]
         start = time.perf_counter()
         searched = searched_tour_plan(s)
         times.setdefault(s.n_gds, []).append(time.perf_counter() - start)
-        assert np.array_equal(searched.p_gd, plans[-1].p_gd) and np.array_equal(searched.u, plans[-1].u)
+        plans.append(searched)
         scores = [score_plan(s, p) for p in plans]
         rows.append((s.n_gds, [sc.asse / result["asse"] if sc.feasible else 0.0 for sc in scores]))
 
