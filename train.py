@@ -50,14 +50,18 @@ one ``vmap``. With ``--randomize`` the resets draw from ``--jax-bank`` scenarios
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
 
 def _interrupted_while_loading(signum, frame):
-    """Ctrl-C while torch and SB3 load: one line and exit code 130, as run_cli does later, not a traceback."""
+    """Ctrl-C while torch and SB3 load: one line and exit code 130, as run_cli does later, not a traceback. The
+    process ends at once (``os._exit``; nothing is written yet): an exception raised here, inside a C extension's
+    import, would come out as that import's ImportError and its traceback."""
     sys.stderr.write("\ninterrupted\n")
-    raise SystemExit(130)
+    sys.stderr.flush()
+    os._exit(130)
 
 
 if __name__ == "__main__":

@@ -58,6 +58,10 @@ __all__ = ["Args", "TrainResult", "Distribution", "train", "resolve", "args_from
            "report", "steps_trained", "WholeRolloutsProgressBar", "register_stack_dump", "MAX_N_ENVS"]
 
 
+#: ``--jax-bank-jobs``' default spreads a bank of at least this many scenarios over the cores.
+BANK_JOBS_FROM = 256
+
+
 @dataclass
 class Args:
     """Train a PPO or SAC agent on DualUAVSecure-v0 and grade it against BCD (see the module docstring)."""
@@ -72,7 +76,8 @@ class Args:
     from inside the compiled training"""
     jax_bank_jobs: int | None = None
     """processes that build the bank's rows (a residual base's plan each; the same rows whatever the count); None:
-    one per usable core"""
+    one per usable core for a bank of at least 256 scenarios (each spawned process costs a few seconds to start), else
+    this one"""
     total_timesteps: int | None = None
     """environment steps to train for, all environments together (None: 2,000,000 for PPO, 300,000 for SAC)"""
     seed: int = 0
@@ -746,7 +751,8 @@ def _train_jax(args: Args, scenario: Scenario, runs: dict, randomizer) -> tuple[
     env = DualUAVSecureJaxEnv(scenario, config=args.env, randomizer=randomizer,
                               k_max=wide_k_max() if args.wide else None)
     params = env.params_of(scenario) if randomizer is None else env.bank(
-        randomizer, args.jax_bank, seed=args.seed, jobs=args.jax_bank_jobs or usable_cores())
+        randomizer, args.jax_bank, seed=args.seed,
+        jobs=args.jax_bank_jobs or (usable_cores() if args.jax_bank >= BANK_JOBS_FROM else 1))
     resume_from = None
     if args.resume:
         resume_from, _ = _resume_source(args.resume)

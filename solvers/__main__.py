@@ -29,14 +29,18 @@ solved to a feasible plan, 1 otherwise. Bad arguments or input: one ``error: ...
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
 
 def _interrupted_while_loading(signum, frame):
-    """Ctrl-C while numpy, gymnasium and cvxpy load: one line and exit code 130, as run_cli does later."""
+    """Ctrl-C while numpy, gymnasium and cvxpy load: one line and exit code 130, as run_cli does later, not a
+    traceback. The process ends at once (``os._exit``; nothing is written yet): an exception raised here, inside a C
+    extension's import, would come out as that import's ImportError and its traceback."""
     sys.stderr.write("\ninterrupted\n")
-    raise SystemExit(130)
+    sys.stderr.flush()
+    os._exit(130)
 
 
 if __name__ == "__main__":

@@ -59,6 +59,12 @@ def test_the_other_algorithms_flags_are_refused(argv, message):
         train.parse_args(argv)
 
 
+def test_a_bank_built_by_no_process_is_refused():
+    with pytest.raises(ValueError, match=r"^--jax-bank-jobs: must be an integer >= 1 \(or left out: one per core\), "
+                                         r"got 0$"):
+        train.parse_args(["--jax-bank-jobs", "0"])
+
+
 @pytest.mark.parametrize("argv, words", [
     (["--ppo.learning-rate", "-1"], ["--ppo.learning-rate: must be > 0, got -1.0"]),
     (["--ppo.gamma", "1.5"], ["--ppo.gamma: must be in (0, 1], got 1.5"]),

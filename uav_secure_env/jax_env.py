@@ -153,8 +153,10 @@ class DualUAVSecureJaxEnv(environment.Environment[State, Params]):
              jobs: int = 1) -> Params:
         """A bank of ``size`` scenarios drawn from ``randomizer`` around ``base`` (default: this environment's
         scenario) with ``numpy.random.default_rng(seed)``: a reset samples one of them (inside ``jit``). Their rows
-        (under ``residual_to`` each with its base's plan, tens of milliseconds for the searched tour) are built by
-        ``jobs`` processes (spawned, not forked: the same rows as one)."""
+        (under ``residual_to`` each with its base's plan, about 80 ms for the searched tour) are built by ``jobs``
+        processes (spawned, not forked: the same rows as one). Each process costs a few seconds to start (it imports
+        the main module and this package), so more than one pays only for a bank of hundreds of scenarios
+        (``benchmarks/session17/bank_jobs.py``)."""
         for name, value in (("size", size), ("jobs", jobs)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name}: must be an integer >= 1, got {value!r}")
