@@ -14,7 +14,6 @@ stopped. A signal (Ctrl-C, SIGTERM) ends the training after the chunk running, w
 from __future__ import annotations
 
 import contextlib
-import os
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
@@ -23,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from uav_secure_env import Scenario
+from uav_secure_env.provenance import usable_cores
 
 from .jax_to_sb3 import SB3Mirror
 
@@ -45,11 +45,6 @@ class JaxRun:
 def _devices_for(n_seeds: int, devices: list) -> list:
     """The most of ``devices`` that share ``n_seeds`` evenly (each device trains as many seeds)."""
     return devices[:max(d for d in range(1, min(n_seeds, len(devices)) + 1) if n_seeds % d == 0)]
-
-
-def usable_cores() -> int:
-    """The CPU cores this process may run on (its affinity where the OS tells it, else the machine's count)."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def spread_over_cores(n_seeds: int) -> None:

@@ -40,6 +40,7 @@ from solvers import solve
 from uav_secure_env import EnvConfig, Scenario, ScenarioRandomizer
 from uav_secure_env.cli import load_scenario
 from uav_secure_env.outputs import OutputError, claim_folder, folder_kind
+from uav_secure_env.provenance import usable_cores
 from uav_secure_env.randomizer import fingerprint
 from uav_secure_env.scenario import ScenarioError, atomic_write_text
 from uav_secure_env.suites import Suite, load_suite
@@ -743,7 +744,7 @@ def _report_of(run_dir: Path, scenario: Scenario, args: Args, train_s: float, di
 def _train_jax(args: Args, scenario: Scenario, runs: dict, randomizer) -> tuple[int, int, float, bool]:
     """Train ``runs`` (seed: (run folder, grading callback, settings)) with the JAX backend (agents/jax_run.py) in
     one process; ``(steps, first step, training seconds, interrupted)``. Signals end it after the chunk running."""
-    from .jax_run import STATE_FILE, JaxRun, spread_over_cores, train as train_jax, usable_cores
+    from .jax_run import STATE_FILE, JaxRun, spread_over_cores, train as train_jax
 
     spread_over_cores(len(runs))  # before the first JAX computation (importing jax_env makes its constants)
     from uav_secure_env.jax_env import DualUAVSecureJaxEnv  # (the jax extra: its ImportError names it)

@@ -5,14 +5,13 @@ from __future__ import annotations
 import os
 import platform
 
-from uav_secure_env.provenance import cpu_model
+from uav_secure_env.provenance import cpu_model, usable_cores
 
 
 def describe(*modules) -> str:
     """``machine: <CPU>; <n> logical CPUs (<m> usable); load average ...`` plus the versions of ``modules``."""
     model = cpu_model()
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
     versions = ", ".join(f"{m.__name__} {getattr(m, '__version__', '?')}" for m in modules)
-    return (f"machine: {model}; {os.cpu_count()} logical CPUs ({usable} usable); load average {load}\n"
+    return (f"machine: {model}; {os.cpu_count()} logical CPUs ({usable_cores()} usable); load average {load}\n"
             f"python {platform.python_version()}, {versions}, {platform.system()} {platform.release()}")

@@ -34,6 +34,17 @@ class _Layout:
         self.endpoints = PAPER.endpoints
 
 
+#: Half a loiter's shuttle at the default rotor's least-power speed (10.2 m/s), per second of slot, with room.
+_HALF_SHUTTLE_PER_S = 0.5 * 10.3
+
+
+def _foot(s, points: np.ndarray) -> np.ndarray:
+    """``points``' nearest points on U's start-end segment, by hand (``[2]`` or ``[M, 2]``)."""
+    start, end = (p[:2] for p in s.endpoints("u"))
+    chord = end - start
+    return start + np.clip((points - start) @ chord / (chord @ chord), 0, 1)[..., None] * chord
+
+
 def _route(s, order) -> float:
     start, end = s.endpoints("u")
     points = [start[:2], *s.gd_xy[list(order)], end[:2]]
@@ -76,13 +87,10 @@ def test_a_pulled_tour_passes_between_the_chord_and_the_gds():
     order = tuple(range(s.n_gds))
     full, half = tour_track(s, order, 1.0), tour_track(s, order, 0.5)
     assert full is not None and half is not None
-    start, end = (p[:2] for p in s.endpoints("u"))
-    chord = end - start
     for k in order:
-        foot = start + np.clip((s.gd_xy[k] - start) @ chord / (chord @ chord), 0, 1) * chord
+        foot = _foot(s, s.gd_xy[k])
         mid = foot + 0.5 * (s.gd_xy[k] - foot)
-        reach = 0.5 * 10.3 * s.slot_s + 1e-6  # half the shuttle at the least-power speed (10.2 m/s)
-        assert np.hypot(*(half[:, :2] - mid).T).min() <= reach
+        assert np.hypot(*(half[:, :2] - mid).T).min() <= _HALF_SHUTTLE_PER_S * s.slot_s + 1e-6
     assert np.linalg.norm(np.diff(half[:, :2], axis=0), axis=1).sum() < \
         np.linalg.norm(np.diff(full[:, :2], axis=0), axis=1).sum()
     np.testing.assert_array_equal(half[[0, -1]], full[[0, -1]])
@@ -96,11 +104,8 @@ def test_gds_served_in_passing_get_no_loiter_and_a_waypoint_on_the_chord():
     order = axis_order(s)
     plain, passing = tour_track(s, order), tour_track(s, order, passing=(0, 3), passing_pull=0.0)
     assert plain is not None and passing is not None
-    start, end = (p[:2] for p in s.endpoints("u"))
-    chord = end - start
     for k in (0, 3):
-        foot = start + np.clip((s.gd_xy[k] - start) @ chord / (chord @ chord), 0, 1) * chord
-        assert np.hypot(*(passing[:, :2] - foot).T).min() <= 0.5 * 10.3 * s.slot_s + 1e-6
+        assert np.hypot(*(passing[:, :2] - _foot(s, s.gd_xy[k])).T).min() <= _HALF_SHUTTLE_PER_S * s.slot_s + 1e-6
     for k in (1, 2):
         near = [int((np.hypot(*(t[:, :2] - s.gd_xy[k]).T) < 10.0).sum()) for t in (plain, passing)]
         assert near[1] > near[0]
@@ -293,9 +298,8 @@ def test_every_tour_is_at_least_its_waypoint_route_less_a_half_shuttle_per_gd(se
             track = tour_track(s, order, pull)
             if track is None:
                 continue
-            chord = end - start
             gds = s.gd_xy[list(order)]
-            foot = start + np.clip((gds - start) @ chord / (chord @ chord), 0, 1)[:, None] * chord
+            foot = _foot(s, gds)
             route = np.vstack([start, foot + pull * (gds - foot), end])
             bound = np.linalg.norm(np.diff(route, axis=0), axis=1).sum() - 2 * half * len(order)
             assert np.linalg.norm(np.diff(track[:, :2], axis=0), axis=1).sum() >= bound - 1e-9

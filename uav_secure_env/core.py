@@ -9,6 +9,7 @@ the kinematic projections, the budget caps and the penalties of the reward.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -250,8 +251,6 @@ RESIDUAL_BASES_KEPT = 1024
 @lru_cache(maxsize=RESIDUAL_BASES_KEPT)
 def _built_base(scenario: Scenario, residual_to: str, order: str) -> tuple[ResidualBase, float]:
     """:func:`residual_base` and the seconds its plan took (a registered base's plan is a function of the scenario)."""
-    import time
-
     from . import baselines
 
     s = scenario

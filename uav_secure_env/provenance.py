@@ -29,6 +29,11 @@ def cpu_model() -> str:
         return platform.processor() or platform.machine()
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity where the OS tells it, else the machine's count)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def code_commit(root: str | os.PathLike | None = None) -> str:
     """The git commit of the code (with ``+dirty`` for uncommitted changes), or ``unknown`` outside a checkout."""
     root = Path(root) if root is not None else Path(__file__).resolve().parents[1]

@@ -165,7 +165,7 @@ def jammer_chase_tracks(scenario: Scenario) -> list[np.ndarray]:
         return []
     lead, pull, speed = (np.array(c) for c in zip(*itertools.product(CHASE_LEADS, ROUTE_PULLS, chase_speeds(s))))
     ahead = np.minimum(np.arange(n)[None, :] + lead[:, None], n - 1)  # [B, N]: the slot of E's estimate J heads for
-    goal = toward_chord(e[ahead, :2], start[:2], end[:2], np.broadcast_to(pull[:, None], ahead.shape))
+    goal = toward_chord(e[ahead, :2], start[:2], end[:2], pull[:, None])
     step = speed * dt
     xy = np.empty((len(lead), n, 2))
     xy[:, 0] = start[:2]

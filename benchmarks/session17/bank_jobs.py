@@ -20,10 +20,10 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from agents.jax_run import usable_cores  # noqa: E402
 from machine import describe  # noqa: E402  (benchmarks/machine.py)
 from uav_secure_env.config import EnvConfig  # noqa: E402
 from uav_secure_env.jax_env import DualUAVSecureJaxEnv  # noqa: E402
+from uav_secure_env.provenance import usable_cores  # noqa: E402
 from uav_secure_env.randomizer import ScenarioRandomizer  # noqa: E402
 
 
