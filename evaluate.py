@@ -1,7 +1,7 @@
 """Evaluate policies on scenarios, or score one plan.
 
     python evaluate.py [POLICY ...] [--policy MODULE:NAME ...] [--scenario S.json ...] [--suite NAME|DIR] [--out DIR]
-                       [--seed N] [--animate] [--trust-pickle]
+                       [--seed N] [--animate] [--trust-pickle] [--search-backend numpy|jax]
     python evaluate.py score --plan P.json [--scenario S.json]
 
 A POLICY is a saved agent folder (from ``train.py``, an ensemble folder with ``ensemble.json`` such as
@@ -23,7 +23,10 @@ report folder (default ``runs/eval``) gets ``metrics.json`` (per scenario and po
 ``asse_exact``, ``ratio_to_bcd``, violations, energy, decision time), ``summary.json`` (per policy over
 the scenarios: the grade table of ``agents.grade_table``, a % of BCD only for a feasible plan), both also as CSV (``metrics.csv``, ``summary.csv``), ``report.md``, PNG figures and every
 played episode as a plan JSON. A scenario that BCD
-cannot solve is reported in its rows and never ends the report.
+cannot solve is reported in its rows and never ends the report. ``--search-backend jax`` plans ``tour-search``, and
+the base of the agents that correct it (``models/ppo-wide``), with its JAX compilation
+(``uav_secure_env.compiled_search``: the same plans to float rounding, a few ms a scenario after compiling once per
+K, untimed), which is what their decision times then count.
 
 ``score`` prints score_plan's JSON for a plan, on the scenario saved in the plan file (every plan this
 project writes has it; ``--scenario`` that differs from it is an error), else on ``--scenario`` or the
@@ -40,6 +43,7 @@ from pathlib import Path
 
 from uav_secure_env import Plan, baselines, score_plan
 from uav_secure_env.cli import ArgumentParser, load_scenario, path_arg, print_json, run_cli, seed_arg
+from uav_secure_env.tour_search import SEARCH_BACKENDS, check_search_backend, set_search_backend
 
 SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
 
@@ -98,12 +102,17 @@ def report_main(argv: list[str]) -> int:
     parser.add_argument("--seed", type=seed_arg, default=0, help="reset seed of every episode (default: 0)")
     parser.add_argument("--animate", action="store_true",
                         help="write a GIF per policy and scenario into OUT/animations (U, J, E, GDs, P slot by slot)")
+    parser.add_argument("--search-backend", choices=SEARCH_BACKENDS, default="numpy",
+                        help="how tour-search plans, as a policy and as the base of the agents that correct it: "
+                        "numpy (default), or jax (the same plans to float rounding, compiled once per K and N, 10-20 s "
+                        "each, untimed; then a few ms a scenario; needs the jax extra)")
     args, unknown = parser.parse_known_args(argv)
     if "score" in args.policies:
         parser.error("`score` is a subcommand and comes first (python evaluate.py score --plan P.json); a folder "
                      "named score is ./score")
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    check_search_backend(args.search_backend)  # at once, before the agents load
     from agents.report import distinct_names, ranked, resolve_policy, slug, worst_violation_text, write_report
 
     names = args.policies
@@ -113,6 +122,9 @@ def report_main(argv: list[str]) -> int:
 
     specs = distinct_names([resolve_policy(name, args.trust_pickle) for name in names]
                            + [reference_spec(ref) for ref in args.references])
+    # after loading the agents: the environment that gives an agent its spaces plans on the paper's layout, which the
+    # compiled search would compile for (K = 4) whatever scenarios are graded
+    set_search_backend(args.search_backend)
     tags = [Path(p).stem for p in args.scenario or []]
     if len({slug(t) for t in tags}) != len(tags):  # the output folders and figures are named by the slug
         raise ValueError(f"--scenario: the report names each scenario's outputs by its file name (spaces and "

@@ -13,10 +13,12 @@ and its members, agent folders as ``train.py`` saves them (paths relative to the
 member must play in the same environment configuration (``settings.env_config``) and for the same K; each
 normalises the observation with its own statistics. :class:`EnsembleAgent` computes the members' deterministic
 actions in one batched forward pass: their layers stacked (``torch.baddbmm``, one matrix product for all members
-per layer), each member's mean clipped to the action bounds as SB3's ``predict`` clips it, then averaged. The
-result equals the mean of the members' own :meth:`TrainedAgent.predict` to float32 rounding (another summation
-order), which ``tests/test_ensemble.py`` checks. Members with the GD-set network (:mod:`agents.gd_set`, padded to one
-``k_max``) each play through their own ``predict`` (padding and normalising), and the ensemble plays any K up to it.
+per layer), each member's mean clipped to the action bounds as SB3's ``predict`` clips it, then averaged. Members
+with the GD-set network (:mod:`agents.gd_set`, padded to one ``k_max``; the ensemble plays any K up to it) batch the
+same way in float32 numpy (:class:`~agents.gd_set.StackedSetActors`, whichever backend: torch's products cost more
+at one observation): the observation padded once, normalised with each member's statistics, each member's mean
+clipped to [-1, 1] as its ``mean_action`` clips it. Either way the result equals the mean of the members' own
+:meth:`TrainedAgent.predict` to float32 rounding (another summation order), which ``tests/test_ensemble.py`` checks.
 
     python -m agents.ensemble runs/ppo-general-ensemble runs/ppo-general-seeds/ppo-general-seed{0,1,2,3,4}/best
 
@@ -38,6 +40,7 @@ import numpy as np
 import torch
 
 from uav_secure_env import EnvConfig
+from uav_secure_env.actions import action_size
 from uav_secure_env.cli import ArgumentParser, path_arg
 from uav_secure_env.outputs import written_whole
 from uav_secure_env.scenario import atomic_write_text
@@ -45,6 +48,7 @@ from uav_secure_env.scenario import atomic_write_text
 from .agent import (MODEL_FILE, NORMALIZATION_FILE, SCENARIO_FILE, SETTINGS_FILE, VECNORMALIZE_FILE, AgentError,
                     TrainedAgent, agent_source, read_json)
 from .fast_policy import BACKENDS, FastPolicy
+from .gd_set import StackedSetActors
 from .weights import POLICY_SPEC_FILE, POLICY_WEIGHTS_FILE
 
 __all__ = ["ENSEMBLE_FILE", "EnsembleAgent", "is_ensemble", "load_agent", "save_ensemble"]
@@ -53,6 +57,8 @@ ENSEMBLE_FILE = "ensemble.json"
 #: the member files an ensemble's copy of an agent folder keeps (what playing and resuming it need)
 _MEMBER_FILES = (MODEL_FILE, NORMALIZATION_FILE, VECNORMALIZE_FILE, SCENARIO_FILE, SETTINGS_FILE, POLICY_WEIGHTS_FILE,
                  POLICY_SPEC_FILE)
+#: a padded GD's entries, which a GD-set ensemble's gather takes from one past the observation's end
+_PAD = np.zeros(1, dtype=np.float32)
 
 
 def is_ensemble(folder: str | os.PathLike) -> bool:
@@ -101,6 +107,7 @@ class EnsembleAgent:
                                          "num_timesteps": sum(steps) if all(isinstance(s, int) for s in steps)
                                          else None}
         self._stack: tuple | None = None
+        self._sources: dict[int, tuple[np.ndarray, int]] = {}  # GD-set members: observation size -> _set_source's
 
     @classmethod
     def load(cls, folder: str | os.PathLike, trust_pickle: bool = False) -> "EnsembleAgent":
@@ -125,9 +132,13 @@ class EnsembleAgent:
         return self.members[0].env_config
 
     def _stacked(self) -> tuple:
-        """The members' layers stacked: ``[(W [M, in, out], b [M, 1, out], activation)]`` (torch tensors or numpy
-        arrays, :attr:`backend`), their observation normalisation ``(mean [M, D], std [M, D], clip [M, 1])`` and
-        action bounds."""
+        """The members' networks stacked for one pass (:meth:`_stacked_mlps` or :meth:`_stacked_sets`)."""
+        return self._stacked_sets() if self.k_max is not None else self._stacked_mlps()
+
+    def _stacked_mlps(self) -> tuple:
+        """The MLP members' layers stacked: ``[(W [M, in, out], b [M, 1, out], activation)]`` (torch tensors or numpy
+        arrays, :attr:`backend`), their observation normalisation (:meth:`_normalisation`), action bounds and
+        observation shape."""
         fast = [FastPolicy(m.model, self.backend) for m in self.members]
         if any(f.algo != "ppo" for f in fast):
             raise AgentError("ensemble: only PPO members are batched (SAC's squashed actions are not)")
@@ -147,11 +158,26 @@ class EnsembleAgent:
             else:
                 layers.append((np.ascontiguousarray(np.stack([w for w, _, _ in views])),
                                np.stack([b for _, b, _ in views])[:, None, :], acts.pop()))
-        d = fast[0]._n_obs
-        means = np.stack([m._norm[0] if m._norm else np.zeros(d) for m in self.members])
-        stds = np.stack([m._norm[1] if m._norm else np.ones(d) for m in self.members])
-        clips = np.array([[m._norm[2] if m._norm else np.inf] for m in self.members])
-        return layers, (means, stds, clips), (fast[0]._low, fast[0]._high), fast[0]._obs_shape
+        norm = self._normalisation(np.arange(fast[0]._n_obs))
+        return layers, norm, (fast[0]._low, fast[0]._high), fast[0]._obs_shape
+
+    def _stacked_sets(self) -> tuple:
+        """The GD-set members' actors stacked (:class:`~agents.gd_set.StackedSetActors`) and their observation
+        normalisation of the entries it takes (:meth:`_normalisation`)."""
+        try:
+            actors = StackedSetActors([m.model.policy for m in self.members])
+        except ValueError as exc:
+            raise AgentError(f"ensemble: {exc}") from exc
+        return actors, self._normalisation(actors.inputs)
+
+    def _normalisation(self, entries: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The members' normalisation of the observation's ``entries``: ``(mean, std, low, high)``, each ``[M, D]``
+        (low and high the clip, at the full shape: numpy's broadcasting costs more than the arithmetic here)."""
+        d = len(entries)
+        mean = np.stack([m._norm[0][entries] if m._norm else np.zeros(d) for m in self.members])
+        std = np.stack([m._norm[1][entries] if m._norm else np.ones(d) for m in self.members])
+        clip = np.array([[m._norm[2] if m._norm else np.inf] for m in self.members]) * np.ones(d)
+        return mean, std, -clip, clip
 
     @property
     def k_max(self) -> int | None:
@@ -166,17 +192,19 @@ class EnsembleAgent:
         """The mean of the members' deterministic actions for one observation (``[obs_dim]`` -> ``[act_dim]``)."""
         if not deterministic:
             raise ValueError("EnsembleAgent.predict: only deterministic actions (the mean of the members')")
-        if self.k_max is not None:  # GD-set members: each plays (padding, normalising) through its own predict
-            actions = np.stack([m.predict(observation, deterministic=True)[0] for m in self.members])
-            return (np.add.reduce(actions, axis=0, dtype=np.float64) / len(actions)).astype(np.float32), state
         if self._stack is None:
             self._stack = self._stacked()
-        layers, (mean, std, clip), (low, high), shape = self._stack
         obs = np.asarray(observation, dtype=np.float32)
+        actions = self._set_actions(obs) if self.k_max is not None else self._mlp_actions(obs)
+        # the mean as ndarray.mean computes it (a float64 sum, then the division), without its wrapper's cost
+        return (np.add.reduce(actions, axis=0, dtype=np.float64) / len(actions)).astype(np.float32), state
+
+    def _mlp_actions(self, obs: np.ndarray) -> np.ndarray:
+        """Each MLP member's deterministic action ``[M, act_dim]``, clipped as its predict clips it."""
+        layers, norm, (low, high), shape = self._stack
         if obs.shape != shape:
             raise ValueError(f"EnsembleAgent.predict: expected one observation of shape {shape}, got {obs.shape}")
-        # each member's normalisation in float64, as TrainedAgent.normalize, then float32 as SB3 feeds it
-        x = np.minimum(np.maximum((obs.astype(np.float64) - mean) / std, -clip), clip).astype(np.float32)  # np.clip
+        x = _normalised(obs, *norm)
         if self.backend == "torch":
             h = torch.from_numpy(x).unsqueeze(1)  # [M, 1, D]
             for w, b, act in layers:
@@ -191,12 +219,36 @@ class EnsembleAgent:
                 h += b
                 if act is not None:
                     act(h, out=h)
-        actions = np.minimum(np.maximum(h[:, 0, :], low), high)  # each member's, clipped as its predict
-        # the mean as ndarray.mean computes it (a float64 sum, then the division), without its wrapper's cost
-        return (np.add.reduce(actions, axis=0, dtype=np.float64) / len(actions)).astype(np.float32), state
+        return np.minimum(np.maximum(h[:, 0, :], low), high)
+
+    def _set_actions(self, obs: np.ndarray) -> np.ndarray:
+        """Each GD-set member's deterministic action ``[M, act_dim]`` of an observation of any K up to ``k_max``:
+        padded once (the entries the stacked actors take gathered from it, a padded GD's zeros as each member's
+        predict pads), then normalised with each member's statistics."""
+        if obs.ndim != 1:
+            raise ValueError(f"EnsembleAgent.predict: expected one observation, got shape {obs.shape}")
+        source, n_gds = self._set_source(obs.shape[0])
+        actors, norm = self._stack
+        return actors(_normalised(np.concatenate((obs, _PAD))[source], *norm), n_gds)
+
+    def _set_source(self, size: int) -> tuple[np.ndarray, int]:
+        """For an observation of ``size`` entries: where each entry the stacked actors take comes from in it (``size``,
+        one past its end: a padded GD's zero) and its GDs, made once per K (as the members' padding)."""
+        if size not in self._sources:
+            inputs = self._stack[0].inputs
+            padding = self.members[0]._padding(size)
+            if padding is None:  # k_max GDs
+                self._sources[size] = (inputs, self.k_max)
+            else:
+                padded_size, into, own = padding
+                source = np.full(padded_size, size)
+                source[into] = np.arange(size)
+                self._sources[size] = (source[inputs], len(own) - action_size(0))
+        return self._sources[size]
 
     def warm_up(self, observation) -> None:
-        """One untimed call (stacks the members' layers and runs torch's first batched products)."""
+        """One untimed call (stacks the members' layers, makes the padding of the observation's K and runs the
+        first batched products)."""
         self.predict(observation)
 
 
@@ -223,9 +275,7 @@ def save_ensemble(folder: str | os.PathLike, members: list[str | os.PathLike],
             raise AgentError(f"ensemble member {member}: {same}; each member plays once")
         seen[digest] = member
     agents = [TrainedAgent.load(m) for m in paths]
-    ensemble = EnsembleAgent(agents)
-    if ensemble.k_max is None:
-        ensemble._stacked()  # the members are compatible, their layers too
+    EnsembleAgent(agents)._stacked()  # the members are compatible, their layers too
     if names is None:
         seeds = [a.settings.get("seed") for a in agents]
         names = [f"seed{s}" for s in seeds] if len(set(seeds)) == len(seeds) and None not in seeds else \
@@ -238,10 +288,17 @@ def save_ensemble(folder: str | os.PathLike, members: list[str | os.PathLike],
                     shutil.copyfile(src / file, tmp / name / file)
         atomic_write_text(tmp / ENSEMBLE_FILE, json.dumps({"members": names, "combine": "mean",
                                                            "sources": [str(m) for m in paths]}, indent=2) + "\n")
-        again = EnsembleAgent.load(tmp)  # loaded back as a check
-        if again.k_max is None:
-            again._stacked()
+        EnsembleAgent.load(tmp)._stacked()  # loaded back as a check
     return folder
+
+
+def _normalised(obs: np.ndarray, mean: np.ndarray, std: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Each member's normalisation of ``obs`` (``[D]`` -> ``[M, D]``): in float64 as ``TrainedAgent.normalize``,
+    then float32 as the network takes it (np.clip spelled out: its wrapper costs more)."""
+    x = obs - mean
+    x /= std
+    np.maximum(x, low, out=x)
+    return np.minimum(x, high, out=x).astype(np.float32)
 
 
 def main(argv: list[str] | None = None) -> int:

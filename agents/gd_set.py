@@ -33,10 +33,10 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
-from uav_secure_env.actions import IDX_SCHEDULE
+from uav_secure_env.actions import IDX_SCHEDULE, action_size
 from uav_secure_env.env import observation_layout
 
-__all__ = ["SetLayout", "GDSetEncoder", "GDSetActionHead", "GDSetExtractor", "GDSetPolicy",
+__all__ = ["SetLayout", "GDSetEncoder", "GDSetActionHead", "GDSetExtractor", "GDSetPolicy", "StackedSetActors",
            "MASK_KEY", "DEFAULT_TOKEN_WIDTH"]
 
 #: the block that says which GDs are present
@@ -226,3 +226,82 @@ class GDSetPolicy(ActorCriticPolicy):
     def _get_constructor_parameters(self) -> dict:
         return {**super()._get_constructor_parameters(), "net_arch": list(self.trunk_arch), "k_max": self.k_max,
                 "residual": self.residual, "token_width": self.token_width}
+
+
+class StackedSetActors:
+    """The deterministic actions of M GD-set policies of one architecture in one pass, each on its own observation
+    (an ensemble's members, :class:`agents.ensemble.EnsembleAgent`): the actors' layers stacked on a leading member
+    axis, one float32 numpy product per layer for all M, equal to each policy's :meth:`GDSetPolicy.mean_action` to
+    float32 rounding.
+
+    The weights are copied when it is made (a snapshot, unlike ``mean_action``'s views). The key's weight is folded
+    into the query's bias (``q(h) . e + c . e = (q(h) + c) . e``), and every constant has the full shape of what it
+    meets (numpy's broadcasting costs more than the arithmetic at these sizes); torch's batched products cost about
+    three times as much at this size.
+    """
+
+    def __init__(self, policies: list[GDSetPolicy]):
+        first = policies[0]
+        for i, p in enumerate(policies[1:], 1):
+            if (p.k_max, p.residual, _shapes(p)) != (first.k_max, first.residual, _shapes(first)):
+                raise ValueError(f"GD-set policy {i}: another architecture than policy 0 (k_max {p.k_max} against "
+                                 f"{first.k_max}, residual {p.residual} against {first.residual}, layers "
+                                 f"{_shapes(p)} against {_shapes(first)})")
+        lay, m = first.set_layout, len(policies)
+        self.layout, self._n_globals = lay, len(lay.globals)
+        #: the padded observation's entries that a call takes, in its order: the globals, each GD's token, the mask
+        self.inputs = np.concatenate((lay.globals, lay.tokens.ravel(), lay.mask))
+        tokens, trunk, head = zip(*(p._numpy_layers() for p in policies))  # per policy, as mean_action reads them
+        self._tokens = [_stack_layer(layer, lay.k_max) for layer in zip(*tokens)]
+        self._trunk = [_stack_layer(layer) for layer in zip(*trunk)]
+        (wf, bf), (wq, bq), (wk, bk) = (_stack_layer(layer) for layer in zip(*head))
+        self._head = (np.concatenate((wf, wq), axis=-1), np.concatenate((bf, bq + wk.swapaxes(1, 2)), axis=-1))
+        self._key_bias = np.ascontiguousarray(np.broadcast_to(bk, (m, lay.k_max, 1)))
+        self._count_floor = np.ones((m, 1, 1), dtype=np.float32)  # no GD present: the pool of none is zeros
+        self._bounds = (np.full((m, lay.action_dim), -1.0, dtype=np.float32),
+                        np.full((m, lay.action_dim), 1.0, dtype=np.float32))
+
+    def __call__(self, x: np.ndarray, n_gds: int) -> np.ndarray:
+        """Each policy's deterministic action of its own normalised observation: ``x`` ``[M, len(inputs)]`` (float32,
+        the entries :attr:`inputs` names) -> ``[M, 9 + n_gds]`` (the mean clipped to [-1, 1], as ``mean_action``
+        clips it), with the scores of the first ``n_gds`` GDs only: an observation of K GDs padded to ``k_max``
+        (:func:`uav_secure_env.transition.pad_index`) has its GDs first, and ``unpad_action`` drops the others'."""
+        m, g, k = len(x), self._n_globals, self.layout.k_max
+        e = x[:, g:g + 3 * k].reshape(m, k, 3)  # [M, K, 3]
+        for w, b in self._tokens:
+            e = _tanh_layer(e, w, b)
+        present = (x[:, None, g + 3 * k:] > 0.5).astype(np.float32)  # [M, 1, K]
+        pooled = present @ e
+        pooled /= np.maximum(present.sum(axis=-1, keepdims=True), self._count_floor)
+        h = np.concatenate((x[:, None, :g], pooled), axis=-1)  # [M, 1, G + E]
+        for w, b in self._trunk:
+            h = _tanh_layer(h, w, b)
+        out = h @ self._head[0]  # [M, 1, 9 + E]: the fixed outputs (the last one "no GD"), then the query
+        out += self._head[1]
+        scores = e[:, :n_gds] @ out[..., IDX_SCHEDULE + 1:].swapaxes(1, 2)  # [M, n_gds, 1]
+        scores += self._key_bias[:, :n_gds]
+        mean = np.concatenate((out[:, 0, :IDX_SCHEDULE], scores[..., 0], out[:, 0, IDX_SCHEDULE:IDX_SCHEDULE + 1]),
+                              axis=-1)
+        low, high = (bound[:, :action_size(n_gds)] for bound in self._bounds)
+        np.maximum(mean, low, out=mean)  # np.clip's wrapper costs more
+        return np.minimum(mean, high, out=mean)
+
+
+def _shapes(policy: GDSetPolicy) -> list[tuple[int, ...]]:
+    """The shapes of a policy's actor layers (``_numpy_layers``' weights)."""
+    return [w.shape for group in policy._numpy_layers() for w, _ in group]
+
+
+def _stack_layer(layer, rows: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """One layer of M policies (their ``(weight [in, out], bias [out])``) as ``(W [M, in, out], b [M, rows, out])``:
+    the biases repeated over the ``rows`` of the products they are added to."""
+    weights, biases = zip(*layer)
+    bias = np.stack(biases)[:, None, :]
+    return np.stack(weights), np.ascontiguousarray(np.broadcast_to(bias, (len(biases), rows, bias.shape[-1])))
+
+
+def _tanh_layer(x: np.ndarray, w: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``tanh(x @ w + b)``, in place after the product."""
+    y = x @ w
+    y += b
+    return np.tanh(y, out=y)

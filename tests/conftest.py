@@ -30,7 +30,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 #: (measured with ``--durations`` on the project's 2-core machine). One home: add a test here, not in its module.
 SLOW_MODULES = {"test_example_rllib", "test_example_skrl", "test_example_cleanrl", "test_seeds", "test_reproduce_paper",
                 "test_train_jax", "test_jax_ppo", "test_fresh_draws", "test_other_libraries", "test_agents",
-                "test_sweep", "test_leaderboard", "test_weights"}
+                "test_sweep", "test_leaderboard", "test_weights", "test_compiled_search", "test_compiled_search_plans"}
 SLOW_TESTS = {"test_robustness.py::test_fuzz_random_and_extreme_actions",
               "test_bad_input_round3.py::test_a_sweep_survives_a_killed_worker",
               "test_bad_input_round3.py::test_only_the_scenario_that_kills_its_worker_fails",

@@ -119,7 +119,8 @@ def test_rmin_schedule_by_hand_on_a_two_gd_table(monkeypatch):
     from uav_secure_env import policies
 
     table = np.array([[5.0, 0.1], [0.5, 3.0], [4.0, 2.0], [1.0, 0.0]])  # [slot, GD] secrecy SE
-    monkeypatch.setattr(policies, "it_safe_powers", lambda s, j, sched, p, q, share=0.5: (np.zeros(4), np.zeros(4)))
+    monkeypatch.setattr(policies, "_average_powers", lambda s, j, sched, share=0.5: {"p_gd": np.zeros(4),
+                                                                                      "p_j": np.zeros(4)})
     monkeypatch.setattr(policies.physics, "slot_outcome",
                         lambda s, u, j, e, p_gd, p_j, sched: SimpleNamespace(sse=table[np.arange(4), sched]))
     s = SimpleNamespace(n_slots=4, n_gds=2, r_min_bps_hz=1.0, p_gd_avg_w=0.05, p_gd_max_w=0.2, p_j_avg_w=0.025,

@@ -184,10 +184,11 @@ def test_a_bank_built_by_two_processes_is_the_one_built_here():
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
-@pytest.mark.parametrize("formula", ["power", "row_sum"])
+@pytest.mark.parametrize("formula", ["power", "row_sum", "arctan2"])
 def test_the_xla_friendly_forms_equal_numpys(formula):
-    """``xp``'s JAX forms of the formulas XLA compiles to slow code on a CPU (pow as a scalar library call, short
-    sums as reductions) against numpy's, float64."""
+    """``xp``'s JAX forms of the formulas XLA compiles to slow code on a CPU (pow and atan2 as scalar library calls,
+    short sums as reductions) against numpy's, float64; atan2 over the four quadrants, the axes and the ratios where
+    its range reduction switches (tan(3 pi / 8) and 0.66), within 2 ulp."""
     from uav_secure_env import xp
 
     rng = np.random.default_rng(5)
@@ -195,11 +196,21 @@ def test_the_xla_friendly_forms_equal_numpys(formula):
     with jax.enable_x64(True):
         if formula == "power":
             ours, ref = jax.jit(lambda a: xp.power(jnp, a, -1.35))(np.abs(x) + 1e-3), (np.abs(x) + 1e-3) ** -1.35
-        else:
+        elif formula == "row_sum":
             ours, ref = jax.jit(lambda a: xp.row_sum(jnp, a))(x.reshape(-1, 5)), x.reshape(-1, 5).sum(axis=1)
+        else:
+            run = np.abs(rng.normal(size=4000)) * 10.0 ** rng.integers(-3, 4, 4000)
+            switch = np.repeat([xp._TAN_3PI_8, 0.66, 1.0], 4) * (1.0 + np.tile([-1e-15, 0.0, 1e-15, 1e-9], 3))
+            rise = np.concatenate([x[:4000], run * np.tile(switch, 334)[:4000], [0.0, 0.0, 1.0, -1.0, 2.0]])
+            ground = np.concatenate([x[::-1][:4000], run, [0.0, -1.0, 0.0, 0.0, -2.0]])
+            ours = jax.jit(lambda a, b: xp.arctan2(jnp, a, b))(rise, ground)
+            ref = np.arctan2(rise, ground)
         ours = np.asarray(ours)
     assert ours.dtype == np.float64
     scale = np.abs(x.reshape(-1, 5)).sum(axis=1) if formula == "row_sum" else np.abs(ref)
+    if formula == "arctan2":
+        assert np.all(np.abs(ours - ref) <= 2 * np.spacing(scale))
+        return
     rtol = {"power": 5e-15, "row_sum": 1e-15}[formula]  # power: about |e log x| roundings
     assert np.all(np.abs(ours - ref) <= rtol * scale)
 

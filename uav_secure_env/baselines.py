@@ -3,8 +3,9 @@ leaderboard, ``EnvConfig.residual_to`` and the docs read (issue #25).
 
 A :class:`Baseline` has a name, a description (the report's "Policies" section and the README's table say it), a
 constructor ``build(scenario) -> (policy, seconds spent planning)`` of a policy with SB3's ``predict``, and, for a
-heuristic that plans before the episode without a solver, ``plan(scenario) -> Plan``; a baseline with a ``plan``
-and ``residual_base=True`` is a base that ``EnvConfig(residual_to=NAME)`` corrects (residual policy learning,
+heuristic that plans before the episode without a solver, ``plan(scenario) -> Plan`` (with ``prepare(scenario)``, a
+one-off set-up for the scenario's shape that is done before the plan is timed, such as compiling it); a baseline with
+a ``plan`` and ``residual_base=True`` is a base that ``EnvConfig(residual_to=NAME)`` corrects (residual policy learning,
 :func:`uav_secure_env.core.residual_base`). Adding one is one call::
 
     from uav_secure_env.baselines import register
@@ -38,6 +39,7 @@ class Baseline:
     plan: Callable[[Scenario], Any] | None = None
     residual_base: bool = False
     solver: bool = False  # planning solves the paper's problem (BCD and its benchmarks): the leaderboard's reference
+    prepare: Callable[[Scenario], None] | None = None
 
 
 _REGISTRY: dict[str, Baseline] = {}
@@ -45,7 +47,7 @@ _REGISTRY: dict[str, Baseline] = {}
 
 def register(name: str, description: str, *, build: Callable[[Scenario], tuple[Any, float]] | None = None,
              plan: Callable[[Scenario], Any] | None = None, residual_base: bool = False,
-             solver: bool = False) -> Baseline:
+             solver: bool = False, prepare: Callable[[Scenario], None] | None = None) -> Baseline:
     """Register a baseline; ``build`` defaults to playing ``plan`` (:class:`~uav_secure_env.PlanPolicy`, its planning
     time measured). A name already registered, one that is not a plain word (``-`` allowed), ``none`` (the
     residual_to value for no base), or a residual base without a ``plan`` is a ValueError."""
@@ -57,15 +59,19 @@ def register(name: str, description: str, *, build: Callable[[Scenario], tuple[A
         raise ValueError(f"baseline {name!r}: needs build or plan")
     if residual_base and plan is None:
         raise ValueError(f"baseline {name!r}: a residual base needs a plan (what the residual action corrects)")
+    if prepare is not None and plan is None:
+        raise ValueError(f"baseline {name!r}: prepare sets up a plan, and it has none")
     if build is None:
         def build(scenario: Scenario, make=plan):
             from .policies import PlanPolicy
 
+            if prepare is not None:
+                prepare(scenario)
             start = time.perf_counter()
             made = make(scenario)
             return PlanPolicy(scenario, made), time.perf_counter() - start
 
-    baseline = Baseline(name, description, build, plan, residual_base, solver)
+    baseline = Baseline(name, description, build, plan, residual_base, solver, prepare)
     _REGISTRY[name] = baseline
     return baseline
 
@@ -136,9 +142,15 @@ def _tour(climb: bool, fair: bool = False):
 
 
 def _searched_tour(scenario: Scenario):
-    from .tour_search import searched_tour_plan
+    from .tour_search import backend_plan
 
-    return searched_tour_plan(scenario)
+    return backend_plan(scenario)
+
+
+def _prepare_searched_tour(scenario: Scenario) -> None:
+    from .tour_search import prepare_backend
+
+    prepare_backend(scenario)
 
 
 register("bcd", "the paper's proposed scheme: BCD with SCA (Algorithm 1) over U's and J's 3D trajectories, the GDs' "
@@ -164,6 +176,6 @@ register("tour-search", "the best fair climbing tour over its visiting orders (t
          "through the m GDs of most hover value for m = K..1, tours that loiter at those m only and pass the rest by; "
          "waypoints pulled in where a tour breaks U's budget), J pursuing E's estimate a few slots ahead, ranked by "
          "score_plan, then its powers water-filled on its own and on the SE schedule (tour_search.searched_tour_plan, "
-         "power_fill.fill_powers; no solver), the base of the wide agents",
-         plan=_searched_tour, residual_base=True)
+         "power_fill.fill_powers; no solver; compiled with --search-backend jax), the base of the wide agents",
+         plan=_searched_tour, residual_base=True, prepare=_prepare_searched_tour)
 register("random", "uniform random actions (a floor)", build=lambda s: (RandomPolicy(s), 0.0))

@@ -235,13 +235,23 @@ def residual_base(scenario: Scenario, config: EnvConfig) -> ResidualBase | None:
     """The :class:`ResidualBase` of ``config.residual_to`` on ``scenario`` (None for ``"none"``): built once per
     scenario, base and GD order in a process and then reused (:data:`RESIDUAL_BASES_KEPT`; its arrays are read-only).
     A grading plays each of its scenarios again at every evaluation, and the searched tour takes a tenth of a second."""
-    return None if config.residual_to == "none" else _built_base(scenario, config.residual_to, config.gd_order)[0]
+    return None if config.residual_to == "none" else _built_base(scenario, config.residual_to, config.gd_order,
+                                                                  _search_backend())[0]
 
 
 def residual_base_seconds(scenario: Scenario, config: EnvConfig) -> float:
     """Seconds the first build of :func:`residual_base` took here: its base's plan, which an environment builds at
     reset on a residual policy's behalf, so part of that policy's decision time (0 without a base)."""
-    return 0.0 if config.residual_to == "none" else _built_base(scenario, config.residual_to, config.gd_order)[1]
+    return 0.0 if config.residual_to == "none" else _built_base(scenario, config.residual_to, config.gd_order,
+                                                                 _search_backend())[1]
+
+
+def _search_backend() -> str:
+    """Part of a base's cache key: the searched tour's implementation (:func:`~uav_secure_env.tour_search.
+    set_search_backend`), whose plans agree to float rounding."""
+    from .tour_search import search_backend
+
+    return search_backend()
 
 
 #: The residual bases :func:`residual_base` keeps, the least recently used dropped first (a few kB each).
@@ -249,13 +259,19 @@ RESIDUAL_BASES_KEPT = 1024
 
 
 @lru_cache(maxsize=RESIDUAL_BASES_KEPT)
-def _built_base(scenario: Scenario, residual_to: str, order: str) -> tuple[ResidualBase, float]:
-    """:func:`residual_base` and the seconds its plan took (a registered base's plan is a function of the scenario)."""
+def _built_base(scenario: Scenario, residual_to: str, order: str, backend: str) -> tuple[ResidualBase, float]:
+    """:func:`residual_base` and the seconds its plan took (a registered base's plan is a function of the scenario),
+    after the base's one-off set-up for the scenario's shape (``Baseline.prepare``: a compilation), which is not
+    counted: it is paid once per process and shape, as loading a policy is."""
     from . import baselines
 
+    del backend  # a cache key only
     s = scenario
+    base = baselines.get(residual_to)
+    if base.prepare is not None:
+        base.prepare(s)
     start = time.perf_counter()
-    plan = baselines.get(residual_to).plan(s)
+    plan = base.plan(s)
     seconds = time.perf_counter() - start
     position = {k: i for i, k in enumerate(gd_order(s.gd_xy, order))}
     position[-1] = s.n_gds

@@ -26,7 +26,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .xp import namespace, power
+from .xp import arctan2, namespace, power
 
 __all__ = [
     "elevation_deg",
@@ -65,7 +65,7 @@ _LN2 = float(np.log(2.0))  # log2(1 + x) is computed as log1p(x) / ln 2, accurat
 
 def _elevation(xp, height, horizontal_distance):
     """(p01h, p01i): ``arctan2`` makes a node straight overhead exactly 90 degrees."""
-    return xp.degrees(xp.arctan2(height, horizontal_distance))
+    return xp.degrees(arctan2(xp, height, horizontal_distance))
 
 
 def _los(xp, elevation, a, b):

@@ -19,6 +19,7 @@ import numpy as np
 
 from . import physics
 from .scenario import Scenario, ScenarioError, _contains_bool, atomic_write_text, read_json, real_numbers
+from .xp import namespace, traced
 
 __all__ = ["Plan", "PlanError", "Constraint", "PlanScore", "score_plan", "propulsion_profile", "tolerance",
            "TOLERANCES"]
@@ -35,9 +36,12 @@ def tolerance(limit: float, kind: str) -> float:
     """Floating-point allowance of a constraint with this ``limit``: ``1e-9 |limit|`` plus an absolute term.
 
     :func:`score_plan` calls a constraint satisfied within this allowance, and the environment
-    charges a penalty exactly when it is exceeded, so "penalty-free" and "feasible" agree.
+    charges a penalty exactly when it is exceeded, so "penalty-free" and "feasible" agree. A JAX ``limit`` (the
+    compiled search's traced scenario) gives a JAX scalar.
     """
-    return 1e-9 * abs(float(limit)) + TOLERANCES[kind]
+    if not traced(namespace(limit)):
+        limit = float(limit)
+    return 1e-9 * abs(limit) + TOLERANCES[kind]
 
 
 class PlanError(ValueError):
@@ -223,9 +227,16 @@ class Constraint:
 
 def propulsion_profile(scenario: Scenario, positions: np.ndarray, uav: str) -> tuple[np.ndarray, np.ndarray]:
     """Horizontal and vertical propulsion power ``[N - 1]`` over each flight interval (speedxy, speedz)."""
-    step = np.diff(np.asarray(positions, dtype=float), axis=0) / scenario.slot_s
-    hor = physics.propulsion_power_horizontal(np.hypot(step[:, 0], step[:, 1]), **scenario.rotor(uav))
-    ver = physics.propulsion_power_vertical(step[:, 2], weight=scenario.weight(uav))
+    return propulsion_profile_of(positions, scenario.slot_s, scenario.rotor(uav), scenario.weight(uav))
+
+
+def propulsion_profile_of(positions, slot_s: float, rotor: dict, weight: float) -> tuple:
+    """:func:`propulsion_profile` on the slot length, the rotor's keyword arguments (``Scenario.rotor``) and the
+    weight: numpy, or JAX for JAX arrays (the compiled search, :mod:`uav_secure_env.compiled_search.plans`)."""
+    xp = namespace(positions)
+    step = xp.diff(xp.asarray(positions, dtype=float), axis=0) / slot_s
+    hor = physics.propulsion_power_horizontal(xp.hypot(step[:, 0], step[:, 1]), **rotor)
+    ver = physics.propulsion_power_vertical(step[:, 2], weight=weight)
     return hor, ver
 
 

@@ -12,6 +12,7 @@ from .config import GD_ORDERS
 from .config import gd_order as order_of_gds
 from .plan import Plan
 from .scenario import Rotor, Scenario, constant_speed_track
+from .xp import namespace, scalar
 
 __all__ = ["PlanPolicy", "straight_line_plan", "tour_plan", "climb_altitudes", "tour_track", "cruise_track",
            "axis_order", "toward_chord", "plan_on_tracks", "climbing_plan", "nearest_gd_schedule", "rate_schedule",
@@ -94,8 +95,17 @@ def _schedule_and_powers(s: Scenario, u: np.ndarray, j: np.ndarray, jammer_share
 def _average_powers(s: Scenario, j: np.ndarray, schedule: np.ndarray, jammer_share: float = 0.5
                     ) -> dict[str, np.ndarray]:
     """:func:`it_safe_powers` at the average powers P_K^ave and P_J^ave (capped by their peaks): ``p_gd``, ``p_j``."""
-    p_gd, p_j = it_safe_powers(s, j, schedule, min(s.p_gd_avg_w, s.p_gd_max_w), min(s.p_j_avg_w, s.p_j_max_w),
-                               jammer_share)
+    return average_powers_of(j, schedule, jammer_share, p_gd_avg=s.p_gd_avg_w, p_gd_max=s.p_gd_max_w,
+                             p_j_avg=s.p_j_avg_w, p_j_max=s.p_j_max_w, **_it_numbers(s))
+
+
+def average_powers_of(j, schedule, jammer_share: float, *, p_gd_avg, p_gd_max, p_j_avg, p_j_max, **it_numbers
+                      ) -> dict:
+    """:func:`_average_powers` on the scenario's power limits and :func:`it_safe_powers_of`'s ``it_numbers``: numpy,
+    or JAX for JAX arrays (the compiled search, :mod:`uav_secure_env.compiled_search.plans`)."""
+    xp = namespace(p_gd_avg, p_gd_max, p_j_avg, p_j_max)
+    p_gd, p_j = it_safe_powers_of(j, schedule, xp.minimum(p_gd_avg, p_gd_max), xp.minimum(p_j_avg, p_j_max),
+                                  jammer_share, **it_numbers)
     return {"p_gd": p_gd, "p_j": p_j}
 
 
@@ -106,9 +116,15 @@ def plan_with_schedule(scenario: Scenario, plan: Plan, schedule: np.ndarray, jam
 
 
 def nearest_gd_schedule(scenario: Scenario, u: np.ndarray) -> np.ndarray:
-    """``[N]`` index of the GD nearest to U horizontally in each slot."""
-    gd = scenario.gd_xy
-    return np.argmin(np.hypot(u[:, None, 0] - gd[None, :, 0], u[:, None, 1] - gd[None, :, 1]), axis=1)
+    """``[N]`` index of the GD nearest to U horizontally in each slot (:func:`nearest_gds`)."""
+    return nearest_gds(scenario.gd_xy, u)
+
+
+def nearest_gds(gd_xy, u):
+    """``[N]`` index of the GD of ``gd_xy`` (``[K, 2]``) nearest to ``u`` (``[N, 3]``) horizontally in each slot: numpy,
+    or JAX for JAX arrays (the compiled search)."""
+    xp = namespace(u, gd_xy)
+    return xp.argmin(xp.hypot(u[:, None, 0] - gd_xy[None, :, 0], u[:, None, 1] - gd_xy[None, :, 1]), axis=1)
 
 
 #: The heuristics keep the interference at P within (1 - this) Gamma: strictly feasible plans (:func:`it_safe_powers`).
@@ -123,14 +139,27 @@ def it_safe_powers(scenario: Scenario, j: np.ndarray, schedule: np.ndarray, p_gd
     at most what is left of ``(1 - margin) Gamma`` (IT), so the plan is strictly feasible, as the
     solver's subproblems need at their expansion point. Idle slots carry no GD power.
     """
-    s = scenario
-    jam_gain = physics.jammer_interference_at_pu(1.0, np.hypot(j[:, 0] - s.pu_xy[0], j[:, 1] - s.pu_xy[1]), j[:, 2],
-                                                 **physics.channel_constants(s))
-    pj = np.minimum(p_j, jammer_share * s.gamma_w / jam_gain)
-    headroom = s.gamma_w * (1.0 - margin) - pj * jam_gain
-    active = np.asarray(schedule) >= 0
-    gd = np.minimum(p_gd, headroom / s.gd_pu_mean_gain[np.maximum(schedule, 0)])
-    return np.where(active, gd, 0.0), pj
+    return it_safe_powers_of(j, schedule, p_gd, p_j, jammer_share, margin, **_it_numbers(scenario))
+
+
+def _it_numbers(s: Scenario) -> dict:
+    """The scenario's numbers that :func:`it_safe_powers_of` reads, as its keyword arguments."""
+    return dict(pu_xy=s.pu_xy, gamma_w=s.gamma_w, gd_gain=s.gd_pu_mean_gain, channel=physics.channel_constants(s))
+
+
+def it_safe_powers_of(j, schedule, p_gd, p_j, jammer_share: float = 0.5, margin: float = IT_MARGIN, *, pu_xy, gamma_w,
+                      gd_gain, channel: dict):
+    """:func:`it_safe_powers` on P's position ``pu_xy``, Gamma, the GDs' mean gains to P ``gd_gain`` (``[K]``) and the
+    channel constants (:func:`~uav_secure_env.physics.channel_constants`): numpy, or JAX for JAX arrays (the
+    compiled search)."""
+    xp = namespace(j, schedule)
+    jam_gain = physics.jammer_interference_at_pu(1.0, xp.hypot(j[:, 0] - pu_xy[0], j[:, 1] - pu_xy[1]), j[:, 2],
+                                                 **channel)
+    pj = xp.minimum(p_j, jammer_share * gamma_w / jam_gain)
+    headroom = gamma_w * (1.0 - margin) - pj * jam_gain
+    active = xp.asarray(schedule) >= 0
+    gd = xp.minimum(p_gd, headroom / gd_gain[xp.maximum(schedule, 0)])
+    return xp.where(active, gd, 0.0), pj
 
 
 def axis_order(scenario: Scenario) -> tuple[int, ...]:
@@ -243,11 +272,14 @@ def tour_track(scenario: Scenario, order: tuple[int, ...] | None = None, pull: f
 def toward_chord(points: np.ndarray, start: np.ndarray, end: np.ndarray, pull) -> np.ndarray:
     """``[..., 2]`` ``points`` each moved to the share ``pull`` (a float, or one per point: ``[...]``) of the way from
     its foot on the segment ``start``-``end`` (its nearest point there) to itself: a tour's pulled waypoints
-    (:func:`tour_track`), a pulled chase's goals."""
+    (:func:`tour_track`), a pulled chase's goals. numpy, or JAX for JAX arrays (the compiled search's tours and
+    chases, :mod:`uav_secure_env.compiled_search.tracks`)."""
+    xp = namespace(points, start, end, pull)
+    xp = np if xp is scalar else xp
     chord = end - start
-    along = np.clip((points - start) @ chord / max(float(chord @ chord), 1e-12), 0.0, 1.0)
+    along = xp.clip((points - start) @ chord / xp.maximum(chord @ chord, 1e-12), 0.0, 1.0)
     foot = start + along[..., None] * chord
-    return foot + np.asarray(pull, dtype=float)[..., None] * (points - foot)
+    return foot + xp.asarray(pull, dtype=float)[..., None] * (points - foot)
 
 
 def _tour_legs(start: np.ndarray, end: np.ndarray, gds: np.ndarray, half: float, parity: tuple[int, ...]):

@@ -28,8 +28,9 @@ from . import physics
 from .plan import Plan, score_plan
 from .policies import IT_MARGIN
 from .scenario import Scenario
+from .xp import namespace
 
-__all__ = ["fill_powers", "fill_one_power", "rank", "FILL_GRID", "FILL_ROUNDS"]
+__all__ = ["fill_powers", "fill_one_power", "power_grid", "rank", "FILL_GRID", "FILL_ROUNDS"]
 
 #: Grid points per slot over [0, cap_n] (the allocation's resolution is cap_n / (FILL_GRID - 1)).
 FILL_GRID = 64
@@ -44,6 +45,21 @@ def rank(score) -> tuple:
     return (0, -score.asse) if score.feasible else (1, sum(score.violations.values()), -score.asse)
 
 
+def power_grid(which: str, active, p_gd, p_j, jam_gain, gd_gain, gamma_w, p_max):
+    """``[FILL_GRID, N]``: each slot's grid of the powers that :func:`fill_one_power` tries for ``which`` (``"gd"`` or
+    ``"j"``), evenly from 0 to its cap: the peak ``p_max`` or what leaves the other power's interference at P within
+    ``(1 - IT_MARGIN) Gamma`` (the GD powers 0 in idle slots); ``jam_gain`` and ``gd_gain`` (``[N]``) J's and the
+    scheduled GD's gains to P. numpy, or JAX for JAX arrays (the compiled search's fill,
+    :mod:`uav_secure_env.compiled_search.plans`)."""
+    xp = namespace(p_gd, p_j, jam_gain)
+    room = gamma_w * (1.0 - IT_MARGIN)
+    if which == "gd":
+        cap = xp.where(active, xp.clip((room - p_j * jam_gain) / gd_gain, 0.0, p_max), 0.0)
+    else:
+        cap = xp.clip((room - xp.where(active, p_gd, 0.0) * gd_gain) / jam_gain, 0.0, p_max)
+    return np.linspace(0.0, 1.0, FILL_GRID)[:, None] * cap[None, :]
+
+
 def fill_one_power(scenario: Scenario, plan: Plan, which: str) -> Plan:
     """``plan`` with the GD powers (``which="gd"``) or J's (``"j"``) water-filled on its tracks and schedule (see the
     module docstring); the other power is kept."""
@@ -55,17 +71,13 @@ def fill_one_power(scenario: Scenario, plan: Plan, which: str) -> Plan:
     jam_gain = physics.jammer_interference_at_pu(1.0, np.hypot(plan.j[:, 0] - s.pu_xy[0], plan.j[:, 1] - s.pu_xy[1]),
                                                  plan.j[:, 2], **physics.channel_constants(s))
     gd_gain = s.gd_pu_mean_gain[np.maximum(plan.schedule, 0)]
-    room = s.gamma_w * (1.0 - IT_MARGIN)
-    steps = np.linspace(0.0, 1.0, FILL_GRID)[:, None]
+    grid = power_grid(which, active, plan.p_gd, plan.p_j, jam_gain, gd_gain, s.gamma_w,
+                      s.p_gd_max_w if which == "gd" else s.p_j_max_w)
     if which == "gd":
-        cap = np.where(active, np.clip((room - plan.p_j * jam_gain) / gd_gain, 0.0, s.p_gd_max_w), 0.0)
-        grid = steps * cap[None, :]
         sse = physics.slot_outcome(s, plan.u[None], plan.j[None], s.e_track[None], grid, plan.p_j[None],
                                    plan.schedule[None]).sse
         budget = n * s.p_gd_avg_w
     else:
-        cap = np.clip((room - np.where(active, plan.p_gd, 0.0) * gd_gain) / jam_gain, 0.0, s.p_j_max_w)
-        grid = steps * cap[None, :]
         sse = physics.slot_outcome(s, plan.u[None], plan.j[None], s.e_track[None], plan.p_gd[None], grid,
                                    plan.schedule[None]).sse
         budget = n * s.p_j_avg_w

@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from . import physics, units
+from .xp import namespace, traced
 
 __all__ = ["Rotor", "Scenario", "ScenarioError", "SCHEMA_VERSION", "V1_KEYS", "paper_default", "atomic_write_text",
            "atomic_write_bytes", "fsync_dir", "read_json", "read_text", "constant_speed_track", "MAX_FILE_BYTES",
@@ -537,9 +538,13 @@ def read_json(path: str | os.PathLike, what: str, error: type[ValueError] = Valu
 
 
 def constant_speed_track(start, end, n: int) -> np.ndarray:
-    """``n`` points at constant spacing from ``start`` to ``end`` (inclusive)."""
-    s = np.linspace(0.0, 1.0, n)[:, None]
-    return (1.0 - s) * np.asarray(start, float) + s * np.asarray(end, float)
+    """``n`` points at constant spacing from ``start`` to ``end`` (inclusive); numpy, or JAX for JAX arrays (the
+    compiled search, :mod:`uav_secure_env.compiled_search.tracks`)."""
+    xp = namespace(start, end)
+    if not traced(xp):
+        xp, start, end = np, np.asarray(start, float), np.asarray(end, float)
+    s = xp.asarray(np.linspace(0.0, 1.0, n))[:, None]
+    return (1.0 - s) * start + s * end
 
 
 def _frozen(value) -> np.ndarray:

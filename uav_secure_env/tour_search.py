@@ -32,13 +32,17 @@ searches over U's, flies J after E, and then spends the powers where they buy mo
   (:func:`~uav_secure_env.power_fill.fill_powers`, each step kept only where the plan ranks better); the better of
   the two is the plan.
 
-``evaluate.py tour-search`` plays it; ``EnvConfig(residual_to="tour-search")`` corrects it. Its figures against BCD
+``evaluate.py tour-search`` plays it; ``EnvConfig(residual_to="tour-search")`` corrects it. The same search compiled
+with JAX (:mod:`uav_secure_env.compiled_search`: every candidate an array program under one ``jit``, the same plan to
+float rounding) is the :func:`set_search_backend` ``"jax"`` (``evaluate.py --search-backend jax``): a few
+milliseconds a scenario once compiled for its K and N, for a residual policy's decisions. Its figures against BCD
 on ``test-wide``, ``test``, the paper's layout and the paper's sweeps are in ``benchmarks/RESULTS.md`` ("The
 searched tour"; ``benchmarks/session17/search_ablation.py`` gives each step's share).
 """
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
 from functools import lru_cache
 
@@ -54,7 +58,9 @@ from .scenario import Scenario
 
 __all__ = ["hover_value", "shortest_order", "tour_orders", "jammer_chase_tracks", "chase_speeds", "u_tracks",
            "ranked_tours", "searched_tour_plan", "ROUTE_PULLS", "PASSING_PULLS", "CHASE_LEADS", "CHASE_SPEEDS",
-           "CHASE_SPANS", "CHASE_CLEARANCE_M", "SEARCH_JAMMER_SHARE", "FILL_CANDIDATES", "EXACT_ROUTE_MAX_GDS"]
+           "CHASE_SPANS", "CHASE_CLEARANCE_M", "SEARCH_JAMMER_SHARE", "FILL_CANDIDATES", "EXACT_ROUTE_MAX_GDS",
+           "SEARCH_BACKENDS", "set_search_backend", "check_search_backend", "search_backend", "backend_plan",
+           "prepare_backend"]
 
 #: Waypoint pulls tried in turn when a tour does not fit U's budget or V_xy (1 = over the GDs).
 ROUTE_PULLS = (1.0, 0.75, 0.5, 0.25)
@@ -99,9 +105,14 @@ def hover_value(scenario: Scenario) -> np.ndarray:
 
 
 @lru_cache(maxsize=EXACT_ROUTE_MAX_GDS)
-def _permutations(m: int) -> np.ndarray:
-    """``[m!, m]``: every permutation of ``range(m)``, in ``itertools.permutations``' order."""
-    return np.array(list(itertools.permutations(range(m))), dtype=np.int64).reshape(-1, m)
+def _routes(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """``[m!, m]``: every permutation of ``range(m)``, in ``itertools.permutations``' order; and ``[m!, m + 1]``
+    each one's legs as flat indices into the ``[m + 2, m + 2]`` table of distances between the stops (0 the start,
+    1..m the GDs, m + 1 the end)."""
+    perms = np.array(list(itertools.permutations(range(m))), dtype=np.int64).reshape(-1, m)
+    path = np.concatenate([np.zeros((len(perms), 1), dtype=np.int64), perms + 1,
+                           np.full((len(perms), 1), m + 1, dtype=np.int64)], axis=1)
+    return perms, path[:, :-1] * (m + 2) + path[:, 1:]
 
 
 def shortest_order(scenario: Scenario, gds) -> tuple[int, ...]:
@@ -111,11 +122,13 @@ def shortest_order(scenario: Scenario, gds) -> tuple[int, ...]:
     gds = np.asarray(list(gds), dtype=np.int64)
     start, end = (p[:2] for p in s.endpoints("u"))
     if len(gds) <= EXACT_ROUTE_MAX_GDS:
-        orders = gds[_permutations(len(gds))]
-        points = np.concatenate([np.broadcast_to(start, (len(orders), 1, 2)), s.gd_xy[orders],
-                                 np.broadcast_to(end, (len(orders), 1, 2))], axis=1)
-        lengths = np.sqrt((np.diff(points, axis=1) ** 2).sum(axis=2)).sum(axis=1)
-        return tuple(int(i) for i in orders[int(np.argmin(lengths))])
+        perms, legs = _routes(len(gds))
+        # each route's legs looked up in the table of the stops' distances (start, the GDs, end): the same floats
+        # as measuring every route's legs, in a fraction of the time for 7 GDs' 5,040 routes
+        stops = np.vstack([start, s.gd_xy[gds], end])
+        table = np.sqrt(((stops[None, :, :] - stops[:, None, :]) ** 2).sum(axis=2))
+        lengths = table.ravel()[legs].sum(axis=1)
+        return tuple(int(i) for i in gds[perms[int(np.argmin(lengths))]])
     order, here, left = [], start, [int(i) for i in gds]
     while left:
         order.append(min(left, key=lambda i: np.linalg.norm(s.gd_xy[i] - here)))
@@ -240,3 +253,50 @@ def searched_tour_plan(scenario: Scenario, chase: bool = True, passing: bool = T
     pool += [plan_with_schedule(s, p, rate_schedule(s, p.u, p.j, SEARCH_JAMMER_SHARE), SEARCH_JAMMER_SHARE)
              for p in pool]
     return min((fill_powers(s, p) for p in pool), key=lambda p: rank(score_plan(s, p)))
+
+
+#: The searched tour's implementations: ``"numpy"`` (:func:`searched_tour_plan`, no compilation) and ``"jax"``
+#: (:func:`uav_secure_env.compiled_search.compiled_searched_tour_plan`: the same plan to float rounding, compiled
+#: once per K and N in a process, then a few milliseconds a scenario; needs the ``jax`` extra).
+SEARCH_BACKENDS = ("numpy", "jax")
+_backend = ["numpy"]
+
+
+def set_search_backend(name: str) -> None:
+    """Build the ``tour-search`` plans of this process (the baseline, and the base of
+    ``EnvConfig(residual_to="tour-search")``) with the implementation ``name`` of :data:`SEARCH_BACKENDS`
+    (``evaluate.py``'s ``--search-backend``). An unknown name, or ``"jax"`` without JAX installed, is a ValueError
+    (:func:`check_search_backend`)."""
+    check_search_backend(name)
+    _backend[0] = name
+
+
+def check_search_backend(name: str) -> None:
+    """The ValueError that :func:`set_search_backend` raises for ``name``, if any, without setting it."""
+    if name not in SEARCH_BACKENDS:
+        raise ValueError(f"search backend: must be one of {list(SEARCH_BACKENDS)}, got {name!r}")
+    if name == "jax" and importlib.util.find_spec("jax") is None:
+        raise ValueError("search backend 'jax': JAX is not installed (pip install -e \".[jax]\")")
+
+
+def search_backend() -> str:
+    """The implementation :func:`set_search_backend` chose (``"numpy"`` unless set)."""
+    return _backend[0]
+
+
+def backend_plan(scenario: Scenario) -> Plan:
+    """The searched tour's plan from the :func:`search_backend` of this process."""
+    if search_backend() == "jax":
+        from .compiled_search import compiled_searched_tour_plan
+
+        return compiled_searched_tour_plan(scenario)
+    return searched_tour_plan(scenario)
+
+
+def prepare_backend(scenario: Scenario) -> None:
+    """The one-off set-up of :func:`backend_plan` for ``scenario``'s K and N, done before its plan is timed: the
+    compiled search's compilation (``compiled_search.prepare``), nothing for numpy."""
+    if search_backend() == "jax":
+        from .compiled_search import prepare
+
+        prepare(scenario)

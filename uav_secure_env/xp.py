@@ -20,7 +20,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["scalar", "namespace", "traced", "any_true", "power", "repeat", "row_sum"]
+__all__ = ["scalar", "namespace", "traced", "any_true", "power", "arctan2", "repeat", "row_sum"]
 
 
 # Conditionals rather than the builtins max/min, which cost five times more; like numpy's, they
@@ -87,6 +87,38 @@ def power(xp, x, exponent: float):
     ``|exponent log x|`` roundings in float64: 2e-15 relative for the channel gains). numpy and floats keep ``**``,
     to the last bit of earlier releases."""
     return xp.exp(exponent * xp.log(x)) if traced(xp) else x ** exponent
+
+
+#: Cephes' ``atan`` (S. L. Moshier): the rational approximation on [0, 0.66] after the range reduction at
+#: tan(3 pi / 8) and 0.66, with the low bits of pi / 2 and pi / 4 added back.
+_ATAN_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
+           -1.228866684490136173410e2, -6.485021904942025371773e1)
+_ATAN_Q = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
+           4.853903996359136964868e2, 1.945506571482613964425e2)
+_TAN_3PI_8, _PI_2_LOW_BITS = 2.41421356237309504880, 6.123233995736765886130e-17
+
+
+def arctan2(xp, y, x):
+    """``arctan2(y, x)``; under JAX as Cephes' rational ``atan`` of one ratio, branch-free, which XLA vectorises on a
+    CPU, where its ``atan2`` is a scalar library call about five times slower (``tests/test_xp.py``: within 2 ulp
+    of numpy's over the four quadrants; the signed zeros and infinities of IEEE ``atan2`` aside). numpy and floats
+    keep their own."""
+    if not traced(xp):
+        return xp.arctan2(y, x)
+    ay, ax = xp.abs(y), xp.abs(x)
+    big = ay > _TAN_3PI_8 * ax  # atan(ay / ax) = pi / 2 + atan(-ax / ay)
+    mid = ~big & (ay > 0.66 * ax)  # = pi / 4 + atan((ay - ax) / (ay + ax))
+    num = xp.where(big, -ax, xp.where(mid, ay - ax, ay))
+    den = xp.where(big, ay, xp.where(mid, ay + ax, ax))
+    t = num / xp.where(den == 0, 1.0, den)
+    z = t * t
+    p = (((_ATAN_P[0] * z + _ATAN_P[1]) * z + _ATAN_P[2]) * z + _ATAN_P[3]) * z + _ATAN_P[4]
+    q = ((((z + _ATAN_Q[0]) * z + _ATAN_Q[1]) * z + _ATAN_Q[2]) * z + _ATAN_Q[3]) * z + _ATAN_Q[4]
+    base = xp.where(big, math.pi / 2, xp.where(mid, math.pi / 4, 0.0))
+    low = xp.where(big, _PI_2_LOW_BITS, xp.where(mid, 0.5 * _PI_2_LOW_BITS, 0.0))
+    angle = base + ((t * (z * p / q) + t) + low)  # atan(ay / ax), in [0, pi / 2]
+    angle = xp.where(x < 0, math.pi - angle, angle)
+    return xp.where(y < 0, -angle, angle)
 
 
 def row_sum(xp, a):

@@ -148,16 +148,17 @@ _PACKAGE_TITLES = {"uav_secure_env": "The environment and physics (`uav_secure_e
 
 
 def api_page(root: Path = ROOT) -> str:
-    """One autodoc section per module of the three packages, found on disk: a new module is documented without an
-    edit here."""
+    """One autodoc section per module of the three packages and their subpackages (``uav_secure_env.compiled_search``),
+    found on disk: a new module is documented without an edit here."""
     lines: list[str] = []
     for package, title in _PACKAGE_TITLES.items():
         lines += [f"## {title}", ""]
-        for path in sorted((root / package).glob("*.py")):
-            if path.stem in ("__init__", "__main__"):
+        paths = sorted((root / package).glob("*.py")) + sorted((root / package).glob("*/[!_]*.py"))
+        for path in paths:
+            if path.stem in ("__init__", "__main__") or not (path.parent / "__init__.py").is_file():
                 continue
-            lines += [f"### `{package}.{path.stem}`", "", "```{eval-rst}", f".. automodule:: {package}.{path.stem}",
-                      "```", ""]
+            module = ".".join(path.relative_to(root).with_suffix("").parts)
+            lines += [f"### `{module}`", "", "```{eval-rst}", f".. automodule:: {module}", "```", ""]
     return "\n".join(lines)
 
 
