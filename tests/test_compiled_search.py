@@ -11,6 +11,7 @@ import pytest
 
 jax = pytest.importorskip("jax", reason="the JAX extra (pip install -e '.[jax]'; dev includes it)")
 
+import uav_secure_env.compiled_search as compiled_search_package  # noqa: E402
 from uav_secure_env import EnvConfig, Scenario, baselines, core, score_plan, tour_search  # noqa: E402
 from uav_secure_env.compiled_search import compiled_searched_tour_plan, prepare, search  # noqa: E402
 from uav_secure_env.suites import load_suite  # noqa: E402
@@ -47,7 +48,7 @@ def test_the_compiled_search_plans_the_numpy_searchs_plan_with_one_compilation()
     assert search.compiled_search.cache_info().currsize == compiled  # the same K and N: no new compilation
 
 
-def test_the_backend_switch_plans_the_baseline_and_the_residual_base():
+def test_the_backend_switch_plans_the_baseline_and_the_residual_base(monkeypatch):
     s = _four_gd_scenarios()[1]
     with pytest.raises(ValueError, match="search backend: must be one of"):
         tour_search.set_search_backend("torch")
@@ -56,9 +57,12 @@ def test_the_backend_switch_plans_the_baseline_and_the_residual_base():
     tour_search.set_search_backend("jax")
     assert tour_search.search_backend() == "jax"
     _assert_same_plan(baselines.get("tour-search").plan(s), tour_search.searched_tour_plan(s), s)
+    # the base's one-off set-up (the compilation) runs before its plan, which core times: the seconds it reports
+    calls = []
+    for module, name in ((compiled_search_package, "prepare"), (tour_search, "backend_plan")):
+        monkeypatch.setattr(module, name, lambda x, f=getattr(module, name), n=name: calls.append(n) or f(x))
     jax_base = core.residual_base(s, config)
+    assert calls == ["prepare", "backend_plan"]
     assert jax_base is not numpy_base  # each backend's base is its own entry of the cache
     for field in ("u", "j", "fixed"):
         np.testing.assert_allclose(getattr(jax_base, field), getattr(numpy_base, field), rtol=1e-9, atol=1e-12)
-    # the compilation is the base's one-off set-up, outside the plan's timed seconds
-    assert core.residual_base_seconds(s, config) < 1.0
