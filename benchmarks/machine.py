@@ -1,9 +1,11 @@
-"""The line every benchmark prints first: CPU model, cores, load average and library versions."""
+"""The line every benchmark prints first (CPU model, cores, load average and library versions), and the one call
+timer the benchmarks share."""
 
 from __future__ import annotations
 
 import os
 import platform
+import time
 
 from uav_secure_env.provenance import cpu_model, usable_cores
 
@@ -15,3 +17,10 @@ def describe(*modules) -> str:
     versions = ", ".join(f"{m.__name__} {getattr(m, '__version__', '?')}" for m in modules)
     return (f"machine: {model}; {os.cpu_count()} logical CPUs ({usable_cores()} usable); load average {load}\n"
             f"python {platform.python_version()}, {versions}, {platform.system()} {platform.release()}")
+
+
+def timed(f, *args) -> tuple:
+    """``f(*args)`` and the wall seconds it took (``time.perf_counter``)."""
+    start = time.perf_counter()
+    out = f(*args)
+    return out, time.perf_counter() - start

@@ -44,11 +44,10 @@ def _without_gds(s: Scenario):
 def _tours(s: Scenario) -> list[tuple[np.ndarray, np.ndarray, float]]:
     """``u_tracks``' tours of ``s``: (order, loiters, passing pull), the orders of ``tour_orders`` then the axis
     order's tours that pass the GDs of least hover value by."""
-    strongest = np.argsort(-tour_search.hover_value(s), kind="stable")
     axis = axis_order(s)
     tours = [(np.array(o), np.ones(len(o), dtype=bool), 0.0) for o in tour_search.tour_orders(s).values()]
-    return tours + [(np.array(axis), np.array([g not in strongest[m:] for g in axis]), share)
-                    for share in tour_search.PASSING_PULLS for m in range(s.n_gds - 1, 0, -1)]
+    return tours + [(np.array(axis), np.array([g not in gone for g in axis]), share)
+                    for gone, share in tour_search.passing_tours(s, tour_search.strongest_gds(s))]
 
 
 def _numpy_tour(s: Scenario, order, loiters, passing_pull: float, pull: float):

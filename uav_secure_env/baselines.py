@@ -41,6 +41,15 @@ class Baseline:
     solver: bool = False  # planning solves the paper's problem (BCD and its benchmarks): the leaderboard's reference
     prepare: Callable[[Scenario], None] | None = None
 
+    def timed_plan(self, scenario: Scenario) -> tuple[Any, float]:
+        """``plan(scenario)`` and the seconds it took, after ``prepare(scenario)``, which is not counted (a one-off
+        set-up per process and shape, as loading a policy is)."""
+        if self.prepare is not None:
+            self.prepare(scenario)
+        start = time.perf_counter()
+        made = self.plan(scenario)
+        return made, time.perf_counter() - start
+
 
 _REGISTRY: dict[str, Baseline] = {}
 
@@ -62,14 +71,11 @@ def register(name: str, description: str, *, build: Callable[[Scenario], tuple[A
     if prepare is not None and plan is None:
         raise ValueError(f"baseline {name!r}: prepare sets up a plan, and it has none")
     if build is None:
-        def build(scenario: Scenario, make=plan):
+        def build(scenario: Scenario):
             from .policies import PlanPolicy
 
-            if prepare is not None:
-                prepare(scenario)
-            start = time.perf_counter()
-            made = make(scenario)
-            return PlanPolicy(scenario, made), time.perf_counter() - start
+            made, seconds = baseline.timed_plan(scenario)
+            return PlanPolicy(scenario, made), seconds
 
     baseline = Baseline(name, description, build, plan, residual_base, solver, prepare)
     _REGISTRY[name] = baseline

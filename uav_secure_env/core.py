@@ -9,7 +9,6 @@ the kinematic projections, the budget caps and the penalties of the reward.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -267,12 +266,7 @@ def _built_base(scenario: Scenario, residual_to: str, order: str, backend: str) 
 
     del backend  # a cache key only
     s = scenario
-    base = baselines.get(residual_to)
-    if base.prepare is not None:
-        base.prepare(s)
-    start = time.perf_counter()
-    plan = base.plan(s)
-    seconds = time.perf_counter() - start
+    plan, seconds = baselines.get(residual_to).timed_plan(s)
     position = {k: i for i, k in enumerate(gd_order(s.gd_xy, order))}
     position[-1] = s.n_gds
     fixed = np.zeros((s.n_slots, actions.action_size(s.n_gds)))

@@ -443,6 +443,28 @@ CLIMB_GRID = 121
 #: agent's corrections: policies trained on a clearance of 0.5 m came within 12-14 m of J (D_min 15 m) where
 #: the tour descends to q^F beside J.
 CLIMB_CLEARANCE_M = 5.0
+#: The pulls of :func:`climb_altitudes`' targets towards the straight line, tried in turn (the line itself last).
+CLIMB_PULLS = (1.0, 0.75, 0.5, 0.25)
+
+
+def climb_limits(u, others, h_min, h_max, d_min, step, clearance_m: float = CLIMB_CLEARANCE_M) -> tuple:
+    """:func:`climb_altitudes`' ``[N]`` ceilings and floors over U's track ``u`` (``[N, 3]``, its altitudes the
+    straight line): below each of ``others`` (``[N, 3]`` tracks: J, E's estimate) by the vertical gap that
+    ``d_min + clearance_m`` needs where U is horizontally that close (p01q), and above what keeps U's start and end
+    altitudes reachable at ``step`` a slot (p01m) and H_min. numpy, or JAX for JAX arrays (the compiled search,
+    :mod:`uav_secure_env.compiled_search.plans`)."""
+    xp = namespace(u)
+    n = u.shape[0]
+    line = u[:, 2]
+    ceiling = xp.full(n, h_max)
+    need_sq = (d_min + clearance_m) ** 2
+    for other in others:
+        h_sq = (u[:, 0] - other[:, 0]) ** 2 + (u[:, 1] - other[:, 1]) ** 2
+        ceiling = xp.where(h_sq < need_sq, xp.minimum(ceiling, other[:, 2] - xp.sqrt(xp.maximum(need_sq - h_sq, 0.0))),
+                           ceiling)
+    slots = xp.arange(n)
+    floor = xp.maximum(xp.maximum(xp.full(n, h_min), line[0] - step * slots), line[-1] - step * (n - 1 - slots))
+    return ceiling, floor
 
 
 def climb_altitudes(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: np.ndarray, p_gd: np.ndarray,
@@ -480,18 +502,10 @@ def climb_altitudes(scenario: Scenario, u: np.ndarray, j: np.ndarray, schedule: 
                                             alpha_los=channel["alpha_los"], plos_a=channel["plos_a"],
                                             plos_b=channel["plos_b"], noise_power=s.noise_power_w)
     target = np.where(active & (p_gd > 0), altitudes[np.argmax(rate, axis=1)], line)
-    ceiling = np.full(n, s.h_max_m)
-    need_sq = (s.d_min_m + clearance_m) ** 2
-    for other in (j, s.e_track):
-        h_sq = (u[:, 0] - other[:, 0]) ** 2 + (u[:, 1] - other[:, 1]) ** 2
-        near = h_sq < need_sq
-        ceiling = np.where(near, np.minimum(ceiling, other[:, 2] - np.sqrt(np.maximum(need_sq - h_sq, 0.0))),
-                           ceiling)
     step = s.v_z_max_mps * s.slot_s
-    slots = np.arange(n)
-    floor = np.maximum.reduce([np.full(n, s.h_min_m), z0 - step * slots, z1 - step * (n - 1 - slots)])
+    ceiling, floor = climb_limits(u, (j, s.e_track), s.h_min_m, s.h_max_m, s.d_min_m, step, clearance_m)
     budget = s.u_ver_budget_w * (1.0 - 1e-6) * (n - 1)
-    for pull in (1.0, 0.75, 0.5, 0.25):
+    for pull in CLIMB_PULLS:
         wanted = np.maximum(np.minimum(line + pull * (target - line), ceiling), floor).tolist()
         wanted[0], wanted[-1] = z0, z1
         for i in range(1, n):  # the lower envelope of the cones T_k + step |n - k|: forward, then backward

@@ -56,11 +56,11 @@ from .policies import (IT_MARGIN, _grid_least_power_speed, axis_order, climbing_
                        rate_schedule, toward_chord, tour_plan, tour_track)
 from .scenario import Scenario
 
-__all__ = ["hover_value", "shortest_order", "tour_orders", "jammer_chase_tracks", "chase_speeds", "u_tracks",
-           "ranked_tours", "searched_tour_plan", "ROUTE_PULLS", "PASSING_PULLS", "CHASE_LEADS", "CHASE_SPEEDS",
-           "CHASE_SPANS", "CHASE_CLEARANCE_M", "SEARCH_JAMMER_SHARE", "FILL_CANDIDATES", "EXACT_ROUTE_MAX_GDS",
-           "SEARCH_BACKENDS", "set_search_backend", "check_search_backend", "search_backend", "backend_plan",
-           "prepare_backend"]
+__all__ = ["hover_value", "strongest_gds", "shortest_order", "tour_orders", "route_orders", "passing_tours",
+           "jammer_chase_tracks", "chase_speeds", "u_tracks", "ranked_tours", "searched_tour_plan", "ROUTE_PULLS",
+           "PASSING_PULLS", "CHASE_LEADS", "CHASE_SPEEDS", "CHASE_SPANS", "CHASE_CLEARANCE_M", "SEARCH_JAMMER_SHARE",
+           "FILL_CANDIDATES", "EXACT_ROUTE_MAX_GDS", "SEARCH_BACKENDS", "set_search_backend", "check_search_backend",
+           "search_backend", "backend_plan", "prepare_backend"]
 
 #: Waypoint pulls tried in turn when a tour does not fit U's budget or V_xy (1 = over the GDs).
 ROUTE_PULLS = (1.0, 0.75, 0.5, 0.25)
@@ -142,13 +142,37 @@ def tour_orders(scenario: Scenario) -> dict[str, tuple[int, ...]]:
     ``shortest-m`` for m = K..1 (the shortest route through the m GDs of most :func:`hover_value`), each order
     once (the first name it gets)."""
     s = scenario
-    strongest = np.argsort(-hover_value(s), kind="stable")
     named: dict[str, tuple[int, ...]] = {"axis": axis_order(s)}
-    for m in range(s.n_gds, 0, -1):
-        order = shortest_order(s, np.sort(strongest[:m]))
-        if order not in named.values():
+    for m, order, repeated in route_orders(s, strongest_gds(s)):
+        if not repeated:
             named[f"shortest-{m}"] = order
     return named
+
+
+def strongest_gds(scenario: Scenario) -> np.ndarray:
+    """``[K]`` the GDs by :func:`hover_value`, most first (a stable sort: the first of equals first)."""
+    return np.argsort(-hover_value(scenario), kind="stable")
+
+
+def route_orders(scenario: Scenario, strongest: np.ndarray) -> list[tuple[int, tuple[int, ...], bool]]:
+    """``(m, order, repeated)`` for m = K..1: the shortest route through the m GDs first in ``strongest``
+    (:func:`strongest_gds`), and whether the axis order or a larger m gave that order already (:func:`tour_orders`
+    names each order once; the compiled search keeps every m, masked)."""
+    s = scenario
+    seen, out = [axis_order(s)], []
+    for m in range(s.n_gds, 0, -1):
+        order = shortest_order(s, np.sort(strongest[:m]))
+        out.append((m, order, order in seen))
+        seen.append(order)
+    return out
+
+
+def passing_tours(scenario: Scenario, strongest: np.ndarray) -> list[tuple[tuple[int, ...], float]]:
+    """:func:`u_tracks`' tours of the axis order that serve GDs in passing, in its order: ``(the GDs served in passing,
+    their share of the pull)``, those after the m first in ``strongest`` for m = K - 1..1, for each of
+    :data:`PASSING_PULLS`."""
+    return [(tuple(int(g) for g in strongest[m:]), share) for share in PASSING_PULLS
+            for m in range(scenario.n_gds - 1, 0, -1)]
 
 
 def jammer_chase_tracks(scenario: Scenario) -> list[np.ndarray]:
@@ -209,9 +233,8 @@ def u_tracks(scenario: Scenario, passing: bool = True) -> list[np.ndarray]:
     s = scenario
     tours = [dict(order=order) for order in tour_orders(s).values()]
     if passing:
-        strongest = np.argsort(-hover_value(s), kind="stable")
-        tours += [dict(order=axis_order(s), passing=tuple(int(g) for g in strongest[m:]), passing_pull=share)
-                  for share in PASSING_PULLS for m in range(s.n_gds - 1, 0, -1)]
+        tours += [dict(order=axis_order(s), passing=gone, passing_pull=share)
+                  for gone, share in passing_tours(s, strongest_gds(s))]
     tracks = [cruise_track(s, "u")]
     for tour in tours:
         u = next((t for t in (tour_track(s, pull=pull, **tour) for pull in ROUTE_PULLS) if t is not None), None)

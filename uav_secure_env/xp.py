@@ -100,7 +100,7 @@ _TAN_3PI_8, _PI_2_LOW_BITS = 2.41421356237309504880, 6.123233995736765886130e-17
 
 def arctan2(xp, y, x):
     """``arctan2(y, x)``; under JAX as Cephes' rational ``atan`` of one ratio, branch-free, which XLA vectorises on a
-    CPU, where its ``atan2`` is a scalar library call about five times slower (``tests/test_xp.py``: within 2 ulp
+    CPU, where its ``atan2`` is a scalar library call about five times slower (``tests/test_jax_env.py``: within 2 ulp
     of numpy's over the four quadrants; the signed zeros and infinities of IEEE ``atan2`` aside). numpy and floats
     keep their own."""
     if not traced(xp):

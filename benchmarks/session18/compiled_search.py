@@ -16,7 +16,6 @@ import json
 import os
 import statistics
 import sys
-import time
 from pathlib import Path
 
 for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one BLAS thread, before numpy loads
@@ -29,17 +28,11 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from machine import describe  # noqa: E402  (benchmarks/machine.py)
+from machine import describe, timed  # noqa: E402  (benchmarks/machine.py)
 from uav_secure_env.compiled_search import compiled_searched_tour_plan  # noqa: E402
 from uav_secure_env.plan import score_plan  # noqa: E402
 from uav_secure_env.suites import load_suite  # noqa: E402
 from uav_secure_env.tour_search import searched_tour_plan  # noqa: E402
-
-
-def timed(f, *args):
-    start = time.perf_counter()
-    out = f(*args)
-    return out, time.perf_counter() - start
 
 
 def main() -> None:

@@ -27,7 +27,6 @@ import json
 import os
 import statistics
 import sys
-import time
 from pathlib import Path
 
 for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one BLAS thread, before numpy loads
@@ -43,16 +42,10 @@ import torch  # noqa: E402
 
 from agents import play  # noqa: E402
 from agents.ensemble import load_agent  # noqa: E402
-from machine import describe  # noqa: E402  (benchmarks/machine.py)
+from machine import describe, timed  # noqa: E402  (benchmarks/machine.py)
 from uav_secure_env.compiled_search import compiled_searched_tour_plan, prepare  # noqa: E402
 from uav_secure_env.suites import load_suite  # noqa: E402
 from uav_secure_env.tour_search import searched_tour_plan, set_search_backend  # noqa: E402
-
-
-def timed(f, *args) -> tuple:
-    start = time.perf_counter()
-    out = f(*args)
-    return out, time.perf_counter() - start
 
 
 def main() -> None:

@@ -4,7 +4,8 @@ from array programs under ``jit``, for a residual policy's decisions at a fracti
 import importlib.util
 
 if importlib.util.find_spec("jax") is None:  # the core install has no JAX
-    raise ImportError("uav_secure_env.compiled_search needs the jax extra (jax is not installed): pip install -e '.[jax]'")
+    raise ImportError("uav_secure_env.compiled_search needs the jax extra (jax is not installed): "
+                      "pip install -e '.[jax]'")
 
 from .search import compiled_searched_tour_plan, prepare  # noqa: E402
 

@@ -8,6 +8,7 @@ compiling (the visiting orders, the least-power speeds on their grid) are comput
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import numpy as np
@@ -50,7 +51,6 @@ class SearchInputs(NamedTuple):
     p_j_avg: float
     p_j_max: float
     r_min: float
-    noise_power: float
     u_hor_budget: float
     u_ver_budget: float
     j_hor_budget: float
@@ -67,7 +67,6 @@ class SearchInputs(NamedTuple):
 def search_inputs(scenario: Scenario) -> SearchInputs:
     """``scenario``'s :class:`SearchInputs` (numpy float64 arrays and Python floats)."""
     s = scenario
-    c = physics.ChannelConstants.of(s)
     u_start, u_end = s.endpoints("u")
     j_start, j_end = s.endpoints("j")
     return SearchInputs(
@@ -78,13 +77,12 @@ def search_inputs(scenario: Scenario) -> SearchInputs:
         v_z_max=float(s.v_z_max_mps), h_min=float(s.h_min_m), h_max=float(s.h_max_m), d_min=float(s.d_min_m),
         gamma_w=float(s.gamma_w), p_gd_avg=float(s.p_gd_avg_w), p_gd_max=float(s.p_gd_max_w),
         p_j_avg=float(s.p_j_avg_w), p_j_max=float(s.p_j_max_w), r_min=float(s.r_min_bps_hz),
-        noise_power=float(s.noise_power_w), u_hor_budget=float(s.u_hor_budget_w), u_ver_budget=float(s.u_ver_budget_w),
+        u_hor_budget=float(s.u_hor_budget_w), u_ver_budget=float(s.u_ver_budget_w),
         j_hor_budget=float(s.j_hor_budget_w), j_ver_budget=float(s.j_ver_budget_w), u_weight=float(s.weight("u")),
         j_weight=float(s.weight("j")), u_v_least=float(_grid_least_power_speed(s, "u")),
         j_v_least=float(_grid_least_power_speed(s, "j")),
         u_rotor={k: float(v) for k, v in s.rotor("u").items()}, j_rotor={k: float(v) for k, v in s.rotor("j").items()},
-        channel={f: float(getattr(c, f)) for f in ("rho0", "mu", "alpha_los", "alpha_nlos", "plos_a", "plos_b",
-                                                   "noise_power", "r_e")})
+        channel=dataclasses.asdict(physics.ChannelConstants.of(s)))
 
 
 def channel(inputs: SearchInputs) -> physics.ChannelConstants:

@@ -25,6 +25,7 @@ decision on a near tie may differ (``tests/test_compiled_search_plans.py``).
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import jax
@@ -32,17 +33,13 @@ import jax.numpy as jnp
 
 from .. import physics
 from ..plan import propulsion_profile_of, tolerance
-from ..policies import CLIMB_CLEARANCE_M, CLIMB_GRID, RMIN_MARGIN, average_powers_of, nearest_gds
+from ..policies import CLIMB_GRID, CLIMB_PULLS, RMIN_MARGIN, average_powers_of, climb_limits, nearest_gds
 from ..power_fill import _BISECTION, FILL_ROUNDS, power_grid
 from .inputs import SearchInputs, channel
 
 __all__ = ["PlanArrays", "climbing_plan", "climb_altitudes", "rmin_schedule", "rate_schedule", "plan_with_schedule",
            "rank_key", "better", "best_index", "fill_one_power", "fill_powers"]
 
-#: The pulls of :func:`~uav_secure_env.policies.climb_altitudes`' targets towards the straight line, in turn.
-_CLIMB_PULLS = (1.0, 0.75, 0.5, 0.25)
-#: the keyword arguments of physics.jammer_interference_at_pu among SearchInputs.channel's
-_LINK_KEYS = ("rho0", "mu", "alpha_los", "alpha_nlos", "plos_a", "plos_b")
 
 
 class PlanArrays(NamedTuple):
@@ -57,8 +54,8 @@ class PlanArrays(NamedTuple):
 
 
 def _link(a: SearchInputs) -> dict:
-    """:func:`~uav_secure_env.physics.channel_constants` of the scenario."""
-    return {k: a.channel[k] for k in _LINK_KEYS}
+    """:func:`~uav_secure_env.physics.channel_constants` of the scenario (read from ``a.channel``, which holds them)."""
+    return physics.channel_constants(SimpleNamespace(**a.channel))
 
 
 def _average_powers(a: SearchInputs, j, schedule, jammer_share) -> dict:
@@ -117,7 +114,7 @@ def climb_altitudes(a: SearchInputs, u, j, schedule, p_gd):
     as where none fits, the straight line ``u[:, 2]``)."""
     line = u[:, 2]
     target, ceiling, floor = _climb_bounds(a, u, j, schedule, p_gd)
-    pulls = jnp.asarray(_CLIMB_PULLS)[:, None]
+    pulls = jnp.asarray(CLIMB_PULLS)[:, None]
     wanted = jnp.maximum(jnp.minimum(line + pulls * (target - line), ceiling), floor)
     z = _lower_envelope(wanted.at[:, 0].set(line[0]).at[:, -1].set(line[-1]), a.v_z_max * a.slot_s)
     broken = jnp.any(z > ceiling + 1e-9, axis=1)
@@ -130,7 +127,6 @@ def climb_altitudes(a: SearchInputs, u, j, schedule, p_gd):
 def _climb_bounds(a: SearchInputs, u, j, schedule, p_gd) -> tuple:
     """:func:`~uav_secure_env.policies.climb_altitudes`' targets (the keda1 bound's best altitude on the grid),
     ceilings (near J and E's estimate, p01q) and floors (the start and end altitudes reachable, p01m), ``[N]``."""
-    n = len(schedule)
     line = u[:, 2]
     c = a.channel
     k = jnp.maximum(schedule, 0)
@@ -138,18 +134,9 @@ def _climb_bounds(a: SearchInputs, u, j, schedule, p_gd) -> tuple:
     altitudes = jnp.linspace(a.h_min, a.h_max, CLIMB_GRID)
     rate = physics.rate_gd_to_u_lower_bound(p_gd[:, None], d[:, None], altitudes[None, :], rho0=c["rho0"],
                                             alpha_los=c["alpha_los"], plos_a=c["plos_a"], plos_b=c["plos_b"],
-                                            noise_power=a.noise_power)
+                                            noise_power=c["noise_power"])
     target = jnp.where((schedule >= 0) & (p_gd > 0), _at_first_max(rate, altitudes[None, :], axis=1), line)
-    ceiling = jnp.full(n, a.h_max)
-    need_sq = (a.d_min + CLIMB_CLEARANCE_M) ** 2
-    for other in (j, a.e_track):
-        h_sq = (u[:, 0] - other[:, 0]) ** 2 + (u[:, 1] - other[:, 1]) ** 2
-        ceiling = jnp.where(h_sq < need_sq,
-                            jnp.minimum(ceiling, other[:, 2] - jnp.sqrt(jnp.maximum(need_sq - h_sq, 0.0))), ceiling)
-    step = a.v_z_max * a.slot_s
-    slots = jnp.arange(n)
-    floor = jnp.maximum(jnp.maximum(jnp.full(n, a.h_min), line[0] - step * slots), line[-1] - step * (n - 1 - slots))
-    return target, ceiling, floor
+    return (target, *climb_limits(u, (j, a.e_track), a.h_min, a.h_max, a.d_min, a.v_z_max * a.slot_s))
 
 
 def _lower_envelope(wanted, step):

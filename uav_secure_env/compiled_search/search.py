@@ -55,17 +55,10 @@ def tour_specs(scenario: Scenario) -> dict:
     m = K - 1..1 (``short_repeat`` likewise); and J's pursuit ``speeds``, padded to :data:`N_CHASE_SPEEDS`."""
     s = scenario
     k = s.n_gds
-    strongest = np.argsort(-tour_search.hover_value(s), kind="stable")
+    strongest = tour_search.strongest_gds(s)
     axis = axis_order(s)
-    seen = [axis]
-    routes, repeats = [], []
-    for m in range(k, 0, -1):  # tour_orders: the shortest route through the m strongest GDs, each order once
-        order = tour_search.shortest_order(s, np.sort(strongest[:m]))
-        repeats.append(order in seen)
-        seen.append(order)
-        routes.append(order)
-    passing = [(tuple(int(g) for g in strongest[m:]), share) for share in tour_search.PASSING_PULLS
-               for m in range(k - 1, 0, -1)]
+    _, routes, repeats = zip(*tour_search.route_orders(s, strongest))
+    passing = tour_search.passing_tours(s, strongest)
     full_orders = [axis, routes[0]] + [axis] * len(passing)
     full_loiters = [[True] * k, [True] * k] + [[g not in gone for g in axis] for gone, _ in passing]
     full_pulls = [0.0, 0.0] + [share for _, share in passing]
