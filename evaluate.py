@@ -43,7 +43,7 @@ from pathlib import Path
 
 from uav_secure_env import Plan, baselines, score_plan
 from uav_secure_env.cli import ArgumentParser, load_scenario, path_arg, print_json, run_cli, seed_arg
-from uav_secure_env.tour_search import SEARCH_BACKENDS, check_search_backend, set_search_backend
+from uav_secure_env.tour_search import SEARCH_BACKENDS, set_search_backend
 
 SHIPPED_MODELS = Path(__file__).resolve().parent / "models"
 
@@ -112,7 +112,7 @@ def report_main(argv: list[str]) -> int:
                      "named score is ./score")
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
-    check_search_backend(args.search_backend)  # at once, before the agents load
+    set_search_backend(args.search_backend)  # at once: no JAX is one line before the agents load
     from agents.report import distinct_names, ranked, resolve_policy, slug, worst_violation_text, write_report
 
     names = args.policies
@@ -122,9 +122,6 @@ def report_main(argv: list[str]) -> int:
 
     specs = distinct_names([resolve_policy(name, args.trust_pickle) for name in names]
                            + [reference_spec(ref) for ref in args.references])
-    # after loading the agents: the environment that gives an agent its spaces plans on the paper's layout, which the
-    # compiled search would compile for (K = 4) whatever scenarios are graded
-    set_search_backend(args.search_backend)
     tags = [Path(p).stem for p in args.scenario or []]
     if len({slug(t) for t in tags}) != len(tags):  # the output folders and figures are named by the slug
         raise ValueError(f"--scenario: the report names each scenario's outputs by its file name (spaces and "

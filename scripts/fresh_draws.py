@@ -1,12 +1,15 @@
 """Grade agents on fresh draws of the scenario distribution, each solved by BCD here: a held-out check of one's own.
 
 Run: ``python scripts/fresh_draws.py models/ppo-general models/ppo-general/seed0 [--n 100] [--seed 20261216]
-[--jobs 2] [--no-cache] [--suite-out DIR] [--out REPORT]``.
+[--wide] [--jobs 2] [--no-cache] [--suite-out DIR] [--out REPORT]``.
 
 The shipped ``test`` suite is one sample of 64 scenarios; this draws ``--n`` more from ``ScenarioRandomizer()``
 around the paper's default with a generator seeded ``--seed`` (a stream of its own, not training's ``seed + rank``
-streams; a draw that coincides with a ``test`` scenario is redrawn) and grades the agents and the two tour heuristics
-on them against BCD, in three steps that are the project's own commands:
+streams; a draw that coincides with a ``test`` or ``test-wide`` scenario is redrawn) and grades the agents and the
+heuristics (:data:`HEURISTICS`) on them against BCD, in three steps that are the project's own commands.
+``--wide`` draws from ``ScenarioRandomizer.wide()`` instead (K from 2 to 8 and the numbers the paper sweeps), stratified
+by K as ``test-wide`` is (draw i has the (i mod 7)-th K), for ``models/ppo-wide``: the report then breaks its tables
+down by K and by Γ bin. The three steps:
 
 1. draw: write the draws as a suite folder, ``--suite-out`` (default ``runs/fresh-draws/seed<S>-n<N>``), laid out as
    the shipped suites are (``suite.json``, ``scenarios/draw_<i>.json``); ``--draw-only`` stops here and prints the
@@ -28,6 +31,7 @@ commands it runs.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shlex
@@ -47,42 +51,55 @@ from uav_secure_env import Scenario, ScenarioRandomizer  # noqa: E402
 from uav_secure_env.cli import ArgumentParser, path_arg, positive_int_arg, run_cli, seed_arg  # noqa: E402
 from uav_secure_env.suites import Suite, held_out_fingerprints, load_suite, write_suite_files  # noqa: E402
 
-#: the heuristics graded beside the agents (no solver)
-HEURISTICS = ("tour", "tour-climb")
+#: the heuristics graded beside the agents (no solver), on the narrow and on the wide distribution
+HEURISTICS = {False: ("tour", "tour-climb"), True: ("tour-search", "tour-fair")}
 CACHE_VARIABLE = "UAV_SECURE_ENV_CACHE"
 
 
-def draw(n: int, seed: int) -> list[Scenario]:
-    """The ``n`` fresh draws of ``--seed``: ``ScenarioRandomizer()`` around the paper's default, from one generator
-    seeded ``seed``, a draw that coincides with a shipped ``test`` scenario redrawn."""
+def randomizer_of(wide: bool) -> ScenarioRandomizer:
+    """The distribution of the draws: ``ScenarioRandomizer.wide()`` or ``ScenarioRandomizer()``."""
+    return ScenarioRandomizer.wide() if wide else ScenarioRandomizer()
+
+
+def draw(n: int, seed: int, wide: bool = False) -> list[Scenario]:
+    """The ``n`` fresh draws of ``--seed``: :func:`randomizer_of` around the paper's default, from one generator
+    seeded ``seed``, a draw that coincides with a shipped held-out scenario redrawn; wide draws stratified by K (draw
+    i has the (i mod 7)-th K of 2..8)."""
     rng = np.random.default_rng(seed)
-    randomizer = ScenarioRandomizer(exclude=held_out_fingerprints())
-    return [randomizer.sample(Scenario.paper_default(), rng) for _ in range(n)]
+    randomizer = dataclasses.replace(randomizer_of(wide), exclude=held_out_fingerprints())
+    base = Scenario.paper_default()
+    ks = randomizer.n_gds_of(base)
+    return [dataclasses.replace(randomizer, n_gds_range=(ks[i % len(ks)],) * 2).sample(base, rng) if wide
+            else randomizer.sample(base, rng) for i in range(n)]
 
 
-def write_draws(folder: str | os.PathLike, n: int, seed: int) -> Suite:
+def write_draws(folder: str | os.PathLike, n: int, seed: int, wide: bool = False) -> Suite:
     """Write the draws as a suite folder (``suite.json`` and ``scenarios/draw_<i>.json``, as the shipped suites),
     whole (:func:`uav_secure_env.outputs.written_whole`: an earlier folder of fresh draws there is replaced, its
     ``bcd/`` with it); returns it as loaded by :func:`uav_secure_env.suites.load_suite`."""
     from uav_secure_env.outputs import written_whole
 
-    scenarios = draw(n, seed)
-    randomizer = ScenarioRandomizer()
+    scenarios = draw(n, seed, wide)
+    randomizer = randomizer_of(wide)
+    what = "ScenarioRandomizer.wide(), stratified by K," if wide else "ScenarioRandomizer()"
+    flag = " --wide" if wide else ""
     with written_whole(folder, "suite", flag="--suite-out") as tmp:
-        write_suite_files(tmp, f"fresh-draws-seed{seed}-n{n}", 1,
-                          f"{n} fresh draws of ScenarioRandomizer() from Scenario.paper_default() "
-                          f"(scripts/fresh_draws.py --seed {seed}); a draw that coincides with a test scenario is "
-                          "redrawn", [(f"draw_{i:03d}", scenario, {"draw": i}) for i, scenario in enumerate(scenarios)],
+        write_suite_files(tmp, f"fresh-draws{'-wide' if wide else ''}-seed{seed}-n{n}", 1,
+                          f"{n} fresh draws of {what} from Scenario.paper_default() "
+                          f"(scripts/fresh_draws.py --seed {seed}{flag}); a draw that coincides with a held-out "
+                          "scenario is redrawn",
+                          [(f"draw_{i:03d}", scenario, {"draw": i, "k": scenario.n_gds} if wide else {"draw": i})
+                           for i, scenario in enumerate(scenarios)],
                           {"randomizer": {k: v for k, v in vars(randomizer).items() if k != "exclude"},
                            "seeds": f"np.random.default_rng({seed}), the draws one after the other"})
     return load_suite(Path(folder).resolve())  # a path, never a shipped suite's name
 
 
-def commands(agents: list[str], folder: str, report: Path, jobs: int) -> list[list[str]]:
+def commands(agents: list[str], folder: str, report: Path, jobs: int, wide: bool = False) -> list[list[str]]:
     """Steps 2 and 3 as command lines."""
     return [["python", "-m", "solvers", "suite", folder, "--out", f"{folder}/bcd", "--jobs", str(jobs)],
-            ["python", "evaluate.py", *agents, *HEURISTICS, "--suite", folder, "--out", str(report), "--figures",
-             "none"]]
+            ["python", "evaluate.py", *agents, *HEURISTICS[wide], "--suite", folder, "--out", str(report),
+             "--figures", "none"]]
 
 
 def solved_line(n: int, seed: int, bcd_dir: Path, wall: float, jobs: int) -> str:
@@ -106,6 +123,8 @@ def main() -> int:
     parser.add_argument("agents", nargs="*", help="agent or ensemble folders (none with --draw-only)")
     parser.add_argument("--n", type=positive_int_arg, default=100, help="fresh draws (default: 100)")
     parser.add_argument("--seed", type=seed_arg, default=20261216, help="the draws' generator seed (default: 20261216)")
+    parser.add_argument("--wide", action="store_true",
+                        help="draw from ScenarioRandomizer.wide(), stratified by K (default: ScenarioRandomizer())")
     parser.add_argument("--jobs", type=positive_int_arg, default=2, help="BCD processes (default: 2)")
     parser.add_argument("--no-cache", action="store_true",
                         help="solve every draw again, in a new, empty solver cache (default: reuse BCD results in "
@@ -121,7 +140,7 @@ def main() -> int:
         parser.error("--n must be >= 2, --jobs >= 1 and --seed >= 0")
     if not args.agents and not args.draw_only:
         parser.error("give at least one agent folder (or --draw-only)")
-    suite_dir = Path(args.suite_out or f"runs/fresh-draws/seed{args.seed}-n{args.n}")
+    suite_dir = Path(args.suite_out or f"runs/fresh-draws/{'wide-' if args.wide else ''}seed{args.seed}-n{args.n}")
     folder = str(suite_dir) if "/" in str(suite_dir) else f"./{suite_dir}"  # a folder, never a shipped suite's name
     report = Path(args.out or suite_dir.with_name(suite_dir.name + "-report"))
     if args.agents:
@@ -129,9 +148,9 @@ def main() -> int:
 
         for name in args.agents:  # bad folders fail before the solves
             resolve_policy(name)
-    suite = write_draws(suite_dir, args.n, args.seed)
+    suite = write_draws(suite_dir, args.n, args.seed, args.wide)
     print(f"{args.n} fresh draws (seed {args.seed}) -> suite folder {suite.folder}", flush=True)
-    solve_cmd, grade_cmd = commands(args.agents or ["AGENT"], folder, report, args.jobs)
+    solve_cmd, grade_cmd = commands(args.agents or ["AGENT"], folder, report, args.jobs, args.wide)
     if args.draw_only:
         fresh = (f"  export {CACHE_VARIABLE}=$(mktemp -d)  # --no-cache: one new, empty cache for both\n"
                  if args.no_cache else "")
@@ -153,8 +172,7 @@ def main() -> int:
         print(f"$ {env}{shlex.join(grade_cmd)}", flush=True)
         import evaluate
 
-        code = evaluate.report_main([*args.agents, *HEURISTICS, "--suite", folder, "--out", str(report),
-                                     "--figures", "none"])
+        code = evaluate.report_main(grade_cmd[2:])
         from agents.grade_table import markdown_table
 
         print("\n" + markdown_table(json.loads((report / "summary.json").read_text())))  # report.md's grade table

@@ -42,6 +42,23 @@ def test_the_draws_are_a_suite_folder_of_the_seeded_stream(tmp_path):
     assert not (tmp_path / "draws" / "bcd").exists()
 
 
+def test_wide_draws_are_stratified_by_k_from_the_wide_distribution(tmp_path):
+    fd = _script()
+    suite = fd.write_draws(tmp_path / "wide", 9, 11, wide=True)
+    scenarios = list(suite.scenarios.values())
+    assert [s.n_gds for s in scenarios] == [2, 3, 4, 5, 6, 7, 8, 2, 3]  # draw i has the (i mod 7)-th K
+    index = json.loads((tmp_path / "wide" / "suite.json").read_text())
+    assert [row["k"] for row in index["scenarios"]] == [s.n_gds for s in scenarios]
+    rng = np.random.default_rng(11)  # one generator, each draw's K fixed before it is drawn
+    wide = ScenarioRandomizer.wide(exclude=held_out_fingerprints())
+    expected = [ScenarioRandomizer.wide(exclude=wide.exclude, n_gds_range=(k, k)).sample(Scenario.paper_default(), rng)
+                for k in (2, 3, 4, 5, 6, 7, 8, 2, 3)]
+    assert scenarios == expected
+    assert len({s.gamma_w for s in scenarios}) == 9 and len({s.duration_s for s in scenarios}) == 9  # not the paper's
+    assert "ScenarioRandomizer.wide()" in index["description"]
+    assert fd.commands(["A"], "./w", Path("r"), 1, wide=True)[1][2:4] == ["A", "tour-search"]
+
+
 def test_a_draw_that_is_a_test_scenario_is_redrawn(monkeypatch):
     fd = _script()
     first, second = fd.draw(2, 5)

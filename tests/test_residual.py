@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import uav_secure_env  # noqa: F401
-from uav_secure_env import (EnvConfig, Scenario, ScenarioError, ScenarioRandomizer, observation_layout, physics, policies,
-                            score_plan)
+from uav_secure_env import (DualUAVSecureEnv, EnvConfig, Scenario, ScenarioError, ScenarioRandomizer,
+                            observation_layout, physics, policies, score_plan)
 from uav_secure_env.scenario import constant_speed_track
 from uav_secure_env.policies import tour_plan
 
@@ -171,3 +171,24 @@ def test_a_residual_base_is_built_once_per_scenario_base_and_order():
     assert core.residual_base(s, EnvConfig(residual_to="tour-climb", gd_order="x")) is not first
     assert core.residual_base(s.replace(gamma_db=-101.0), config) is not first
     assert core.residual_base(s, EnvConfig()) is None and core.residual_base_seconds(s, EnvConfig()) == 0.0
+
+
+def test_an_environment_builds_its_base_at_its_first_reset_not_when_made(monkeypatch):
+    """Making an environment (for its spaces, as loading an agent does) plans nothing; the episode, and its base, start
+    at ``reset()``, and a step before it is refused in one line."""
+    from uav_secure_env import core
+
+    built = []
+    real = core.residual_base
+    monkeypatch.setattr(core, "residual_base", lambda s, c: built.append(s) or real(s, c))
+    s = Scenario.paper_default().replace(gamma_db=-102.5)
+    env = DualUAVSecureEnv(scenario=s, config=EnvConfig(residual_to="tour-climb"))
+    assert built == [] and env.slot == 0 and env.observation_space.shape == (max(part.stop for part in observation_layout(4, True).values()),)
+    with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    with pytest.raises(RuntimeError, match="episode_plan"):
+        env.episode_plan()
+    obs, _ = env.reset(seed=0)
+    assert built == [s] and env.observation_space.contains(obs)
+    env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    assert env.slot == 1

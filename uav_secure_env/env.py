@@ -144,7 +144,9 @@ class DualUAVSecureEnv(gym.Env):
 
     ``reset(options={"scenario": ..., "config": {...}})`` swaps the scenario (same K) or updates
     the config. The finished episode is available as a :class:`~uav_secure_env.plan.Plan` through
-    :meth:`episode_plan`.
+    :meth:`episode_plan`. Making the environment only builds its spaces; the episode, and the residual
+    base it corrects (``EnvConfig.residual_to``), start at the first ``reset()``, and a ``step()``
+    before it raises.
 
     ## Version history
     * v0: initial version.
@@ -180,7 +182,8 @@ class DualUAVSecureEnv(gym.Env):
         self._geometry, self._geometry_of = None, None  # built at a reset (float_step.geometry), kept per scenario
         self._set_scenario(self.scenario)
         self._check_budget_projection()
-        self._reset_state()
+        self._state = None  # the episode starts at reset(), which builds the geometry and residual base it needs
+        self._hist_u, self._hist_j, self._hist_p, self._hist_k = [], [], [], []
 
     def _check_budget_projection(self) -> None:
         """``enforce_budgets`` holds the horizontal budget only for rotors whose power is convex above its minimum."""
@@ -267,6 +270,8 @@ class DualUAVSecureEnv(gym.Env):
         return self._observation(), self._reset_info()
 
     def step(self, action):
+        if self._state is None:
+            raise RuntimeError("step() called before reset(); call reset() first")
         if self._state.slot >= self._c.n_slots:
             raise RuntimeError("step() called after the episode ended; call reset()")
         a = validated_action(action, self.action_space.shape)
@@ -289,13 +294,13 @@ class DualUAVSecureEnv(gym.Env):
     # ------------------------------------------------------------------ results and rendering
     @property
     def slot(self) -> int:
-        """Number of slots already played (0 after reset, N when the episode has ended)."""
-        return self._state.slot
+        """Number of slots already played (0 before and after reset, N when the episode has ended)."""
+        return 0 if self._state is None else self._state.slot
 
     def episode_plan(self) -> Plan:
         """The finished episode as a :class:`Plan` (raises if the episode has not ended)."""
-        if self._state.slot < self.scenario.n_slots:
-            raise RuntimeError(f"episode_plan: the episode has played {self._state.slot} of {self.scenario.n_slots} "
+        if self.slot < self.scenario.n_slots:
+            raise RuntimeError(f"episode_plan: the episode has played {self.slot} of {self.scenario.n_slots} "
                                f"slots")
         p = np.array(self._hist_p)
         return Plan(u=np.array(self._hist_u), j=np.array(self._hist_j), p_gd=p[:, 0], p_j=p[:, 1],
@@ -308,6 +313,8 @@ class DualUAVSecureEnv(gym.Env):
         from .rendering import draw_episode  # matplotlib is imported only when rendering
 
         state = self._state
+        if state is None:
+            raise RuntimeError("render() called before reset(); call reset() first")
         ended = state.slot >= self.scenario.n_slots
         u = np.array(self._hist_u + ([] if ended else [state.u])).reshape(-1, 3)
         j = np.array(self._hist_j + ([] if ended else [state.j])).reshape(-1, 3)

@@ -59,7 +59,7 @@ from .scenario import Scenario
 __all__ = ["hover_value", "strongest_gds", "shortest_order", "tour_orders", "route_orders", "passing_tours",
            "jammer_chase_tracks", "chase_speeds", "u_tracks", "ranked_tours", "searched_tour_plan", "ROUTE_PULLS",
            "PASSING_PULLS", "CHASE_LEADS", "CHASE_SPEEDS", "CHASE_SPANS", "CHASE_CLEARANCE_M", "SEARCH_JAMMER_SHARE",
-           "FILL_CANDIDATES", "EXACT_ROUTE_MAX_GDS", "SEARCH_BACKENDS", "set_search_backend", "check_search_backend",
+           "FILL_CANDIDATES", "EXACT_ROUTE_MAX_GDS", "SEARCH_BACKENDS", "set_search_backend",
            "search_backend", "backend_plan", "prepare_backend"]
 
 #: Waypoint pulls tried in turn when a tour does not fit U's budget or V_xy (1 = over the GDs).
@@ -288,18 +288,12 @@ _backend = ["numpy"]
 def set_search_backend(name: str) -> None:
     """Build the ``tour-search`` plans of this process (the baseline, and the base of
     ``EnvConfig(residual_to="tour-search")``) with the implementation ``name`` of :data:`SEARCH_BACKENDS`
-    (``evaluate.py``'s ``--search-backend``). An unknown name, or ``"jax"`` without JAX installed, is a ValueError
-    (:func:`check_search_backend`)."""
-    check_search_backend(name)
-    _backend[0] = name
-
-
-def check_search_backend(name: str) -> None:
-    """The ValueError that :func:`set_search_backend` raises for ``name``, if any, without setting it."""
+    (``evaluate.py``'s ``--search-backend``). An unknown name, or ``"jax"`` without JAX installed, is a ValueError."""
     if name not in SEARCH_BACKENDS:
         raise ValueError(f"search backend: must be one of {list(SEARCH_BACKENDS)}, got {name!r}")
     if name == "jax" and importlib.util.find_spec("jax") is None:
         raise ValueError("search backend 'jax': JAX is not installed (pip install -e \".[jax]\")")
+    _backend[0] = name
 
 
 def search_backend() -> str:

@@ -12,7 +12,9 @@ they share the machine's load):
   (``compiled_search.compiled_searched_tour_plan`` after ``compiled_search.prepare`` compiled it for the K and N: its
   seconds are reported, once per K and process, as loading the agent is);
 * the forward passes: ``agents.play``'s time inside ``predict`` for the episode (its ``decision_s`` less the base);
-* the decision: the compiled base plus the forward passes; and the compiled plan's agreement with numpy's.
+* the decision: the compiled base plus the forward passes; and the compiled plan's agreement with numpy's;
+* per action: the decision over the episode's N actions (the base's plan shared by them, as a trained agent's cost is
+  read per step).
 
 BCD (``solvers.solve``, default settings, no cache) solves the first ``--bcd-per-k`` scenarios of each K in this
 run, right after their episodes (the same load); the table sets the decisions against that median and against the
@@ -59,7 +61,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     print(describe(np, jax, torch))
-    agent = load_agent(args.agent)  # (its spaces' environment plans the paper's layout: numpy, not a compilation)
+    agent = load_agent(args.agent)
     set_search_backend("jax")  # the agent's environments build their base with the compiled search
     suite = load_suite(args.suite)
     from solvers import SolverSettings, solve
@@ -86,7 +88,7 @@ def main() -> None:
             bcd_s = timed(lambda: solve(s, SolverSettings(), use_cache=False))[1] if i < args.bcd_per_k else None
             path = suite.bcd_result_path(sid)
             shipped = json.loads(path.read_text()).get("timings", {}).get("total_s") if path.is_file() else None
-            rows.append(dict(k=k, id=sid, compile_s=compile_s, base_np=statistics.median(base_np),
+            rows.append(dict(k=k, id=sid, n=s.n_slots, compile_s=compile_s, base_np=statistics.median(base_np),
                              base_jax=statistics.median(base_jax), forwards=statistics.median(forwards), same=same,
                              bcd_s=bcd_s, shipped=shipped))
             print(f"{sid} (K = {k}): base numpy {1e3 * rows[-1]['base_np']:.1f} ms, compiled "
@@ -101,17 +103,19 @@ def main() -> None:
     print(f"\n{args.agent} on {suite.name}, {args.per_k} scenarios per K, median of {args.repeats} runs each; "
           "decision = compiled base + forward passes")
     print("| K | compile s | base numpy ms | base compiled ms | forward passes ms | decision ms | BCD this run s | "
-          "BCD / decision | BCD shipped median s | shipped / decision |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "BCD / decision | per action µs | BCD / per action | BCD shipped median s | shipped / decision |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for k in sorted(by_k):
         sel = [r for r in rows if r["k"] == k]
         med = {f: statistics.median(r[f] for r in sel) for f in ("base_np", "base_jax", "forwards")}
         decision = statistics.median(r["base_jax"] + r["forwards"] for r in sel)
+        per_action = statistics.median((r["base_jax"] + r["forwards"]) / r["n"] for r in sel)
         bcd = [r["bcd_s"] for r in sel if r["bcd_s"] is not None]
         here = statistics.median(bcd) if bcd else float("nan")
         shipped = statistics.median(shipped_by_k[k]) if k in shipped_by_k else float("nan")
         print(f"| {k} | {sel[0]['compile_s']:.1f} | {1e3 * med['base_np']:.1f} | {1e3 * med['base_jax']:.2f} | "
               f"{1e3 * med['forwards']:.2f} | {1e3 * decision:.2f} | {here:.2f} | {here / decision:,.0f}x | "
+              f"{1e6 * per_action:.0f} | {here / per_action:,.0f}x | "
               f"{shipped:.2f} | {shipped / decision:,.0f}x |")
     print(f"compiled plans agree with numpy's (schedules equal, positions within 1e-6 m, powers 1e-9): "
           f"{sum(r['same'] for r in rows)}/{len(rows)}")

@@ -101,12 +101,13 @@ def _search(a: SearchInputs, specs: dict):
     first_keys = tuple(jnp.where(first_ok, key, jnp.inf)
                        for key in jax.vmap(plans.rank_key, in_axes=(None, 0))(a, firsts))
     best = plans.best_index(first_keys)
-    # 3. the best U track with the other jammers (none where the fair tour won)
+    # 3. the best U track with the other jammers, in their order (none where the fair tour won)
     best_u = u_all[jnp.maximum(best - 1, 0)]
-    others = jax.vmap(plans.climbing_plan, in_axes=(None, None, 0, None))(a, best_u, jammers, share)
+    other_j = jnp.arange(j_ok.shape[0] - 1)
+    other_j = other_j + (other_j >= first_j)  # every jammer but the first that exists: a fixed count
+    others = jax.vmap(plans.climbing_plan, in_axes=(None, None, 0, None))(a, best_u, jammers[other_j], share)
     other_keys = jax.vmap(plans.rank_key, in_axes=(None, 0))(a, others)
-    other_ok = j_ok & (jnp.arange(j_ok.shape[0]) != first_j) & (best > 0)
-    other_keys = tuple(jnp.where(other_ok, key, jnp.inf) for key in other_keys)
+    other_keys = tuple(jnp.where(j_ok[other_j] & (best > 0), key, jnp.inf) for key in other_keys)
     all_keys = tuple(jnp.concatenate([fk, ok_]) for fk, ok_ in zip(first_keys, other_keys))
     pool = jax.tree_util.tree_map(lambda f, o: jnp.concatenate([f, o]), firsts, others)
     top = jax.tree_util.tree_map(lambda x: x[plans.best_index(all_keys)], pool)
