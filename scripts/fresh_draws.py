@@ -49,7 +49,8 @@ sys.path.insert(0, str(ROOT))
 
 from uav_secure_env import Scenario, ScenarioRandomizer  # noqa: E402
 from uav_secure_env.cli import ArgumentParser, path_arg, positive_int_arg, run_cli, seed_arg  # noqa: E402
-from uav_secure_env.suites import Suite, held_out_fingerprints, load_suite, write_suite_files  # noqa: E402
+from uav_secure_env.suites import (Suite, held_out_fingerprints, load_suite, stratified_by_k,  # noqa: E402
+                                   write_suite_files)
 
 #: the heuristics graded beside the agents (no solver), on the narrow and on the wide distribution
 HEURISTICS = {False: ("tour", "tour-climb"), True: ("tour-search", "tour-fair")}
@@ -68,9 +69,7 @@ def draw(n: int, seed: int, wide: bool = False) -> list[Scenario]:
     rng = np.random.default_rng(seed)
     randomizer = dataclasses.replace(randomizer_of(wide), exclude=held_out_fingerprints())
     base = Scenario.paper_default()
-    ks = randomizer.n_gds_of(base)
-    return [dataclasses.replace(randomizer, n_gds_range=(ks[i % len(ks)],) * 2).sample(base, rng) if wide
-            else randomizer.sample(base, rng) for i in range(n)]
+    return [stratified_by_k(randomizer, base, i).sample(base, rng) for i in range(n)]
 
 
 def write_draws(folder: str | os.PathLike, n: int, seed: int, wide: bool = False) -> Suite:

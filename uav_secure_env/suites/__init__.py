@@ -44,7 +44,7 @@ from ..scenario import Scenario, ScenarioError, read_json
 
 __all__ = ["SHIPPED_PREFIX", "SUITES_DIR", "SUITE_ENTROPY", "SUITE_STREAMS", "Suite", "SuiteEntry", "available_suites",
            "load_suite", "shipped_suite", "write_suite_files", "draw_suite_scenarios", "fingerprint",
-           "held_out_fingerprints", "suite_randomizer", "HELD_OUT_SUITES", "WIDE_SUITES"]
+           "held_out_fingerprints", "suite_randomizer", "stratified_by_k", "HELD_OUT_SUITES", "WIDE_SUITES"]
 
 #: Where the shipped suites live (one folder each).
 SUITES_DIR = Path(__file__).resolve().parent
@@ -188,14 +188,17 @@ def draw_suite_scenarios(name: str, n: int, randomizer: ScenarioRandomizer | Non
         raise ValueError(f"suite: {name!r} is not a randomized suite ({', '.join(SUITE_STREAMS)})")
     randomizer = randomizer or suite_randomizer(name)
     base = base or Scenario.paper_default()
+    return [stratified_by_k(randomizer, base, i).sample(
+        base, np.random.default_rng(np.random.SeedSequence(SUITE_ENTROPY, spawn_key=(SUITE_STREAMS[name], i))))
+        for i in range(n)]
+
+
+def stratified_by_k(randomizer: ScenarioRandomizer, base: Scenario, i: int) -> ScenarioRandomizer:
+    """The distribution of draw ``i`` of a suite stratified by K: ``randomizer`` with its K fixed to the (i mod m)-th
+    of the m it can draw (``randomizer`` itself where it draws one K)."""
     ks = randomizer.n_gds_of(base)
-    out = []
-    for i in range(n):
-        rng = np.random.default_rng(np.random.SeedSequence(SUITE_ENTROPY, spawn_key=(SUITE_STREAMS[name], i)))
-        k = ks[i % len(ks)]
-        out.append((randomizer if len(ks) == 1 else dataclasses.replace(randomizer, n_gds_range=(k, k))).sample(
-            base, rng))
-    return out
+    k = ks[i % len(ks)]
+    return randomizer if len(ks) == 1 else dataclasses.replace(randomizer, n_gds_range=(k, k))
 
 
 def suite_randomizer(name: str) -> ScenarioRandomizer:
