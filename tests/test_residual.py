@@ -183,7 +183,8 @@ def test_an_environment_builds_its_base_at_its_first_reset_not_when_made(monkeyp
     monkeypatch.setattr(core, "residual_base", lambda s, c: built.append(s) or real(s, c))
     s = Scenario.paper_default().replace(gamma_db=-102.5)
     env = DualUAVSecureEnv(scenario=s, config=EnvConfig(residual_to="tour-climb"))
-    assert built == [] and env.slot == 0 and env.observation_space.shape == (max(part.stop for part in observation_layout(4, True).values()),)
+    size = max(part.stop for part in observation_layout(4, True).values())
+    assert built == [] and env.slot == 0 and env.observation_space.shape == (size,)
     with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
         env.step(np.zeros(env.action_space.shape, dtype=np.float32))
     with pytest.raises(RuntimeError, match="episode_plan"):

@@ -234,23 +234,21 @@ def residual_base(scenario: Scenario, config: EnvConfig) -> ResidualBase | None:
     """The :class:`ResidualBase` of ``config.residual_to`` on ``scenario`` (None for ``"none"``): built once per
     scenario, base and GD order in a process and then reused (:data:`RESIDUAL_BASES_KEPT`; its arrays are read-only).
     A grading plays each of its scenarios again at every evaluation, and the searched tour takes a tenth of a second."""
-    return None if config.residual_to == "none" else _built_base(scenario, config.residual_to, config.gd_order,
-                                                                  _search_backend())[0]
+    return None if config.residual_to == "none" else _base_entry(scenario, config)[0]
 
 
 def residual_base_seconds(scenario: Scenario, config: EnvConfig) -> float:
     """Seconds the first build of :func:`residual_base` took here: its base's plan, which an environment builds at
     reset on a residual policy's behalf, so part of that policy's decision time (0 without a base)."""
-    return 0.0 if config.residual_to == "none" else _built_base(scenario, config.residual_to, config.gd_order,
-                                                                 _search_backend())[1]
+    return 0.0 if config.residual_to == "none" else _base_entry(scenario, config)[1]
 
 
-def _search_backend() -> str:
-    """Part of a base's cache key: the searched tour's implementation (:func:`~uav_secure_env.tour_search.
-    set_search_backend`), whose plans agree to float rounding."""
+def _base_entry(scenario: Scenario, config: EnvConfig) -> tuple[ResidualBase, float]:
+    """:func:`_built_base` of ``config``'s base and GD order, keyed also on the searched tour's implementation
+    (:func:`~uav_secure_env.tour_search.set_search_backend`), whose plans agree to float rounding."""
     from .tour_search import search_backend
 
-    return search_backend()
+    return _built_base(scenario, config.residual_to, config.gd_order, search_backend())
 
 
 #: The residual bases :func:`residual_base` keeps, the least recently used dropped first (a few kB each).

@@ -182,8 +182,7 @@ class DualUAVSecureEnv(gym.Env):
         self._geometry, self._geometry_of = None, None  # built at a reset (float_step.geometry), kept per scenario
         self._set_scenario(self.scenario)
         self._check_budget_projection()
-        self._state = None  # the episode starts at reset(), which builds the geometry and residual base it needs
-        self._hist_u, self._hist_j, self._hist_p, self._hist_k = [], [], [], []
+        self._state = None  # the episode (its state and history) starts at reset(), with the geometry and base it needs
 
     def _check_budget_projection(self) -> None:
         """``enforce_budgets`` holds the horizontal budget only for rotors whose power is convex above its minimum."""

@@ -1,4 +1,4 @@
-"""Is the climb's target a bisection away? The keda1 rate along the altitude grid on every slot the searched tour climbs.
+"""Is the climb's target a bisection away? The keda1 rate along the altitude grid on each slot the search climbs.
 
     python benchmarks/session19/climb_unimodal.py [--suites val-wide test-wide test]
 
@@ -55,7 +55,7 @@ def main() -> None:
             n_scenarios += 1
     policies.climb_altitudes = real
     slots = differ = not_unimodal = 0
-    worst = None
+    first_difference = None
     for s, u, schedule, p_gd in calls:
         active = (schedule >= 0) & (p_gd > 0)
         if not active.any():
@@ -78,13 +78,13 @@ def main() -> None:
         slots += len(p)
         differ += int((found != first_max).sum())
         not_unimodal += int(rises_after_fall.sum())
-        if (found != first_max).any() and worst is None:
+        if (found != first_max).any() and first_difference is None:
             i = int(np.argmax(found != first_max))
-            worst = (s.n_gds, float(d[i]), float(p[i]), int(first_max[i]), int(found[i]))
+            first_difference = (s.n_gds, float(d[i]), float(p[i]), int(first_max[i]), int(found[i]))
     print(f"{n_scenarios} scenarios of {', '.join(args.suites)}; {len(calls)} climb_altitudes calls; {slots} scheduled "
           f"slots: the bisection's grid point differs from the first maximum on {differ}, the rate is not unimodal "
-          f"along the grid on {not_unimodal}" + (f"; first difference (K, d m, p W, grid, bisection): {worst}"
-                                                  if worst else ""))
+          f"along the grid on {not_unimodal}" + (f"; first difference (K, d m, p W, grid, bisection): "
+                                                  f"{first_difference}" if first_difference else ""))
 
 
 if __name__ == "__main__":
