@@ -9,12 +9,14 @@ repeating the last.
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 jax = pytest.importorskip("jax", reason="the JAX extra (pip install -e '.[jax]'; dev includes it)")
 
 import jax.numpy as jnp  # noqa: E402
 
-from uav_secure_env import Scenario, policies, power_fill, tour_search  # noqa: E402
+from uav_secure_env import Scenario, physics, policies, power_fill, tour_search  # noqa: E402
 from uav_secure_env.compiled_search import plans  # noqa: E402
 from uav_secure_env.compiled_search.inputs import search_inputs  # noqa: E402
 from uav_secure_env.plan import Plan, score_plan  # noqa: E402
@@ -112,3 +114,26 @@ def test_better_and_best_index_follow_pythons_order():
     for ka in keys[:8]:
         for kb in keys[:8]:
             assert bool(plans.better(ka, kb)) == (ka < kb)
+
+
+_PEAKS = jax.jit(plans.climb_peaks)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(1e-4, 1.0), st.floats(0.0, 600.0), st.floats(0.0, 1.0), st.floats(0.0, 1.0))
+def test_the_climbs_bisection_finds_the_first_maximum_of_the_full_grid(power, distance, low, high):
+    # the climb's grid of altitudes over bands of 10-200 m between 10 and 250 m, powers 0.1 mW-1 W, GDs up to 600 m
+    # away (the wide distribution keeps the paper's 30-150 m and 0.2 W at most, inside 500 m of U's track)
+    s = Scenario()
+    h_min = 10.0 + 40.0 * low
+    altitudes = np.linspace(h_min, h_min + 10.0 + 190.0 * high, policies.CLIMB_GRID)
+    # 40 slots: the given GD and 39 nearer ones, at powers from the given one down
+    d = distance * np.linspace(1.0, 0.0, 40)
+    p = power * np.geomspace(1.0, 1e-2, 40)
+    c = physics.channel_constants(s)
+    rate = physics.rate_gd_to_u_lower_bound(p[:, None], d[:, None], altitudes[None, :], rho0=c["rho0"],
+                                            alpha_los=c["alpha_los"], plos_a=c["plos_a"], plos_b=c["plos_b"],
+                                            noise_power=s.noise_power_w)
+    with jax.enable_x64(True):
+        got = np.asarray(_PEAKS(search_inputs(s), jnp.asarray(p), jnp.asarray(d), jnp.asarray(altitudes)))
+    np.testing.assert_array_equal(got, np.argmax(rate, axis=1))

@@ -7,7 +7,7 @@ numbers traced (:class:`~uav_secure_env.compiled_search.inputs.SearchInputs`):
 * :func:`climbing_plan`: :func:`uav_secure_env.policies.climbing_plan` with ``fair=True``: the nearest-GD schedule,
   the IT-safe average powers (GD power within P_K^ave and P_K^max, p01b/p01c; J's within P_J^ave and P_J^max,
   p01f/p01g; the interference at P within Gamma, IT), U's altitudes from :func:`climb_altitudes` (the keda1 rate
-  bound's best altitude per slot) and the slots moved to the GDs short of R_min (p01r, :func:`rmin_schedule`);
+  bound's best altitude per slot, found by :func:`climb_peaks`' bisection) and the slots moved to the GDs short of R_min (p01r, :func:`rmin_schedule`);
 * :func:`rate_schedule` and :func:`plan_with_schedule`: the SE schedule and the average powers on a schedule;
 * :func:`rank_key`: :func:`uav_secure_env.power_fill.rank` of :func:`uav_secure_env.plan.score_plan`, as a triple
   that compares lexicographically (:func:`better`, :func:`best_index`);
@@ -18,7 +18,8 @@ The branch-free formulas are the numpy functions' own, made array-generic (:mod:
 :func:`~uav_secure_env.plan.propulsion_profile_of`, :func:`~uav_secure_env.plan.tolerance` and the physics
 (:func:`~uav_secure_env.physics.slot_kernel` for :func:`~uav_secure_env.physics.slot_outcome`). The functions with
 data-dependent loops or branches are mirrored here step by step, each naming its numpy original; their Python
-loops become ``lax`` loops and their branches ``where``. Schedules and feasibility agree with numpy; floats to
+loops become ``lax`` loops and their branches ``where``. One step is searched differently: the climb's best altitude
+by bisection (:func:`climb_peaks`), which gives numpy's full grid's where the rate is unimodal along it. Schedules and feasibility agree with numpy; floats to
 rounding (XLA's ``exp`` and ``log1p`` and its fused multiply-adds differ from numpy's in the last bits), so a
 decision on a near tie may differ (``tests/test_compiled_search_plans.py``).
 """
@@ -30,6 +31,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .. import physics
 from ..plan import propulsion_profile_of, tolerance
@@ -37,8 +39,8 @@ from ..policies import CLIMB_GRID, CLIMB_PULLS, RMIN_MARGIN, average_powers_of, 
 from ..power_fill import _BISECTION, FILL_ROUNDS, power_grid
 from .inputs import SearchInputs, channel
 
-__all__ = ["PlanArrays", "climbing_plan", "climb_altitudes", "rmin_schedule", "rate_schedule", "plan_with_schedule",
-           "rank_key", "better", "best_index", "fill_one_power", "fill_powers"]
+__all__ = ["PlanArrays", "climbing_plan", "climb_altitudes", "climb_peaks", "CLIMB_HALVINGS", "rmin_schedule",
+           "rate_schedule", "plan_with_schedule", "rank_key", "better", "best_index", "fill_one_power", "fill_powers"]
 
 
 
@@ -128,15 +130,44 @@ def _climb_bounds(a: SearchInputs, u, j, schedule, p_gd) -> tuple:
     """:func:`~uav_secure_env.policies.climb_altitudes`' targets (the keda1 bound's best altitude on the grid),
     ceilings (near J and E's estimate, p01q) and floors (the start and end altitudes reachable, p01m), ``[N]``."""
     line = u[:, 2]
-    c = a.channel
     k = jnp.maximum(schedule, 0)
     d = jnp.hypot(u[:, 0] - a.gd_xy[k, 0], u[:, 1] - a.gd_xy[k, 1])
     altitudes = jnp.linspace(a.h_min, a.h_max, CLIMB_GRID)
-    rate = physics.rate_gd_to_u_lower_bound(p_gd[:, None], d[:, None], altitudes[None, :], rho0=c["rho0"],
-                                            alpha_los=c["alpha_los"], plos_a=c["plos_a"], plos_b=c["plos_b"],
-                                            noise_power=c["noise_power"])
-    target = jnp.where((schedule >= 0) & (p_gd > 0), _at_first_max(rate, altitudes[None, :], axis=1), line)
+    target = jnp.where((schedule >= 0) & (p_gd > 0), altitudes[climb_peaks(a, p_gd, d, altitudes)], line)
     return (target, *climb_limits(u, (j, a.e_track), a.h_min, a.h_max, a.d_min, a.v_z_max * a.slot_s))
+
+
+#: :func:`climb_peaks`' halvings: enough to close a bracket of :data:`~uav_secure_env.policies.CLIMB_GRID` points.
+CLIMB_HALVINGS = int(np.ceil(np.log2(CLIMB_GRID)))
+
+
+def climb_peaks(a: SearchInputs, p_gd, d, altitudes):
+    """``[N]`` each slot's index into ``altitudes`` (the climb's grid, rising) of the first maximum of the keda1 rate
+    bound at the GD's power ``p_gd`` and horizontal distance ``d`` (``[N]``): numpy's ``argmax`` over the grid, found
+    by bisection on the sign of the rate's next difference (:data:`CLIMB_HALVINGS` halvings of every slot's bracket,
+    two rates a slot each; the full grid's 121 rates a slot were a quarter of the search on K = 8).
+
+    The two agree where the rate is unimodal along the grid, rising then falling (``P^L`` rises with the elevation,
+    the LoS gain falls with the distance): ``tests/test_compiled_search_plans.py`` checks it over the wide
+    distribution's ranges, and ``benchmarks/session19/climb_unimodal.py`` on every slot the numpy search climbs on
+    561 scenarios (400,840 slots, unimodal on all)."""
+    c = a.channel
+
+    def rate(index):
+        return physics.rate_gd_to_u_lower_bound(p_gd, d, altitudes[index], rho0=c["rho0"], alpha_los=c["alpha_los"],
+                                                plos_a=c["plos_a"], plos_b=c["plos_b"], noise_power=c["noise_power"])
+
+    last = altitudes.shape[0] - 1
+
+    def halve(_, bracket):
+        low, high = bracket
+        mid = (low + high) // 2
+        rising = rate(mid) < rate(jnp.minimum(mid + 1, last))  # the first maximum lies beyond mid
+        return jnp.where(rising, mid + 1, low), jnp.where(rising, high, mid)
+
+    start = (jnp.zeros(d.shape, int), jnp.full(d.shape, last))
+    return jax.lax.fori_loop(0, CLIMB_HALVINGS, halve, start)[0]
+
 
 
 def _lower_envelope(wanted, step):
