@@ -122,8 +122,8 @@ _PEAKS = jax.jit(plans.climb_peaks)
 @settings(max_examples=30, deadline=None)
 @given(st.floats(1e-4, 1.0), st.floats(0.0, 600.0), st.floats(0.0, 1.0), st.floats(0.0, 1.0))
 def test_the_climbs_bisection_finds_the_first_maximum_of_the_full_grid(power, distance, low, high):
-    # the climb's grid of altitudes over bands of 10-200 m between 10 and 250 m, powers 0.1 mW-1 W, GDs up to 600 m
-    # away (the wide distribution keeps the paper's 30-150 m and 0.2 W at most, inside 500 m of U's track)
+    # the climb's grid over bands 10-200 m wide between 10 and 250 m, powers 0.1 mW-1 W, GDs up to 600 m away: wider
+    # than the wide distribution's (the paper's band, 30-150 m, and peak power, 0.2 W)
     s = Scenario()
     h_min = 10.0 + 40.0 * low
     altitudes = np.linspace(h_min, h_min + 10.0 + 190.0 * high, policies.CLIMB_GRID)

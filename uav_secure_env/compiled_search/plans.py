@@ -7,7 +7,8 @@ numbers traced (:class:`~uav_secure_env.compiled_search.inputs.SearchInputs`):
 * :func:`climbing_plan`: :func:`uav_secure_env.policies.climbing_plan` with ``fair=True``: the nearest-GD schedule,
   the IT-safe average powers (GD power within P_K^ave and P_K^max, p01b/p01c; J's within P_J^ave and P_J^max,
   p01f/p01g; the interference at P within Gamma, IT), U's altitudes from :func:`climb_altitudes` (the keda1 rate
-  bound's best altitude per slot, found by :func:`climb_peaks`' bisection) and the slots moved to the GDs short of R_min (p01r, :func:`rmin_schedule`);
+  bound's best altitude per slot, found by :func:`climb_peaks`' bisection) and the slots moved to the GDs short of
+  R_min (p01r, :func:`rmin_schedule`);
 * :func:`rate_schedule` and :func:`plan_with_schedule`: the SE schedule and the average powers on a schedule;
 * :func:`rank_key`: :func:`uav_secure_env.power_fill.rank` of :func:`uav_secure_env.plan.score_plan`, as a triple
   that compares lexicographically (:func:`better`, :func:`best_index`);
@@ -18,10 +19,10 @@ The branch-free formulas are the numpy functions' own, made array-generic (:mod:
 :func:`~uav_secure_env.plan.propulsion_profile_of`, :func:`~uav_secure_env.plan.tolerance` and the physics
 (:func:`~uav_secure_env.physics.slot_kernel` for :func:`~uav_secure_env.physics.slot_outcome`). The functions with
 data-dependent loops or branches are mirrored here step by step, each naming its numpy original; their Python
-loops become ``lax`` loops and their branches ``where``. One step is searched differently: the climb's best altitude
-by bisection (:func:`climb_peaks`), which gives numpy's full grid's where the rate is unimodal along it. Schedules and feasibility agree with numpy; floats to
-rounding (XLA's ``exp`` and ``log1p`` and its fused multiply-adds differ from numpy's in the last bits), so a
-decision on a near tie may differ (``tests/test_compiled_search_plans.py``).
+loops become ``lax`` loops and their branches ``where``. One step is searched differently: the climb's best altitude,
+by bisection (:func:`climb_peaks`), which finds numpy's full grid's where the rate is unimodal along it. Schedules and
+feasibility agree with numpy; floats to rounding (XLA's ``exp`` and ``log1p`` and its fused multiply-adds differ
+from numpy's in the last bits), so a decision on a near tie may differ (``tests/test_compiled_search_plans.py``).
 """
 
 from __future__ import annotations
@@ -145,11 +146,12 @@ def climb_peaks(a: SearchInputs, p_gd, d, altitudes):
     """``[N]`` each slot's index into ``altitudes`` (the climb's grid, rising) of the first maximum of the keda1 rate
     bound at the GD's power ``p_gd`` and horizontal distance ``d`` (``[N]``): numpy's ``argmax`` over the grid, found
     by bisection on the sign of the rate's next difference (:data:`CLIMB_HALVINGS` halvings of every slot's bracket,
-    two rates a slot each; the full grid's 121 rates a slot were a quarter of the search on K = 8).
+    two rates a slot each; the full grid's 121 rates a slot were a sixth to a fifth of the whole search,
+    ``benchmarks/session20/search_floor.py``).
 
     The two agree where the rate is unimodal along the grid, rising then falling (``P^L`` rises with the elevation,
-    the LoS gain falls with the distance): ``tests/test_compiled_search_plans.py`` checks it over the wide
-    distribution's ranges, and ``benchmarks/session19/climb_unimodal.py`` on every slot the numpy search climbs on
+    the LoS gain falls with the distance): ``tests/test_compiled_search_plans.py`` checks it over ranges wider than
+    the wide distribution's, and ``benchmarks/session19/climb_unimodal.py`` on every slot the numpy search climbs on
     561 scenarios (400,840 slots, unimodal on all)."""
     c = a.channel
 
@@ -167,7 +169,6 @@ def climb_peaks(a: SearchInputs, p_gd, d, altitudes):
 
     start = (jnp.zeros(d.shape, int), jnp.full(d.shape, last))
     return jax.lax.fori_loop(0, CLIMB_HALVINGS, halve, start)[0]
-
 
 
 def _lower_envelope(wanted, step):
