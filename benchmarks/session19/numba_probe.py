@@ -2,14 +2,16 @@
 
     PYTHONPATH=<numba's folder> python benchmarks/session19/numba_probe.py [--candidates 29] [--repeats 200]
 
-The compiled search (``uav_secure_env.compiled_search``) spends about half of its time on the climbing plans' targets:
+The compiled search (``uav_secure_env.compiled_search``) spent, by session 18's estimate, about half of its time on
+the climbing plans' targets (session 20 measured a sixth to a fifth, ``benchmarks/session20/search_floor.py``):
 in each slot of each candidate the altitude of the 121-point grid over [H_min, H_max] where the keda1 rate bound
 (``physics.rate_gd_to_u_lower_bound``) is largest (``plans._climb_bounds``). This times that step alone, for
 ``--candidates`` x N slots at the paper's channel constants, horizontal distances 0-300 m and GD powers 0.01-0.2 W:
 
 * ``xla``: the project's own formula under ``jax.jit`` (float64), the first maximum as ``plans._at_first_max`` takes it;
 * ``numba grid``: the same 121 evaluations per slot in an ``@njit`` loop (the formula written out, float64);
-* ``xla bisection``: the bisection below in ``jnp`` (ceil(log2 121) = 7 halvings of every slot's bracket at once);
+* ``xla bisection``: the compiled search's own bisection since session 20 (``plans.climb_peaks``: ceil(log2 121) =
+  7 halvings of every slot's bracket at once);
 * ``numba bisection``: a search for the first maximum on the grid by bisection on the sign of the next difference,
   about 2 log2(121) evaluations per slot, exact only where the rate is unimodal along the grid (checked here
   against the full grid on every slot timed).
@@ -41,6 +43,8 @@ import numpy as np  # noqa: E402
 
 from machine import describe  # noqa: E402  (benchmarks/machine.py)
 from uav_secure_env import Scenario, physics  # noqa: E402
+from uav_secure_env.compiled_search import plans  # noqa: E402
+from uav_secure_env.compiled_search.inputs import search_inputs  # noqa: E402
 from uav_secure_env.policies import CLIMB_GRID  # noqa: E402
 
 _LN2 = math.log(2.0)
@@ -102,20 +106,8 @@ def main() -> None:
                 k: c[k] for k in ("rho0", "alpha_los", "plos_a", "plos_b", "noise_power")})
             return jnp.argmax(rate, axis=1)  # the first maximum
 
-        @jax.jit
-        def xla_bisection(p, d, alt):
-            def rate(g):
-                return physics.rate_gd_to_u_lower_bound(p, d, alt[g], **{
-                    k: c[k] for k in ("rho0", "alpha_los", "plos_a", "plos_b", "noise_power")})
-
-            def halve(_, bracket):
-                lo, hi = bracket
-                mid = (lo + hi) // 2
-                up = rate(mid) < rate(jnp.minimum(mid + 1, alt.shape[0] - 1))
-                return jnp.where(up & (lo < hi), mid + 1, lo), jnp.where(~up & (lo < hi), mid, hi)
-
-            steps = int(np.ceil(np.log2(alt.shape[0])))
-            return jax.lax.fori_loop(0, steps, halve, (jnp.zeros(p.shape, int), jnp.full(p.shape, alt.shape[0] - 1)))[0]
+        inputs = search_inputs(s)  # climb_peaks reads the channel constants from them
+        xla_bisection = jax.jit(lambda p, d, alt: plans.climb_peaks(inputs, p, d, alt))
 
         pj, dj, aj = jnp.asarray(p), jnp.asarray(d), jnp.asarray(altitudes)
         ref = np.asarray(xla(pj, dj, aj))
